@@ -1,0 +1,219 @@
+//! Fixed-size images.
+//!
+//! An [`Image`] owns `W × H` pixels in row-major order, with the size in the type, so that every
+//! buffer of the pipeline has a size known at compile time and can live in a `static` (see
+//! [`Image::filled`], a `const fn`). Pixel `(x, y)` is column `x`, row `y`; `(0, 0)` is the centre of
+//! the top-left pixel, as in the calibration contract.
+//!
+//! Never build a frame-sized image on the stack: place it in a `static`, in a caller-owned
+//! workspace, or on the host's heap.
+
+use core::fmt;
+
+/// A `W × H` image of pixels `T`, row-major.
+#[derive(Clone, PartialEq)]
+pub struct Image<T, const W: usize, const H: usize> {
+    rows: [[T; W]; H],
+}
+
+/// An 8-bit grayscale image.
+pub type ImageU8<const W: usize, const H: usize> = Image<u8, W, H>;
+/// A 16-bit grayscale image (the detectors' raw frames).
+pub type ImageU16<const W: usize, const H: usize> = Image<u16, W, H>;
+/// A floating-point image (intermediate results).
+pub type ImageF32<const W: usize, const H: usize> = Image<f32, W, H>;
+/// A binary mask.
+pub type Mask<const W: usize, const H: usize> = Image<bool, W, H>;
+
+impl<T: Copy, const W: usize, const H: usize> Image<T, W, H> {
+    /// Width in pixels.
+    pub const WIDTH: usize = W;
+    /// Height in pixels.
+    pub const HEIGHT: usize = H;
+    /// Number of pixels.
+    pub const LEN: usize = W * H;
+
+    /// An image with every pixel set to `value`. Usable in a `static` initialiser.
+    pub const fn filled(value: T) -> Self {
+        Self {
+            rows: [[value; W]; H],
+        }
+    }
+
+    /// Width in pixels.
+    pub const fn width(&self) -> usize {
+        W
+    }
+
+    /// Height in pixels.
+    pub const fn height(&self) -> usize {
+        H
+    }
+
+    /// Sets every pixel to `value`.
+    pub fn fill(&mut self, value: T) {
+        for row in self.rows.iter_mut() {
+            row.fill(value);
+        }
+    }
+
+    /// The pixel at column `x`, row `y`, or `None` outside the image.
+    #[inline]
+    pub fn get(&self, x: usize, y: usize) -> Option<T> {
+        self.rows.get(y).and_then(|r| r.get(x)).copied()
+    }
+
+    /// The pixel at column `x`, row `y`, with signed coordinates clamped to the border
+    /// (replicate padding).
+    #[inline]
+    pub fn get_clamped(&self, x: isize, y: isize) -> T {
+        let xc = x.clamp(0, W as isize - 1) as usize;
+        let yc = y.clamp(0, H as isize - 1) as usize;
+        self.rows[yc][xc]
+    }
+
+    /// Sets the pixel at column `x`, row `y`; does nothing outside the image.
+    #[inline]
+    pub fn set(&mut self, x: usize, y: usize, value: T) {
+        if let Some(p) = self.rows.get_mut(y).and_then(|r| r.get_mut(x)) {
+            *p = value;
+        }
+    }
+
+    /// Row `y`. Panics if `y >= H` (use [`Image::rows`] to iterate without indices).
+    #[inline]
+    pub fn row(&self, y: usize) -> &[T; W] {
+        &self.rows[y]
+    }
+
+    /// Row `y`, mutable. Panics if `y >= H`.
+    #[inline]
+    pub fn row_mut(&mut self, y: usize) -> &mut [T; W] {
+        &mut self.rows[y]
+    }
+
+    /// All rows, top to bottom.
+    pub fn rows(&self) -> &[[T; W]; H] {
+        &self.rows
+    }
+
+    /// All rows, mutable.
+    pub fn rows_mut(&mut self) -> &mut [[T; W]; H] {
+        &mut self.rows
+    }
+
+    /// All pixels as one row-major slice of length `W · H`.
+    pub fn as_slice(&self) -> &[T] {
+        self.rows.as_flattened()
+    }
+
+    /// All pixels as one mutable row-major slice of length `W · H`.
+    pub fn as_mut_slice(&mut self) -> &mut [T] {
+        self.rows.as_flattened_mut()
+    }
+
+    /// Copies every pixel from `other`.
+    pub fn copy_from(&mut self, other: &Self) {
+        self.rows.copy_from_slice(&other.rows);
+    }
+
+    /// Writes `f(pixel)` of `src` into `self`, pixel by pixel.
+    pub fn map_from<S: Copy>(&mut self, src: &Image<S, W, H>, mut f: impl FnMut(S) -> T) {
+        for (d, s) in self.as_mut_slice().iter_mut().zip(src.as_slice()) {
+            *d = f(*s);
+        }
+    }
+
+    /// Copies a row-major slice of exactly `W · H` pixels into the image.
+    pub fn copy_from_slice(&mut self, src: &[T]) -> Result<(), SizeMismatch> {
+        if src.len() != W * H {
+            return Err(SizeMismatch {
+                expected: W * H,
+                got: src.len(),
+            });
+        }
+        self.as_mut_slice().copy_from_slice(src);
+        Ok(())
+    }
+}
+
+impl<T: Copy + Default, const W: usize, const H: usize> Default for Image<T, W, H> {
+    fn default() -> Self {
+        Self::filled(T::default())
+    }
+}
+
+impl<T, const W: usize, const H: usize> fmt::Debug for Image<T, W, H> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "Image<{}, {W}, {H}>", core::any::type_name::<T>())
+    }
+}
+
+impl<const W: usize, const H: usize> Mask<W, H> {
+    /// Number of `true` pixels.
+    pub fn count(&self) -> usize {
+        self.as_slice().iter().filter(|&&p| p).count()
+    }
+}
+
+/// A slice of the wrong length was given where a whole image was expected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct SizeMismatch {
+    /// Pixels expected (`W · H`).
+    pub expected: usize,
+    /// Pixels given.
+    pub got: usize,
+}
+
+impl fmt::Display for SizeMismatch {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "image size mismatch: expected {} pixels, got {}",
+            self.expected, self.got
+        )
+    }
+}
+
+impl core::error::Error for SizeMismatch {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    static STATIC_IMAGE: ImageU16<8, 4> = Image::filled(7);
+
+    #[test]
+    fn filled_is_const_and_row_major() {
+        assert_eq!(STATIC_IMAGE.as_slice().len(), 32);
+        let mut img = ImageU8::<4, 3>::filled(0);
+        img.set(2, 1, 9);
+        assert_eq!(img.as_slice()[4 + 2], 9);
+        assert_eq!(img.get(2, 1), Some(9));
+        assert_eq!(img.get(4, 0), None);
+        assert_eq!(img.get_clamped(-3, 7), img.get(0, 2).unwrap());
+    }
+
+    #[test]
+    fn copy_from_slice_checks_length() {
+        let mut img = ImageF32::<2, 2>::filled(0.0);
+        assert_eq!(
+            img.copy_from_slice(&[1.0; 3]),
+            Err(SizeMismatch {
+                expected: 4,
+                got: 3
+            })
+        );
+        img.copy_from_slice(&[1.0, 2.0, 3.0, 4.0]).unwrap();
+        assert_eq!(img.get(1, 1), Some(4.0));
+    }
+
+    #[test]
+    fn mask_count() {
+        let mut m = Mask::<3, 3>::filled(false);
+        m.set(1, 1, true);
+        m.set(0, 2, true);
+        assert_eq!(m.count(), 2);
+    }
+}

@@ -1,0 +1,25 @@
+//! VesselNav core: the deterministic, allocation-free heart of VesselNav.
+//!
+//! `vesselnav-core` turns two trigger-synchronised X-ray frames into a 3D vessel centerline (and,
+//! later, endoscopic frames into labels) in bounded time, with every byte of scratch memory owned by
+//! the caller. It is `#![no_std]` without `alloc` and builds for `thumbv7em-none-eabihf`.
+//!
+//! # Module map (in the order data flows)
+//! - [`config`]: named capacities and the pipeline's default image size.
+//! - [`image`]: fixed-size images (`const W, const H`) of `u8`, `u16`, `f32` and `bool` pixels.
+//! - [`clock`]: the [`clock::Clock`] trait: time is an input, never a global.
+//! - [`geometry`]: the calibration contract's camera model, projection, epipolar geometry and
+//!   triangulation.
+//!
+//! # Rules
+//! Sizes are compile-time, capacities are named constants, a full capacity is an `Err`, every
+//! per-frame call takes its scratch from a caller-owned workspace, loops are bounded and bad input
+//! gets a small `Copy` error, never a panic.
+#![cfg_attr(not(test), no_std)]
+#![deny(unsafe_code)]
+#![deny(missing_docs)]
+
+pub mod clock;
+pub mod config;
+pub mod geometry;
+pub mod image;

@@ -1,0 +1,3 @@
+//! The VesselNav host program's library: command implementations shared by the `vesselnav` binary
+//! and the integration tests.
+#![deny(missing_docs)]

@@ -1,0 +1,2 @@
+//! VesselNav simulated HAL and phantom simulators.
+#![deny(missing_docs)]
