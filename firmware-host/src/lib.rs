@@ -1,3 +1,6 @@
 //! The VesselNav host program's library: command implementations shared by the `vesselnav` binary
 //! and the integration tests.
 #![deny(missing_docs)]
+
+pub mod cmd;
+pub mod error;

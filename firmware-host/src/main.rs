@@ -1,4 +1,32 @@
+//! `vesselnav`: the VesselNav host program.
+
+use clap::{Parser, Subcommand};
+use vesselnav_firmware_host::cmd;
+
+#[derive(Parser)]
+#[command(
+    name = "vesselnav",
+    version,
+    about = "3D vessel guidance from biplane X-ray and endoscopy"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Check a calibration file: validate both views and report their epipolar geometry.
+    CheckCalib(cmd::check_calib::Args),
+}
+
 fn main() {
-    eprintln!("vesselnav: no command yet");
-    std::process::exit(2);
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::CheckCalib(args) => cmd::check_calib::run(&args),
+    };
+    if let Err(e) = result {
+        eprintln!("vesselnav: {e}");
+        std::process::exit(1);
+    }
 }

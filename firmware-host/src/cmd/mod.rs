@@ -1,0 +1,3 @@
+//! One module per `vesselnav` subcommand: its `Args` (clap) and its `run`.
+
+pub mod check_calib;
