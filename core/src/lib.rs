@@ -8,8 +8,11 @@
 //! - [`config`]: named capacities and the pipeline's default image size.
 //! - [`image`]: fixed-size images (`const W, const H`) of `u8`, `u16`, `f32` and `bool` pixels.
 //! - [`clock`]: the [`clock::Clock`] trait: time is an input, never a global.
-//! - [`geometry`]: the calibration contract's camera model, projection, epipolar geometry and
-//!   triangulation.
+//! - [`geometry`]: the calibration contract's camera model (K, R, t), projection and rays.
+//! - [`projection`]: RQ decomposition of 3×4 projection matrices into K, R, t.
+//! - [`epipolar`]: fundamental matrix, epipolar lines and epipoles between the two views.
+//! - [`triangulate`]: a 3D point from a pixel pair (DLT, midpoint, paper A's similar triangles),
+//!   with per-view re-projection error.
 //!
 //! # Rules
 //! Sizes are compile-time, capacities are named constants, a full capacity is an `Err`, every
@@ -21,5 +24,8 @@
 
 pub mod clock;
 pub mod config;
+pub mod epipolar;
 pub mod geometry;
 pub mod image;
+pub mod projection;
+pub mod triangulate;
