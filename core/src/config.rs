@@ -5,3 +5,27 @@
 pub const PIPELINE_WIDTH: usize = 256;
 /// Height of the biplane pipeline's working images, in pixels.
 pub const PIPELINE_HEIGHT: usize = 256;
+
+/// Most 2D points in one view's [`crate::paths::PathSet`] (all paths together). A 256×256
+/// skeleton has a few hundred points; this leaves room for dense, tortuous trees.
+pub const MAX_PATH_POINTS: usize = 2048;
+/// Most ordered paths (skeleton graph edges) in one view's [`crate::paths::PathSet`].
+pub const MAX_PATHS: usize = 128;
+/// Most histogram bins of one shape-context descriptor (radial × angular bins).
+pub const SC_MAX_BINS: usize = 64;
+/// Most reference points a shape-context histogram is built from (counts then fit a `u8`).
+pub const SC_MAX_REFERENCE: usize = 128;
+/// Largest side of an assignment problem solved by [`crate::assignment`].
+pub const MAX_ASSIGNMENT: usize = 128;
+/// Most points of one path that take part in the order-preserving alignment of
+/// [`crate::matching`]; longer paths are sampled with a larger stride.
+pub const MAX_ALIGN_SAMPLES: usize = 256;
+/// Most matched branch pairs produced by [`crate::matching`].
+pub const MAX_MATCHED_BRANCHES: usize = 128;
+/// Most point correspondences produced by [`crate::matching`] (at most one per view-A point).
+pub const MAX_MATCHES: usize = MAX_PATH_POINTS;
+/// Most 3D branches of a [`crate::reconstruct::Reconstruction`].
+pub const MAX_RECON_BRANCHES: usize = 128;
+/// Most 3D points of a [`crate::reconstruct::Reconstruction`] (all branches together; 4096
+/// points at 0.5 mm spacing is a 2 m vessel tree).
+pub const MAX_RECON_POINTS: usize = 4096;

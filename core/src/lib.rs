@@ -8,11 +8,16 @@
 //! - [`config`]: named capacities and the pipeline's default image size.
 //! - [`image`]: fixed-size images (`const W, const H`) of `u8`, `u16`, `f32` and `bool` pixels.
 //! - [`clock`]: the [`clock::Clock`] trait: time is an input, never a global.
+//! - [`threshold`]: histograms, multi-level Otsu thresholds and hysteresis.
+//! - [`components`]: connected components of masks and removal of small ones.
 //! - [`geometry`]: the calibration contract's camera model (K, R, t), projection and rays.
 //! - [`projection`]: RQ decomposition of 3×4 projection matrices into K, R, t.
 //! - [`epipolar`]: fundamental matrix, epipolar lines and epipoles between the two views.
 //! - [`triangulate`]: a 3D point from a pixel pair (DLT, midpoint, paper A's similar triangles),
 //!   with per-view re-projection error.
+//! - [`paths`]: ordered 2D paths of one view (skeleton graph edges), the input of matching.
+//! - [`shape_context`]: log-polar shape-context descriptors and their chi-square cost.
+//! - [`assignment`]: one-to-one minimum-cost assignment (Hungarian / Jonker–Volgenant).
 //!
 //! # Rules
 //! Sizes are compile-time, capacities are named constants, a full capacity is an `Err`, every
@@ -22,10 +27,15 @@
 #![deny(unsafe_code)]
 #![deny(missing_docs)]
 
+pub mod assignment;
 pub mod clock;
+pub mod components;
 pub mod config;
 pub mod epipolar;
 pub mod geometry;
 pub mod image;
+pub mod paths;
 pub mod projection;
+pub mod shape_context;
+pub mod threshold;
 pub mod triangulate;

@@ -1,0 +1,351 @@
+//! Thresholds: fixed-size histograms, multi-level Otsu and hysteresis.
+//!
+//! Multi-level Otsu (Liao, Chen & Chung 2001) picks the `CLASSES - 1` thresholds that maximise the
+//! between-class variance of a histogram, by exhaustive search over bin indices, exactly like
+//! scikit-image's `threshold_multiotsu` (same histogram in, same bin centres out). Hysteresis keeps
+//! pixels above a low threshold that are 8-connected to a pixel above the high threshold.
+
+use crate::image::{Image, ImageF32, Mask};
+use core::fmt;
+
+/// Number of bins of [`Histogram`] (scikit-image's default `nbins` for `threshold_multiotsu`).
+pub const HISTOGRAM_BINS: usize = 256;
+
+/// Largest number of classes [`multi_otsu`] accepts (thresholds = classes − 1).
+pub const MAX_OTSU_CLASSES: usize = 5;
+
+/// Errors of the thresholding steps.
+#[non_exhaustive]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ThresholdError {
+    /// No finite value was given (empty selection, or every value NaN/infinite).
+    Empty,
+    /// Every selected value is the same: there is nothing to separate.
+    Constant,
+    /// Fewer distinct histogram bins are occupied than classes were asked for.
+    TooFewLevels,
+    /// The number of classes is below 2 or above [`MAX_OTSU_CLASSES`], or does not match the
+    /// output length.
+    BadClassCount,
+}
+
+impl fmt::Display for ThresholdError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Self::Empty => "no finite value to threshold",
+            Self::Constant => "every value is the same; nothing to threshold",
+            Self::TooFewLevels => "fewer occupied histogram bins than classes",
+            Self::BadClassCount => "number of Otsu classes out of range",
+        })
+    }
+}
+
+impl core::error::Error for ThresholdError {}
+
+/// A histogram of `HISTOGRAM_BINS` equal bins over `[lo, hi]`, as `numpy.histogram` builds it
+/// (the last bin includes `hi`). Bin centres are `lo + (i + 0.5)·(hi − lo)/HISTOGRAM_BINS`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Histogram {
+    /// Pixel count per bin.
+    pub counts: [u32; HISTOGRAM_BINS],
+    /// Lower edge of the first bin.
+    pub lo: f32,
+    /// Upper edge of the last bin.
+    pub hi: f32,
+}
+
+impl Histogram {
+    /// An empty histogram over `[0, 1]`. Usable in a `static`.
+    pub const fn new() -> Self {
+        Self {
+            counts: [0; HISTOGRAM_BINS],
+            lo: 0.0,
+            hi: 1.0,
+        }
+    }
+
+    /// Fills the histogram with the finite values of `img` where `select` is true (every pixel
+    /// when `select` is `None`), over their own `[min, max]`. Runs in two passes over the image.
+    pub fn from_image<const W: usize, const H: usize>(
+        &mut self,
+        img: &ImageF32<W, H>,
+        select: Option<&Mask<W, H>>,
+    ) -> Result<(), ThresholdError> {
+        let chosen = |i: usize| select.is_none_or(|m| m.as_slice()[i]);
+        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        for (i, &v) in img.as_slice().iter().enumerate() {
+            if v.is_finite() && chosen(i) {
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+        }
+        if lo > hi {
+            return Err(ThresholdError::Empty);
+        }
+        if lo == hi {
+            return Err(ThresholdError::Constant);
+        }
+        self.counts = [0; HISTOGRAM_BINS];
+        self.lo = lo;
+        self.hi = hi;
+        for (i, &v) in img.as_slice().iter().enumerate() {
+            if v.is_finite() && chosen(i) {
+                self.counts[self.bin_of(v)] += 1;
+            }
+        }
+        Ok(())
+    }
+
+    /// The bin index of value `v` (clamped into the range).
+    #[inline]
+    pub fn bin_of(&self, v: f32) -> usize {
+        let t = (v - self.lo) / (self.hi - self.lo) * HISTOGRAM_BINS as f32;
+        // `as usize` saturates NaN and negatives to 0.
+        (t as usize).min(HISTOGRAM_BINS - 1)
+    }
+
+    /// The centre value of bin `i`.
+    #[inline]
+    pub fn centre(&self, i: usize) -> f32 {
+        self.lo + (i as f32 + 0.5) * (self.hi - self.lo) / HISTOGRAM_BINS as f32
+    }
+
+    /// Total count.
+    pub fn total(&self) -> u64 {
+        self.counts.iter().map(|&c| c as u64).sum()
+    }
+}
+
+impl Default for Histogram {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Multi-level Otsu on `hist`: writes the `thresholds.len()` (= classes − 1, between 1 and
+/// `MAX_OTSU_CLASSES − 1`) thresholds, increasing, as bin centres. A pixel belongs to class `k`
+/// when its value is above `thresholds[k-1]` and at most `thresholds[k]`.
+///
+/// Exhaustive search as in scikit-image's `threshold_multiotsu` (its float32 arithmetic, its
+/// lexicographic order and first-maximum tie-breaking), so the same histogram gives the same
+/// thresholds: at most `HISTOGRAM_BINS^(classes−1)` evaluations (65 536 for three classes).
+pub fn multi_otsu(hist: &Histogram, thresholds: &mut [f32]) -> Result<(), ThresholdError> {
+    let n_thr = thresholds.len();
+    if n_thr == 0 || n_thr >= MAX_OTSU_CLASSES {
+        return Err(ThresholdError::BadClassCount);
+    }
+    let total = hist.total();
+    if total == 0 {
+        return Err(ThresholdError::Empty);
+    }
+    let occupied = hist.counts.iter().filter(|&&c| c > 0).count();
+    if occupied < n_thr + 1 {
+        return Err(ThresholdError::TooFewLevels);
+    }
+    if occupied == n_thr + 1 {
+        // One class per occupied bin: the thresholds are the occupied bins but the last.
+        let mut k = 0;
+        for (i, &c) in hist.counts.iter().enumerate() {
+            if c > 0 && k < n_thr {
+                thresholds[k] = hist.centre(i);
+                k += 1;
+            }
+        }
+        return Ok(());
+    }
+    // Cumulative zeroth and first moments of the normalised histogram over bin indices.
+    let mut zeroth = [0.0f32; HISTOGRAM_BINS];
+    let mut first = [0.0f32; HISTOGRAM_BINS];
+    let prob = |i: usize| (hist.counts[i] as f64 / total as f64) as f32;
+    // scikit-image seeds the first moment with prob[0] (not 0·prob[0]) and leaves the class
+    // [0, 0] at zero; both are kept so that ties break identically.
+    zeroth[0] = prob(0);
+    first[0] = prob(0);
+    for i in 1..HISTOGRAM_BINS {
+        zeroth[i] = zeroth[i - 1] + prob(i);
+        first[i] = first[i - 1] + i as f32 * prob(i);
+    }
+    // Between-class term of the class of bins a..=b: (Σ i·p)² / Σ p.
+    let var = |a: usize, b: usize| -> f32 {
+        if a == 0 && b == 0 {
+            return 0.0;
+        }
+        let (w, m) = if a == 0 {
+            (zeroth[b], first[b])
+        } else {
+            (zeroth[b] - zeroth[a - 1], first[b] - first[a - 1])
+        };
+        if w > 0.0 {
+            m * m / w
+        } else {
+            0.0
+        }
+    };
+    let mut idx = [0usize; MAX_OTSU_CLASSES - 1];
+    let mut best_idx = [0usize; MAX_OTSU_CLASSES - 1];
+    let mut best = 0.0f32;
+    // Iterative enumeration of idx[0] < ... < idx[n_thr-1] <= HISTOGRAM_BINS - 2 in lexicographic
+    // order (no recursion).
+    for (k, v) in idx.iter_mut().enumerate().take(n_thr) {
+        *v = k;
+    }
+    loop {
+        let mut sigma = var(0, idx[0]) + var(idx[n_thr - 1] + 1, HISTOGRAM_BINS - 1);
+        for k in 0..n_thr - 1 {
+            sigma += var(idx[k] + 1, idx[k + 1]);
+        }
+        if sigma > best {
+            best = sigma;
+            best_idx = idx;
+        }
+        // Advance the last index that can still move.
+        let mut k = n_thr;
+        loop {
+            if k == 0 {
+                for (t, &i) in thresholds.iter_mut().zip(best_idx.iter()) {
+                    *t = hist.centre(i);
+                }
+                return Ok(());
+            }
+            k -= 1;
+            let limit = HISTOGRAM_BINS - 1 - (n_thr - k);
+            if idx[k] < limit {
+                idx[k] += 1;
+                for j in k + 1..n_thr {
+                    idx[j] = idx[j - 1] + 1;
+                }
+                break;
+            }
+        }
+    }
+}
+
+/// Scratch memory of [`hysteresis`]: a queue of pixel indices.
+pub struct HysteresisWorkspace<const W: usize, const H: usize> {
+    queue: Image<u32, W, H>,
+}
+
+impl<const W: usize, const H: usize> HysteresisWorkspace<W, H> {
+    /// A zeroed workspace. Usable in a `static`.
+    pub const fn new() -> Self {
+        Self {
+            queue: Image::filled(0),
+        }
+    }
+}
+
+impl<const W: usize, const H: usize> Default for HysteresisWorkspace<W, H> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Hysteresis thresholding: `out` is true where `img > low` and the pixel is 8-connected through
+/// such pixels to one with `img > high`. NaN never passes. Each pixel enters the queue at most
+/// once, so the work is at most `9·W·H` pixel visits. Returns the number of pixels set.
+pub fn hysteresis<const W: usize, const H: usize>(
+    img: &ImageF32<W, H>,
+    low: f32,
+    high: f32,
+    ws: &mut HysteresisWorkspace<W, H>,
+    out: &mut Mask<W, H>,
+) -> usize {
+    out.fill(false);
+    let src = img.as_slice();
+    let q = ws.queue.as_mut_slice();
+    let o = out.as_mut_slice();
+    let mut tail = 0usize;
+    for (i, &v) in src.iter().enumerate() {
+        if v > high && v > low {
+            o[i] = true;
+            q[tail] = i as u32;
+            tail += 1;
+        }
+    }
+    let mut head = 0usize;
+    while head < tail {
+        let i = q[head] as usize;
+        head += 1;
+        let (x, y) = (i % W, i / W);
+        for dy in -1isize..=1 {
+            for dx in -1isize..=1 {
+                let (nx, ny) = (x as isize + dx, y as isize + dy);
+                if nx < 0 || ny < 0 || nx >= W as isize || ny >= H as isize {
+                    continue;
+                }
+                let j = ny as usize * W + nx as usize;
+                if !o[j] && src[j] > low {
+                    o[j] = true;
+                    q[tail] = j as u32;
+                    tail += 1;
+                }
+            }
+        }
+    }
+    tail
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn otsu_two_classes_splits_bimodal() {
+        let mut h = Histogram::new();
+        h.counts[20] = 100;
+        h.counts[200] = 100;
+        let mut t = [0.0f32; 1];
+        multi_otsu(&h, &mut t).unwrap();
+        assert!(t[0] >= h.centre(20) && t[0] < h.centre(200));
+    }
+
+    #[test]
+    fn otsu_three_classes_trimodal() {
+        let mut h = Histogram::new();
+        h.counts[10] = 50;
+        h.counts[100] = 50;
+        h.counts[240] = 50;
+        let mut t = [0.0f32; 2];
+        multi_otsu(&h, &mut t).unwrap();
+        assert!(t[0] >= h.centre(10) && t[0] < h.centre(100));
+        assert!(t[1] >= h.centre(100) && t[1] < h.centre(240));
+    }
+
+    #[test]
+    fn otsu_errors() {
+        let mut h = Histogram::new();
+        let mut t = [0.0f32; 2];
+        assert_eq!(multi_otsu(&h, &mut t), Err(ThresholdError::Empty));
+        h.counts[3] = 9;
+        assert_eq!(multi_otsu(&h, &mut t), Err(ThresholdError::TooFewLevels));
+        assert_eq!(multi_otsu(&h, &mut []), Err(ThresholdError::BadClassCount));
+    }
+
+    #[test]
+    fn histogram_rejects_constant_and_nan() {
+        let mut h = Histogram::new();
+        let img = ImageF32::<4, 4>::filled(0.5);
+        assert_eq!(h.from_image(&img, None), Err(ThresholdError::Constant));
+        let nan = ImageF32::<4, 4>::filled(f32::NAN);
+        assert_eq!(h.from_image(&nan, None), Err(ThresholdError::Empty));
+    }
+
+    #[test]
+    fn hysteresis_grows_from_seeds_only() {
+        let mut img = ImageF32::<8, 3>::filled(0.0);
+        // A connected run 0..4 with one strong pixel, and an isolated weak run 6..8.
+        for x in 0..4 {
+            img.set(x, 1, 0.5);
+        }
+        img.set(2, 1, 0.9);
+        img.set(6, 1, 0.5);
+        img.set(7, 1, 0.5);
+        let mut ws = HysteresisWorkspace::new();
+        let mut m = Mask::filled(false);
+        let n = hysteresis(&img, 0.3, 0.8, &mut ws, &mut m);
+        assert_eq!(n, 4);
+        assert!(m.get(0, 1).unwrap() && !m.get(6, 1).unwrap());
+    }
+}
