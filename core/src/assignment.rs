@@ -325,12 +325,12 @@ mod tests {
             let mut seen = vec![false; m];
             let mut sum = 0.0;
             let mut assigned = 0;
-            for r in 0..n {
+            for (r, row) in c.iter().enumerate().take(n) {
                 if let Some(col) = ws.col_of_row(r) {
                     prop_assert!(!seen[col]);
                     seen[col] = true;
                     prop_assert_eq!(ws.row_of_col(col), Some(r));
-                    sum += c[r][col];
+                    sum += row[col];
                     assigned += 1;
                 }
             }

@@ -26,6 +26,8 @@
 #![cfg_attr(not(test), no_std)]
 #![deny(unsafe_code)]
 #![deny(missing_docs)]
+// `!(x > 0.0)` is how the core rejects NaN together with out-of-range values; keep it readable.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod assignment;
 pub mod clock;
