@@ -201,7 +201,7 @@ mod tests {
     }
 
     #[test]
-    fn perpendicular_views_have_epipoles_at_infinity_and_right_angle() {
+    fn perpendicular_views_meet_at_a_right_angle_with_finite_epipoles() {
         let k = [[1000.0, 0.0, 128.0], [0.0, 1000.0, 128.0], [0.0, 0.0, 1.0]];
         let a = Camera::new(
             k,

@@ -15,8 +15,10 @@ use nalgebra::{Matrix3, Matrix3x4, Point2, Point3, Vector3};
 pub enum GeometryError {
     /// A NaN or infinite value in the input.
     NonFinite,
-    /// `K` is singular or not of the form `[[fx, s, cx], [0, fy, cy], [0, 0, 1]]` with `fx, fy > 0`.
+    /// `K` is not of the form `[[fx, s, cx], [0, fy, cy], [0, 0, 1]]` with `fx, fy > 0`.
     BadIntrinsics,
+    /// `K` is singular (a zero focal length) or too close to singular to invert in `f64`.
+    SingularIntrinsics,
     /// `R` is not a rotation (orthonormal with determinant +1, within 1e-6).
     NotARotation,
     /// The point lies at or behind the X-ray source of a view.
@@ -31,7 +33,10 @@ impl fmt::Display for GeometryError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {
             Self::NonFinite => "non-finite value in geometry",
-            Self::BadIntrinsics => "intrinsic matrix K is singular or malformed",
+            Self::BadIntrinsics => {
+                "intrinsic matrix K is not [[fx, s, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0"
+            }
+            Self::SingularIntrinsics => "intrinsic matrix K is singular",
             Self::NotARotation => "R is not a rotation matrix",
             Self::BehindSource => "point lies behind the X-ray source",
             Self::Singular => "singular linear system",
@@ -83,16 +88,24 @@ impl Camera {
             return Err(GeometryError::NonFinite);
         }
         let tol = 1e-9 * k[(0, 0)].abs().max(1.0);
-        if k[(0, 0)] <= 0.0
-            || k[(1, 1)] <= 0.0
-            || k[(1, 0)].abs() > tol
+        if k[(1, 0)].abs() > tol
             || k[(2, 0)].abs() > tol
             || k[(2, 1)].abs() > tol
             || (k[(2, 2)] - 1.0).abs() > 1e-9
         {
             return Err(GeometryError::BadIntrinsics);
         }
-        let k_inv = k.try_inverse().ok_or(GeometryError::BadIntrinsics)?;
+        if k[(0, 0)] == 0.0 || k[(1, 1)] == 0.0 {
+            return Err(GeometryError::SingularIntrinsics);
+        }
+        if k[(0, 0)] < 0.0 || k[(1, 1)] < 0.0 {
+            return Err(GeometryError::BadIntrinsics);
+        }
+        // A focal length so small that K⁻¹ overflows is as useless as a zero one.
+        let k_inv = k
+            .try_inverse()
+            .filter(|m| m.iter().all(|v| v.is_finite()))
+            .ok_or(GeometryError::SingularIntrinsics)?;
         let ortho = (r.transpose() * r - Matrix3::identity()).abs().max();
         if ortho > 1e-6 || (r.determinant() - 1.0).abs() > 1e-6 {
             return Err(GeometryError::NotARotation);
@@ -148,10 +161,16 @@ impl Camera {
             return Err(GeometryError::BehindSource);
         }
         let p = self.k * (c / c.z);
+        // A point almost in the source plane projects beyond the range of f64.
+        if !(p.x.is_finite() && p.y.is_finite()) {
+            return Err(GeometryError::NonFinite);
+        }
         Ok(Point2::new(p.x, p.y))
     }
 
-    /// Unit direction (world coordinates) of the ray from the source through pixel `(u, v)`.
+    /// Unit direction (world coordinates) of the ray from the source through pixel `(u, v)`,
+    /// pointing away from the source towards the detector. NaN for a non-finite pixel (callers
+    /// validate pixels first, as the triangulation functions do).
     pub fn ray_direction(&self, pixel: &Point2<f64>) -> Vector3<f64> {
         let d_cam = self.k_inv * Vector3::new(pixel.x, pixel.y, 1.0);
         (self.r.transpose() * d_cam).normalize()
@@ -191,6 +210,21 @@ mod tests {
             c.project(&Point3::new(0.0, 0.0, -400.0)),
             Err(GeometryError::BehindSource)
         );
+        // Exactly in the source plane (z = 0 in camera coordinates).
+        assert_eq!(
+            c.project(&Point3::new(5.0, 0.0, -300.0)),
+            Err(GeometryError::BehindSource)
+        );
+        assert_eq!(
+            c.project(&Point3::new(f64::NAN, 0.0, 0.0)),
+            Err(GeometryError::NonFinite)
+        );
+        // Just in front of the source plane, far off axis: the pixel overflows f64.
+        assert_eq!(
+            c.project(&Point3::new(1e300, 0.0, -300.0 + 1e-10)),
+            Err(GeometryError::NonFinite)
+        );
+        assert_eq!(c.source(), Point3::new(0.0, 0.0, -300.0));
     }
 
     #[test]
@@ -203,7 +237,43 @@ mod tests {
         );
         assert_eq!(
             Camera::new([[0.0; 3], [0.0; 3], [0.0, 0.0, 1.0]], id, [0.0; 3]),
-            Err(GeometryError::BadIntrinsics)
+            Err(GeometryError::SingularIntrinsics)
+        );
+        // Singular K: zero fy.
+        let zero_fy = [[1000.0, 0.0, 128.0], [0.0, 0.0, 128.0], [0.0, 0.0, 1.0]];
+        assert_eq!(
+            Camera::new(zero_fy, id, [0.0; 3]),
+            Err(GeometryError::SingularIntrinsics)
+        );
+        // Invertible in exact arithmetic, but K⁻¹ overflows f64.
+        let tiny = [[1e-200, 0.0, 1e200], [0.0, 1e-200, 0.0], [0.0, 0.0, 1.0]];
+        assert_eq!(
+            Camera::new(tiny, id, [0.0; 3]),
+            Err(GeometryError::SingularIntrinsics)
+        );
+        // Malformed K: negative focal length, non-zero lower triangle, K[2][2] != 1.
+        for bad in [
+            [[-1000.0, 0.0, 128.0], [0.0, 1000.0, 128.0], [0.0, 0.0, 1.0]],
+            [[1000.0, 0.0, 128.0], [3.0, 1000.0, 128.0], [0.0, 0.0, 1.0]],
+            [[1000.0, 0.0, 128.0], [0.0, 1000.0, 128.0], [0.0, 0.0, 2.0]],
+        ] {
+            assert_eq!(
+                Camera::new(bad, id, [0.0; 3]),
+                Err(GeometryError::BadIntrinsics)
+            );
+        }
+        for inf in [f64::INFINITY, f64::NEG_INFINITY, f64::NAN] {
+            let mut kk = k;
+            kk[0][2] = inf;
+            assert_eq!(Camera::new(kk, id, [0.0; 3]), Err(GeometryError::NonFinite));
+            let mut rr = id;
+            rr[1][1] = inf;
+            assert_eq!(Camera::new(k, rr, [0.0; 3]), Err(GeometryError::NonFinite));
+        }
+        let reflection = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]];
+        assert_eq!(
+            Camera::new(k, reflection, [0.0; 3]),
+            Err(GeometryError::NotARotation)
         );
         let skewed = [[1.0, 0.1, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
         assert_eq!(

@@ -407,6 +407,19 @@ mod tests {
             triangulate_midpoint(&a, &c, &pa, &pc),
             Err(GeometryError::ParallelRays)
         );
+        // Opposite views (180° apart, as XCAT frames 1 and 19): the central rays are anti-parallel.
+        let opposite = Camera::new(
+            k(1000.0),
+            [[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]],
+            [0.0, 0.0, 700.0],
+        )
+        .unwrap();
+        for m in [TriangulationMethod::Dlt, TriangulationMethod::Midpoint] {
+            assert_eq!(
+                triangulate(m, &a, &opposite, &p, &p),
+                Err(GeometryError::ParallelRays)
+            );
+        }
         // Rays that cross behind source A: A's ray through its centre (the z axis) and a ray of B
         // aimed at a point behind source A.
         let behind = Point3::new(0.0, 0.0, -900.0);
