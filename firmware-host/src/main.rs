@@ -18,12 +18,15 @@ struct Cli {
 enum Command {
     /// Check a calibration file: validate both views and report their epipolar geometry.
     CheckCalib(cmd::check_calib::Args),
+    /// Triangulate the XCAT phantom's centerline from pairs of its 19 views; print the 3D error per pair.
+    XcatCheck(cmd::xcat_check::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::CheckCalib(args) => cmd::check_calib::run(&args),
+        Command::XcatCheck(args) => cmd::xcat_check::run(&args),
     };
     if let Err(e) = result {
         eprintln!("vesselnav: {e}");
