@@ -2,5 +2,7 @@
 //! and the integration tests.
 #![deny(missing_docs)]
 
+pub mod centerline;
 pub mod cmd;
 pub mod error;
+pub mod plot;
