@@ -16,6 +16,7 @@
 //! - [`triangulate`]: a 3D point from a pixel pair (DLT, midpoint, paper A's similar triangles),
 //!   with per-view re-projection error.
 //! - [`paths`]: ordered 2D paths of one view (skeleton graph edges), the input of matching.
+//! - [`refine`]: sub-pixel refinement of skeleton paths onto the enhanced image's ridge.
 //! - [`shape_context`]: log-polar shape-context descriptors and their chi-square cost.
 //! - [`assignment`]: one-to-one minimum-cost assignment (Hungarian / Jonker–Volgenant).
 //!
@@ -38,6 +39,7 @@ pub mod geometry;
 pub mod image;
 pub mod paths;
 pub mod projection;
+pub mod refine;
 pub mod shape_context;
 pub mod threshold;
 pub mod triangulate;

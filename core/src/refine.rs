@@ -1,0 +1,307 @@
+//! Sub-pixel refinement of skeleton paths on the enhanced image.
+//!
+//! Thinning puts a centerline on integer pixels, up to half a pixel off the vessel's axis and
+//! staircased along it; half a pixel is a few tenths of a millimetre in 3D. Each path point is
+//! moved along the path's normal to the centre of the bright ridge of the enhanced image (vessels
+//! bright): the profile across the vessel is sampled, the contiguous run above half its height
+//! around the peak nearest the point is found, and its intensity-weighted centre is taken. The
+//! positions are then smoothed along the path. Work is bounded by
+//! `MAX_PATH_POINTS · (2·search_px/step_px + 1)` bilinear samples.
+
+use crate::config::MAX_PATH_POINTS;
+use crate::image::ImageF32;
+use crate::paths::{PathError, PathSet};
+
+/// Most samples of one cross profile.
+const MAX_PROFILE: usize = 65;
+
+/// Parameters of [`refine_paths`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct RefineParams {
+    /// Half-length of the cross profile, in pixels; at least the largest vessel radius in pixels.
+    pub search_px: f32,
+    /// Spacing of the profile samples, in pixels.
+    pub step_px: f32,
+    /// Largest move of one point, in pixels; farther centres are treated as another vessel.
+    pub max_shift_px: f32,
+    /// Points on either side used for the tangent.
+    pub tangent_half_window: usize,
+    /// Passes of the `[1, 2, 1] / 4` smoothing along the path after the moves (ends stay put).
+    pub smooth_passes: usize,
+}
+
+impl RefineParams {
+    /// Defaults: a ±6 px profile in 0.5 px steps, moves up to 1.5 px, tangents over ±3 points,
+    /// two smoothing passes.
+    pub const DEFAULT: Self = Self {
+        search_px: 6.0,
+        step_px: 0.5,
+        max_shift_px: 1.5,
+        tangent_half_window: 3,
+        smooth_passes: 2,
+    };
+}
+
+impl Default for RefineParams {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+/// What [`refine_paths`] did.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct RefineStats {
+    /// Points moved to a ridge centre.
+    pub moved: usize,
+    /// Points left where they were (no clear ridge, or the centre was too far).
+    pub kept: usize,
+    /// Mean move of the moved points, in pixels.
+    pub mean_shift_px: f32,
+}
+
+/// Scratch of [`refine_paths`]: two point buffers of one path (32 KiB with the default
+/// capacity), kept off the stack. All-zero is a valid state.
+pub struct RefineWorkspace {
+    buf: [[f32; 2]; MAX_PATH_POINTS],
+    tmp: [[f32; 2]; MAX_PATH_POINTS],
+}
+
+impl RefineWorkspace {
+    /// A workspace, usable in a `static`.
+    pub const fn new() -> Self {
+        Self {
+            buf: [[0.0; 2]; MAX_PATH_POINTS],
+            tmp: [[0.0; 2]; MAX_PATH_POINTS],
+        }
+    }
+}
+
+impl Default for RefineWorkspace {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Bilinear sample with clamping at the borders.
+fn sample<const W: usize, const H: usize>(img: &ImageF32<W, H>, u: f32, v: f32) -> f32 {
+    let u = u.clamp(0.0, (W - 1) as f32);
+    let v = v.clamp(0.0, (H - 1) as f32);
+    let (x0, y0) = (u as usize, v as usize);
+    let (x1, y1) = ((x0 + 1).min(W - 1), (y0 + 1).min(H - 1));
+    let (fx, fy) = (u - x0 as f32, v - y0 as f32);
+    let r0 = img.rows()[y0][x0] * (1.0 - fx) + img.rows()[y0][x1] * fx;
+    let r1 = img.rows()[y1][x0] * (1.0 - fx) + img.rows()[y1][x1] * fx;
+    r0 * (1.0 - fy) + r1 * fy
+}
+
+/// Signed offset along `n` of the ridge centre nearest `p`, or `None` when there is no ridge.
+fn ridge_offset<const W: usize, const H: usize>(
+    img: &ImageF32<W, H>,
+    p: [f32; 2],
+    n: [f32; 2],
+    params: &RefineParams,
+) -> Option<f32> {
+    let half = ((params.search_px / params.step_px) as usize).min((MAX_PROFILE - 1) / 2);
+    let len = 2 * half + 1;
+    let mut prof = [0.0f32; MAX_PROFILE];
+    for (k, slot) in prof.iter_mut().enumerate().take(len) {
+        let s = (k as f32 - half as f32) * params.step_px;
+        *slot = sample(img, p[0] + s * n[0], p[1] + s * n[1]);
+    }
+    let prof = &prof[..len];
+    // Climb from the centre to the nearest local maximum.
+    let mut peak = half;
+    while peak + 1 < len && prof[peak + 1] > prof[peak] {
+        peak += 1;
+    }
+    while peak > 0 && prof[peak - 1] > prof[peak] {
+        peak -= 1;
+    }
+    let base = prof.iter().copied().fold(f32::INFINITY, f32::min);
+    let height = prof[peak] - base;
+    if !(height > 1e-6) {
+        return None;
+    }
+    let level = base + 0.5 * height;
+    let (mut lo, mut hi) = (peak, peak);
+    while lo > 0 && prof[lo - 1] > level {
+        lo -= 1;
+    }
+    while hi + 1 < len && prof[hi + 1] > level {
+        hi += 1;
+    }
+    // A run that reaches the end of the profile is not a whole vessel cross-section.
+    if lo == 0 || hi == len - 1 {
+        return None;
+    }
+    let (mut sw, mut sws) = (0.0f32, 0.0f32);
+    for (k, &f) in prof.iter().enumerate().take(hi + 1).skip(lo) {
+        let w = f - level;
+        sw += w;
+        sws += w * (k as f32 - half as f32) * params.step_px;
+    }
+    if sw > 0.0 {
+        Some(sws / sw)
+    } else {
+        None
+    }
+}
+
+/// Refines every path of `input` onto the ridge of `enhanced` (vessels bright) and writes the
+/// result, path for path with the same end kinds, into `out` (cleared first).
+///
+/// Points are never moved by more than `max_shift_px`; a point without a clear ridge across it
+/// stays where it is. Bad parameters (non-positive or non-finite) leave the points unmoved.
+pub fn refine_paths<const W: usize, const H: usize>(
+    input: &PathSet,
+    enhanced: &ImageF32<W, H>,
+    params: &RefineParams,
+    ws: &mut RefineWorkspace,
+    out: &mut PathSet,
+) -> Result<RefineStats, PathError> {
+    let RefineWorkspace { buf, tmp } = ws;
+    out.clear();
+    let valid = params.search_px > 0.0
+        && params.step_px > 0.0
+        && params.max_shift_px >= 0.0
+        && params.search_px.is_finite()
+        && params.step_px.is_finite()
+        && params.max_shift_px.is_finite();
+    let mut stats = RefineStats::default();
+    let mut shift_sum = 0.0f32;
+    for i in 0..input.num_paths() {
+        let path = input.path(i);
+        let n = path.len().min(MAX_PATH_POINTS);
+        for j in 0..n {
+            let p = path[j];
+            buf[j] = p;
+            if !valid || n < 2 {
+                stats.kept += 1;
+                continue;
+            }
+            let w = params.tangent_half_window.max(1);
+            let (a, b) = (path[j.saturating_sub(w)], path[(j + w).min(n - 1)]);
+            let (tx, ty) = (b[0] - a[0], b[1] - a[1]);
+            let norm = libm::sqrtf(tx * tx + ty * ty);
+            if !(norm > 0.0) {
+                stats.kept += 1;
+                continue;
+            }
+            let normal = [-ty / norm, tx / norm];
+            match ridge_offset(enhanced, p, normal, params) {
+                Some(s) if s.abs() <= params.max_shift_px => {
+                    buf[j] = [p[0] + s * normal[0], p[1] + s * normal[1]];
+                    stats.moved += 1;
+                    shift_sum += s.abs();
+                }
+                _ => stats.kept += 1,
+            }
+        }
+        if valid {
+            for _ in 0..params.smooth_passes {
+                tmp[..n].copy_from_slice(&buf[..n]);
+                for j in 1..n.saturating_sub(1) {
+                    for c in 0..2 {
+                        buf[j][c] = 0.25 * tmp[j - 1][c] + 0.5 * tmp[j][c] + 0.25 * tmp[j + 1][c];
+                    }
+                }
+            }
+        }
+        let [s, e] = input.ends(i);
+        out.push(&buf[..n], s, e)?;
+    }
+    if stats.moved > 0 {
+        stats.mean_shift_px = shift_sum / stats.moved as f32;
+    }
+    Ok(stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::image::Image;
+    use crate::paths::NodeKind;
+
+    const N: usize = 64;
+
+    fn ws() -> Box<RefineWorkspace> {
+        Box::new(RefineWorkspace::new())
+    }
+
+    /// A bright Gaussian ridge along `v = v0 + slope·u`, of standard deviation `sigma` px.
+    fn ridge(v0: f32, slope: f32, sigma: f32) -> Box<ImageF32<N, N>> {
+        let mut img = Box::new(Image::filled(0.1f32));
+        for y in 0..N {
+            for x in 0..N {
+                let d = (y as f32 - (v0 + slope * x as f32)) / libm::sqrtf(1.0 + slope * slope);
+                img.set(x, y, 0.1 + libm::expf(-0.5 * d * d / (sigma * sigma)));
+            }
+        }
+        img
+    }
+
+    fn pixel_path(v0: f32, slope: f32) -> PathSet {
+        let mut p = PathSet::new();
+        let pts: std::vec::Vec<[f32; 2]> = (4..60)
+            .map(|u| [u as f32, libm::roundf(v0 + slope * u as f32)])
+            .collect();
+        p.push(&pts, NodeKind::Endpoint, NodeKind::Endpoint)
+            .unwrap();
+        p
+    }
+
+    fn mean_error(p: &PathSet, v0: f32, slope: f32) -> f32 {
+        let pts = p.path(0);
+        let e: f32 = pts
+            .iter()
+            .map(|q| (q[1] - (v0 + slope * q[0])).abs() / libm::sqrtf(1.0 + slope * slope))
+            .sum();
+        e / pts.len() as f32
+    }
+
+    #[test]
+    fn moves_pixel_paths_onto_the_ridge() {
+        for (v0, slope, sigma) in [(30.3, 0.0, 1.0), (20.0, 0.37, 1.5), (12.6, 0.71, 2.5)] {
+            let img = ridge(v0, slope, sigma);
+            let input = pixel_path(v0, slope);
+            let mut out = PathSet::new();
+            let st =
+                refine_paths(&input, &img, &RefineParams::DEFAULT, &mut ws(), &mut out).unwrap();
+            let (before, after) = (mean_error(&input, v0, slope), mean_error(&out, v0, slope));
+            assert!(after < 0.08, "{v0} {slope}: {before} -> {after}");
+            assert!(after < before * 0.5 || before < 0.05, "{before} -> {after}");
+            assert!(st.moved > st.kept);
+            assert_eq!(out.ends(0), input.ends(0));
+            assert_eq!(out.path(0).len(), input.path(0).len());
+        }
+    }
+
+    #[test]
+    fn flat_image_and_bad_params_keep_points() {
+        let img = Box::new(Image::<f32, N, N>::filled(0.5));
+        let input = pixel_path(30.0, 0.2);
+        let mut out = PathSet::new();
+        let st = refine_paths(&input, &img, &RefineParams::DEFAULT, &mut ws(), &mut out).unwrap();
+        assert_eq!(st.moved, 0);
+        let bad = RefineParams {
+            step_px: f32::NAN,
+            ..RefineParams::DEFAULT
+        };
+        let img = ridge(30.3, 0.0, 1.0);
+        let st = refine_paths(&input, &img, &bad, &mut ws(), &mut out).unwrap();
+        assert_eq!(st.moved, 0);
+        assert_eq!(out.path(0), input.path(0));
+    }
+
+    #[test]
+    fn far_ridges_are_not_followed() {
+        // The path lies 4 px off a ridge: beyond max_shift, the points stay.
+        let img = ridge(34.0, 0.0, 1.0);
+        let input = pixel_path(30.0, 0.0);
+        let mut out = PathSet::new();
+        let st = refine_paths(&input, &img, &RefineParams::DEFAULT, &mut ws(), &mut out).unwrap();
+        assert_eq!(st.moved, 0);
+    }
+}
