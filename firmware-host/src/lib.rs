@@ -5,4 +5,5 @@
 pub mod centerline;
 pub mod cmd;
 pub mod error;
+pub mod imageio;
 pub mod plot;
