@@ -1,11 +1,18 @@
-//! Heap placement of the core's large, fixed-size workspaces.
+//! Placement of the core's large, fixed-size workspaces.
 //!
 //! Core workspaces are `const`-constructible so a controller can put them in a `static`. On the
 //! host they are too large for a thread's stack (a 256×256 biplane workspace is megabytes), and
 //! `Box::new(Workspace::new())` may build the value on the stack first, especially in debug builds.
-//! [`boxed_zeroed`] allocates zeroed memory and never touches the stack.
+//! [`boxed_zeroed`] (`std`) allocates zeroed memory and never touches the stack. [`ZeroInit`] is
+//! available without `std` too, so bare-metal code (the emulated-MCU harness, a controller) can
+//! place the same workspaces in zeroed RAM of its choosing.
 
+use vesselnav_core::assignment::AssignmentWorkspace;
+use vesselnav_core::components::ComponentsWorkspace;
 use vesselnav_core::image::Image;
+use vesselnav_core::paths::PathSet;
+use vesselnav_core::shape_context::ShapeContexts;
+use vesselnav_core::threshold::{Histogram, HysteresisWorkspace};
 
 /// Types for which the all-zero bit pattern is a valid value.
 ///
@@ -19,19 +26,36 @@ pub unsafe trait ZeroInit {}
 unsafe impl<const W: usize, const H: usize> ZeroInit for Image<u8, W, H> {}
 // SAFETY: as above.
 unsafe impl<const W: usize, const H: usize> ZeroInit for Image<u16, W, H> {}
+// SAFETY: as above.
+unsafe impl<const W: usize, const H: usize> ZeroInit for Image<u32, W, H> {}
 // SAFETY: as above (all-zero bits are 0.0).
 unsafe impl<const W: usize, const H: usize> ZeroInit for Image<f32, W, H> {}
 // SAFETY: as above (all-zero bits are `false`).
 unsafe impl<const W: usize, const H: usize> ZeroInit for Image<bool, W, H> {}
+// SAFETY: a queue of `u32` pixel indices (an `Image<u32>`); `new()` is all zeros.
+unsafe impl<const W: usize, const H: usize> ZeroInit for HysteresisWorkspace<W, H> {}
+// SAFETY: three `Image<u32>`; `new()` is all zeros.
+unsafe impl<const W: usize, const H: usize> ZeroInit for ComponentsWorkspace<W, H> {}
+// SAFETY: `u32` counts and two `f32` bounds; zero is an empty histogram over `[0, 0]`, which
+// `from_image` overwrites (and `multi_otsu` rejects as empty).
+unsafe impl ZeroInit for Histogram {}
+// SAFETY: `u8` counts, `f32` weights, `u32` sizes and an `f32` distance; `new()` is all zeros.
+unsafe impl ZeroInit for ShapeContexts {}
+// SAFETY: `f64`, `u32` and `bool` arrays and scalars; `new()` is all zeros.
+unsafe impl ZeroInit for AssignmentWorkspace {}
+// SAFETY: `f32` points, `u32` offsets and lengths, `u8` end codes (0 is `NodeKind::Other`);
+// `new()` is all zeros.
+unsafe impl ZeroInit for PathSet {}
 
 /// Allocates a zero-initialised `T` directly on the heap.
+#[cfg(feature = "std")]
 pub fn boxed_zeroed<T: ZeroInit>() -> Box<T> {
     let b = Box::<T>::new_zeroed();
     // SAFETY: `T: ZeroInit` promises that all-zero bytes are a valid `T`.
     unsafe { b.assume_init() }
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "std"))]
 mod tests {
     use super::*;
 
@@ -40,5 +64,17 @@ mod tests {
         let img = boxed_zeroed::<Image<f32, 1024, 1024>>();
         assert!(img.as_slice().iter().all(|&p| p == 0.0));
         assert_eq!(img.as_slice().len(), 1024 * 1024);
+    }
+
+    #[test]
+    fn zeroed_workspaces_are_empty() {
+        let sc = boxed_zeroed::<ShapeContexts>();
+        assert!(sc.is_empty());
+        let ws = boxed_zeroed::<AssignmentWorkspace>();
+        assert_eq!((ws.rows(), ws.cols()), (0, 0));
+        let p = boxed_zeroed::<PathSet>();
+        assert!(p.is_empty());
+        let h = boxed_zeroed::<Histogram>();
+        assert_eq!(h.total(), 0);
     }
 }

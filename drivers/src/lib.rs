@@ -2,11 +2,11 @@
 //!
 //! # Module map
 //! - [`calib`] (`std`): the calibration file contract (JSON).
-//! - [`heap`] (`std`): allocate core workspaces on the heap without building them on the stack.
+//! - [`heap`]: which core workspaces are valid all-zero ([`heap::ZeroInit`]), and (`std`) allocating
+//!   them on the heap without building them on the stack.
 #![cfg_attr(not(feature = "std"), no_std)]
 #![deny(missing_docs)]
 
 #[cfg(feature = "std")]
 pub mod calib;
-#[cfg(feature = "std")]
 pub mod heap;

@@ -1,0 +1,170 @@
+//! The per-frame core entry points make no heap allocation.
+//!
+//! This binary installs a counting global allocator; each `zero_alloc_*` test builds its inputs and
+//! workspaces first (frame-sized ones with `boxed_zeroed`, straight on the heap), then runs one
+//! entry point inside [`assert_no_alloc`] and checks its result against the scene's known answer.
+//! The inputs are those of `firmware-mcu/` (see `vesselnav_tests::scenes`).
+//!
+//! To add an entry point: one `#[test] fn zero_alloc_<module>_<call>()` in this file, set-up outside
+//! `assert_no_alloc`, the call inside, a check of the result after.
+
+use vesselnav_core::assignment::AssignmentWorkspace;
+use vesselnav_core::components::{self, ComponentsWorkspace};
+use vesselnav_core::epipolar;
+use vesselnav_core::image::{ImageF32, Mask};
+use vesselnav_core::shape_context::{self, ShapeContextParams, ShapeContexts};
+use vesselnav_core::threshold::{self, Histogram, HysteresisWorkspace};
+use vesselnav_core::triangulate;
+use vesselnav_drivers::heap::boxed_zeroed;
+use vesselnav_tests::alloc_count::{assert_no_alloc, count_allocations, CountingAllocator};
+use vesselnav_tests::scenes::{self, H, W};
+
+#[global_allocator]
+static ALLOC: CountingAllocator = CountingAllocator;
+
+/// Guards every other test: if the counter were not installed, all of them would pass vacuously.
+#[test]
+fn counter_sees_allocations() {
+    let (v, seen) = count_allocations(|| vec![1u8; 100]);
+    assert_eq!(v.len(), 100);
+    assert!(seen.ops >= 1 && seen.bytes >= 100, "{seen:?}");
+    let (_, seen) = count_allocations(|| drop(v));
+    assert_eq!(seen.ops, 1, "a free counts too");
+}
+
+fn vessel_image() -> Box<ImageF32<W, H>> {
+    let mut img = boxed_zeroed::<ImageF32<W, H>>();
+    scenes::vessel_image(&mut img);
+    img
+}
+
+#[test]
+fn zero_alloc_triangulate_dlt() {
+    let (a, b) = scenes::biplane();
+    let x = scenes::centerline_point(17, 100);
+    let (pa, pb) = (a.project(&x).unwrap(), b.project(&x).unwrap());
+    let t = assert_no_alloc("triangulate_dlt", || {
+        triangulate::triangulate_dlt(&a, &b, &pa, &pb)
+    })
+    .unwrap();
+    assert!((t.point - x).norm() < 1e-6, "{:?} vs {x:?}", t.point);
+    assert!(t.reproj_px[0] < 1e-6 && t.reproj_px[1] < 1e-6);
+}
+
+#[test]
+fn zero_alloc_fundamental_matrix() {
+    let (a, b) = scenes::biplane();
+    let f = assert_no_alloc("fundamental_matrix", || {
+        epipolar::fundamental_matrix(&a, &b)
+    })
+    .unwrap();
+    for i in 0..10 {
+        let x = scenes::centerline_point(i, 10);
+        let (pa, pb) = (a.project(&x).unwrap(), b.project(&x).unwrap());
+        let line = epipolar::epipolar_line(&f, &pa);
+        assert!(epipolar::distance_to_line(&line, &pb) < 1e-9);
+    }
+}
+
+#[test]
+fn zero_alloc_histogram_from_image() {
+    let img = vessel_image();
+    let mut hist = boxed_zeroed::<Histogram>();
+    assert_no_alloc("Histogram::from_image", || hist.from_image(&img, None)).unwrap();
+    assert_eq!(hist.total(), (W * H) as u64);
+}
+
+#[test]
+fn zero_alloc_multi_otsu() {
+    let img = vessel_image();
+    let mut hist = boxed_zeroed::<Histogram>();
+    hist.from_image(&img, None).unwrap();
+    let mut t = [0.0f32; 2];
+    assert_no_alloc("multi_otsu", || threshold::multi_otsu(&hist, &mut t)).unwrap();
+    // Thresholds are bin centres: the first one is the centre of the last background bin at the
+    // earliest, so it may sit up to one bin below the background's top.
+    let bin = (hist.hi - hist.lo) / threshold::HISTOGRAM_BINS as f32;
+    assert!(
+        scenes::BACKGROUND_MAX - bin < t[0] && t[0] < scenes::BLOB_LEVEL,
+        "{t:?}"
+    );
+    assert!(
+        scenes::BLOB_LEVEL <= t[1] && t[1] < scenes::VESSEL_MIN,
+        "{t:?}"
+    );
+}
+
+#[test]
+fn zero_alloc_hysteresis() {
+    let mut img = boxed_zeroed::<ImageF32<W, H>>();
+    let vessels = scenes::vessel_image(&mut img);
+    let (low, high) = (scenes::LOW_THRESHOLD, scenes::HIGH_THRESHOLD);
+    let mut ws = boxed_zeroed::<HysteresisWorkspace<W, H>>();
+    let mut out = boxed_zeroed::<Mask<W, H>>();
+    let n = assert_no_alloc("hysteresis", || {
+        threshold::hysteresis(&img, low, high, &mut ws, &mut out)
+    });
+    // The weak blobs touch no vessel, so only the vessels survive.
+    assert_eq!(n, vessels);
+    assert_eq!(out.count(), vessels);
+}
+
+#[test]
+fn zero_alloc_components_label() {
+    let img = vessel_image();
+    let low = scenes::LOW_THRESHOLD;
+    let mut mask = boxed_zeroed::<Mask<W, H>>();
+    mask.map_from(&img, |p| p > low);
+    let mut ws = boxed_zeroed::<ComponentsWorkspace<W, H>>();
+    let n = assert_no_alloc("components::label", || components::label(&mask, &mut ws));
+    assert_eq!(n, scenes::VESSEL_COMPONENTS + scenes::BLOBS.len());
+}
+
+#[test]
+fn zero_alloc_components_remove_small() {
+    let img = vessel_image();
+    let low = scenes::LOW_THRESHOLD;
+    let mut mask = boxed_zeroed::<Mask<W, H>>();
+    mask.map_from(&img, |p| p > low);
+    let mut ws = boxed_zeroed::<ComponentsWorkspace<W, H>>();
+    // Larger than a blob (about π·4² pixels), far smaller than a vessel.
+    let min_size = 100;
+    let stats = assert_no_alloc("components::remove_small", || {
+        components::remove_small(&mut mask, min_size, &mut ws)
+    });
+    assert_eq!(stats.kept, scenes::VESSEL_COMPONENTS);
+    assert_eq!(stats.removed, scenes::BLOBS.len());
+}
+
+#[test]
+fn zero_alloc_shape_context_compute() {
+    let mut pts = [[0.0f32; 2]; scenes::SKELETON_POINTS];
+    let mut moved = [[0.0f32; 2]; scenes::SKELETON_POINTS];
+    let n = scenes::skeleton_points(&mut pts, 0.0, 0.0);
+    scenes::skeleton_points(&mut moved, -7.0, 3.0);
+    let params = ShapeContextParams::default();
+    let mut sa = boxed_zeroed::<ShapeContexts>();
+    let mut sb = boxed_zeroed::<ShapeContexts>();
+    assert_no_alloc("shape_context::compute", || {
+        shape_context::compute(&pts[..n], &pts[..n], &params, &mut sa)
+    })
+    .unwrap();
+    shape_context::compute(&moved[..n], &moved[..n], &params, &mut sb).unwrap();
+    assert_eq!(sa.len(), n);
+    // Shape contexts are translation invariant: a whole-pixel shift changes no count.
+    for i in 0..n {
+        assert_eq!(sa.counts(i), sb.counts(i), "descriptor {i}");
+        assert_eq!(shape_context::chi_square(&sa, i, &sb, i), 0.0);
+    }
+}
+
+#[test]
+fn zero_alloc_assignment_solve() {
+    let mut ws = boxed_zeroed::<AssignmentWorkspace>();
+    let optimum = scenes::assignment_problem(&mut ws);
+    let total = assert_no_alloc("AssignmentWorkspace::solve", || ws.solve()).unwrap();
+    assert!((total - optimum).abs() < 1e-9, "{total} vs {optimum}");
+    for r in 0..scenes::ASSIGNMENT_SIDE {
+        assert_eq!(ws.col_of_row(r), Some(scenes::optimal_column(r)));
+    }
+}
