@@ -29,3 +29,12 @@ pub const MAX_RECON_BRANCHES: usize = 128;
 /// Most 3D points of a [`crate::reconstruct::Reconstruction`] (all branches together; 4096
 /// points at 0.5 mm spacing is a 2 m vessel tree).
 pub const MAX_RECON_POINTS: usize = 4096;
+
+/// Bins of the midway equaliser's histograms of 16-bit frames (16 grey values per bin).
+pub const EQUALIZE_BINS: usize = 4096;
+/// Quantiles of the midway equaliser's inverse cumulative histograms.
+pub const EQUALIZE_QUANTILES: usize = 1024;
+/// Most scales of the multiscale Hessian vesselness.
+pub const MAX_VESSELNESS_SCALES: usize = 8;
+/// Largest Gaussian kernel radius (pixels) of the vesselness filter; larger scales are an `Err`.
+pub const MAX_GAUSSIAN_RADIUS: usize = 24;

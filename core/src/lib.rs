@@ -10,6 +10,11 @@
 //! - [`clock`]: the [`clock::Clock`] trait: time is an input, never a global.
 //! - [`threshold`]: histograms, multi-level Otsu thresholds and hysteresis.
 //! - [`components`]: connected components of masks and removal of small ones.
+//! - [`equalize`]: midway equalisation of the two views and across frames of a sequence.
+//! - [`guided`]: box means, local minima and the guided filter.
+//! - [`enhance`]: inversion and de-hazing (dark channel, guided transmission).
+//! - [`vesselness`]: multiscale Hessian (Frangi) vesselness.
+//! - [`segment`]: the [`segment::Segmenter`] trait and the vesselness segmenter.
 //! - [`geometry`]: the calibration contract's camera model (K, R, t), projection and rays.
 //! - [`projection`]: RQ decomposition of 3×4 projection matrices into K, R, t.
 //! - [`epipolar`]: fundamental matrix, epipolar lines and epipoles between the two views.
@@ -33,11 +38,16 @@ pub mod assignment;
 pub mod clock;
 pub mod components;
 pub mod config;
+pub mod enhance;
 pub mod epipolar;
+pub mod equalize;
 pub mod geometry;
+pub mod guided;
 pub mod image;
 pub mod paths;
 pub mod projection;
+pub mod segment;
 pub mod shape_context;
 pub mod threshold;
 pub mod triangulate;
+pub mod vesselness;

@@ -24,6 +24,39 @@ unsafe impl<const W: usize, const H: usize> ZeroInit for Image<f32, W, H> {}
 // SAFETY: as above (all-zero bits are `false`).
 unsafe impl<const W: usize, const H: usize> ZeroInit for Image<bool, W, H> {}
 
+// SAFETY: histograms, quantile tables and a lookup table of integers and floats.
+unsafe impl ZeroInit for vesselnav_core::equalize::EqualizeWorkspace {}
+// SAFETY: float images and a float.
+unsafe impl<const W: usize, const H: usize> ZeroInit
+    for vesselnav_core::enhance::EnhanceWorkspace<W, H>
+{
+}
+// SAFETY: float images.
+unsafe impl<const W: usize, const H: usize> ZeroInit
+    for vesselnav_core::guided::GuidedWorkspace<W, H>
+{
+}
+// SAFETY: float images.
+unsafe impl<const W: usize, const H: usize> ZeroInit
+    for vesselnav_core::vesselness::HessianWorkspace<W, H>
+{
+}
+// SAFETY: masks, float and integer images, a histogram of integers and floats, float thresholds.
+unsafe impl<const W: usize, const H: usize> ZeroInit
+    for vesselnav_core::segment::VesselnessWorkspace<W, H>
+{
+}
+// SAFETY: integer images.
+unsafe impl<const W: usize, const H: usize> ZeroInit
+    for vesselnav_core::components::ComponentsWorkspace<W, H>
+{
+}
+// SAFETY: an integer image.
+unsafe impl<const W: usize, const H: usize> ZeroInit
+    for vesselnav_core::threshold::HysteresisWorkspace<W, H>
+{
+}
+
 /// Allocates a zero-initialised `T` directly on the heap.
 pub fn boxed_zeroed<T: ZeroInit>() -> Box<T> {
     let b = Box::<T>::new_zeroed();
@@ -40,5 +73,11 @@ mod tests {
         let img = boxed_zeroed::<Image<f32, 1024, 1024>>();
         assert!(img.as_slice().iter().all(|&p| p == 0.0));
         assert_eq!(img.as_slice().len(), 1024 * 1024);
+    }
+
+    #[test]
+    fn zeroed_segmentation_workspace_is_whole_field_of_view() {
+        let ws = boxed_zeroed::<vesselnav_core::segment::VesselnessWorkspace<256, 256>>();
+        assert_eq!(ws.outside_fov.count(), 0);
     }
 }

@@ -1,0 +1,275 @@
+//! Enhancement of an equalised view: inversion and de-hazing (paper A, after He et al.'s dark
+//! channel prior).
+//!
+//! The equalised view `I` (vessels dark, `[0, 1]`) is inverted, `I_inv = 1 − I`, so vessels are
+//! bright over a hazy background of scatter and overlapping tissue. The dark channel (local
+//! minimum over a `(2r+1)²` patch) of `I_inv` is the haze; the atmospheric light `A` is the mean of
+//! `I_inv` over the brightest fraction of the dark channel; the transmission
+//! `T = 1 − ω · dark(I_inv) / A` is refined by a guided filter with `I_inv` as guide and bounded
+//! below by `t_min`; the result is `J = (I_inv − A)/T + A`, clamped to `[0, 1]`: vessels bright,
+//! background flattened towards zero.
+
+use crate::guided::{guided_filter, min_filter, GuidedWorkspace};
+use crate::image::ImageF32;
+use core::fmt;
+
+/// Errors of [`enhance`].
+#[non_exhaustive]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum EnhanceError {
+    /// The input has a NaN or infinite pixel.
+    NonFinite,
+    /// Every pixel has the same value: there is nothing to enhance.
+    Constant,
+    /// A parameter is out of range (see [`EnhanceParams`]).
+    BadParams,
+}
+
+impl fmt::Display for EnhanceError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Self::NonFinite => "input has a NaN or infinite pixel",
+            Self::Constant => "input is constant; nothing to enhance",
+            Self::BadParams => "enhancement parameter out of range",
+        })
+    }
+}
+
+impl core::error::Error for EnhanceError {}
+
+/// Parameters of [`enhance`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct EnhanceParams {
+    /// Radius of the dark-channel patch, pixels; the patch is `(2r+1)²` and must be wider than the
+    /// widest vessel. Default 7 (He et al.'s 15×15 patch).
+    pub patch_radius: usize,
+    /// Fraction of the haze removed, `ω` in `(0, 1]`. Default 0.95 (He et al.).
+    pub omega: f32,
+    /// Fraction of the brightest dark-channel pixels that set `A`, in `(0, 1]`. Default 0.001.
+    pub light_fraction: f32,
+    /// Lower bound of the transmission, `t_min` in `(0, 1]`. Default 0.1 (He et al.).
+    pub t_min: f32,
+    /// Radius of the guided filter that refines `T`, pixels. Default 8.
+    pub guided_radius: usize,
+    /// Regularisation `ε` of the guided filter (squared grey units). Default 1e-3.
+    pub guided_eps: f32,
+}
+
+impl EnhanceParams {
+    /// The documented defaults.
+    pub const fn new() -> Self {
+        Self {
+            patch_radius: 7,
+            omega: 0.95,
+            light_fraction: 0.001,
+            t_min: 0.1,
+            guided_radius: 8,
+            guided_eps: 1e-3,
+        }
+    }
+
+    fn valid<const W: usize, const H: usize>(&self) -> bool {
+        let small = W.min(H);
+        self.patch_radius < small
+            && self.guided_radius < small
+            && self.omega > 0.0
+            && self.omega <= 1.0
+            && self.light_fraction > 0.0
+            && self.light_fraction <= 1.0
+            && self.t_min > 0.0
+            && self.t_min <= 1.0
+            && self.guided_eps > 0.0
+            && self.guided_eps.is_finite()
+    }
+}
+
+impl Default for EnhanceParams {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Bins of the dark-channel histogram that picks the brightest fraction.
+const LIGHT_BINS: usize = 256;
+
+/// Scratch memory of [`enhance`]. All-zero is valid.
+pub struct EnhanceWorkspace<const W: usize, const H: usize> {
+    /// The inverted view `I_inv`.
+    pub inverted: ImageF32<W, H>,
+    /// The dark channel, then the raw transmission.
+    dark: ImageF32<W, H>,
+    /// The refined transmission `T` (after the lower bound).
+    pub transmission: ImageF32<W, H>,
+    tmp: ImageF32<W, H>,
+    guided: GuidedWorkspace<W, H>,
+    /// Atmospheric light `A` of the last call.
+    pub light: f32,
+}
+
+impl<const W: usize, const H: usize> EnhanceWorkspace<W, H> {
+    /// A zeroed workspace. Usable in a `static`.
+    pub const fn new() -> Self {
+        Self {
+            inverted: ImageF32::filled(0.0),
+            dark: ImageF32::filled(0.0),
+            transmission: ImageF32::filled(0.0),
+            tmp: ImageF32::filled(0.0),
+            guided: GuidedWorkspace::new(),
+            light: 0.0,
+        }
+    }
+}
+
+impl<const W: usize, const H: usize> Default for EnhanceWorkspace<W, H> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Inverts and de-hazes `input` (values in `[0, 1]`, vessels dark) into `out` (vessels bright,
+/// `[0, 1]`). Cost: a min filter of `2·(2r+1)` comparisons per pixel, six box means and a few
+/// passes over the image. NaN/infinite input, a constant input and bad parameters are `Err`.
+pub fn enhance<const W: usize, const H: usize>(
+    input: &ImageF32<W, H>,
+    out: &mut ImageF32<W, H>,
+    params: &EnhanceParams,
+    ws: &mut EnhanceWorkspace<W, H>,
+) -> Result<(), EnhanceError> {
+    if !params.valid::<W, H>() {
+        return Err(EnhanceError::BadParams);
+    }
+    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    for &v in input.as_slice() {
+        if !v.is_finite() {
+            return Err(EnhanceError::NonFinite);
+        }
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if hi <= lo {
+        return Err(EnhanceError::Constant);
+    }
+    ws.inverted.map_from(input, |v| 1.0 - v.clamp(0.0, 1.0));
+    min_filter(&ws.inverted, params.patch_radius, &mut ws.tmp, &mut ws.dark);
+
+    // Atmospheric light: mean of I_inv where the dark channel is in its brightest fraction,
+    // found with a histogram of the dark channel (values in [0, 1]).
+    let mut counts = [0u32; LIGHT_BINS];
+    let bin = |v: f32| ((v * LIGHT_BINS as f32) as usize).min(LIGHT_BINS - 1);
+    for &d in ws.dark.as_slice() {
+        counts[bin(d)] += 1;
+    }
+    let wanted = ((W * H) as f32 * params.light_fraction).ceil().max(1.0) as u32;
+    let mut cut = LIGHT_BINS - 1;
+    let mut seen = 0u32;
+    for b in (0..LIGHT_BINS).rev() {
+        seen += counts[b];
+        cut = b;
+        if seen >= wanted {
+            break;
+        }
+    }
+    let (mut sum, mut n) = (0.0f32, 0u32);
+    for (&d, &v) in ws.dark.as_slice().iter().zip(ws.inverted.as_slice()) {
+        if bin(d) >= cut {
+            sum += v;
+            n += 1;
+        }
+    }
+    // `n >= 1`: the bin search stops at an occupied bin.
+    let light = (sum / n.max(1) as f32).max(f32::EPSILON);
+    ws.light = light;
+
+    // Raw transmission, then refined by the guided filter (guide: the inverted view).
+    for d in ws.dark.as_mut_slice() {
+        *d = 1.0 - params.omega * (*d / light).min(1.0);
+    }
+    guided_filter(
+        &ws.inverted,
+        &ws.dark,
+        params.guided_radius,
+        params.guided_eps,
+        &mut ws.guided,
+        &mut ws.transmission,
+    );
+    for t in ws.transmission.as_mut_slice() {
+        *t = t.clamp(params.t_min, 1.0);
+    }
+    for ((o, &i), &t) in out
+        .as_mut_slice()
+        .iter_mut()
+        .zip(ws.inverted.as_slice())
+        .zip(ws.transmission.as_slice())
+    {
+        *o = ((i - light) / t + light).clamp(0.0, 1.0);
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn hazy_line() -> Box<ImageF32<64, 64>> {
+        // Background brightening left to right (haze), one dark vertical vessel at x = 32.
+        let mut img = Box::new(ImageF32::filled(0.0));
+        for y in 0..64 {
+            for x in 0..64 {
+                let bg = 0.5 + 0.4 * x as f32 / 63.0;
+                let d = (x as f32 - 32.0).abs();
+                let v = if d <= 1.5 { bg - 0.15 } else { bg };
+                img.set(x, y, v);
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn vessel_becomes_bright_and_contrast_grows() {
+        let img = hazy_line();
+        let mut out = Box::new(ImageF32::filled(0.0));
+        let mut ws = Box::new(EnhanceWorkspace::new());
+        enhance(&img, &mut out, &EnhanceParams::new(), &mut ws).unwrap();
+        let v = out.get(32, 32).unwrap();
+        let b = out.get(24, 32).unwrap();
+        assert!(v > b + 0.15, "vessel {v} background {b}");
+        assert!(out.as_slice().iter().all(|&p| (0.0..=1.0).contains(&p)));
+        assert!(ws.light > 0.0 && ws.light <= 1.0);
+        assert!(ws
+            .transmission
+            .as_slice()
+            .iter()
+            .all(|&t| (0.1..=1.0).contains(&t)));
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let mut out = Box::new(ImageF32::<16, 16>::filled(0.0));
+        let mut ws = Box::new(EnhanceWorkspace::new());
+        let p = EnhanceParams::new();
+        let flat = ImageF32::<16, 16>::filled(0.3);
+        assert_eq!(
+            enhance(&flat, &mut out, &p, &mut ws),
+            Err(EnhanceError::Constant)
+        );
+        let mut nan = ImageF32::<16, 16>::filled(0.3);
+        nan.set(3, 3, f32::NAN);
+        assert_eq!(
+            enhance(&nan, &mut out, &p, &mut ws),
+            Err(EnhanceError::NonFinite)
+        );
+        let mut ramp = ImageF32::<16, 16>::filled(0.0);
+        ramp.set(1, 1, 1.0);
+        let bad = EnhanceParams {
+            patch_radius: 16,
+            ..EnhanceParams::new()
+        };
+        assert_eq!(
+            enhance(&ramp, &mut out, &bad, &mut ws),
+            Err(EnhanceError::BadParams)
+        );
+        assert!(enhance(&ramp, &mut out, &p, &mut ws).is_ok());
+    }
+}

@@ -1,0 +1,230 @@
+//! Edge-preserving smoothing: box means, local minima and the guided filter (He, Sun & Tang 2013).
+//!
+//! The guided filter fits, in every `(2r+1)²` window, the linear model `q = a·I + b` of the output
+//! on the guide `I` that best explains the input `p` (`a = cov(I, p) / (var(I) + ε)`), and averages
+//! the models of all windows covering a pixel. It costs a fixed number of box means whatever `r`,
+//! each `O(W·H)` by running sums. Borders reflect the image with its edge pixel repeated
+//! (`cba|abc`, OpenCV's `BORDER_REFLECT`), like OpenCV's `ximgproc::guidedFilter`.
+
+use crate::image::ImageF32;
+
+/// Index `i` (possibly outside `0..n`) reflected into the image, edge pixel repeated.
+#[inline]
+fn reflect(i: isize, n: usize) -> usize {
+    let n = n as isize;
+    let mut i = i;
+    // A radius below the image size needs at most one reflection; the loop bound keeps any
+    // radius safe.
+    for _ in 0..4 {
+        if i < 0 {
+            i = -i - 1;
+        } else if i >= n {
+            i = 2 * n - i - 1;
+        } else {
+            break;
+        }
+    }
+    i.clamp(0, n - 1) as usize
+}
+
+/// Mean of `src` over the `(2r+1) × (2r+1)` window around each pixel (reflected borders), into
+/// `out`, using `tmp` for the horizontal pass. `O(W·H)` whatever `r`.
+pub fn box_mean<const W: usize, const H: usize>(
+    src: &ImageF32<W, H>,
+    r: usize,
+    tmp: &mut ImageF32<W, H>,
+    out: &mut ImageF32<W, H>,
+) {
+    let ri = r as isize;
+    let norm = 1.0 / (2 * r + 1) as f32;
+    for (srow, trow) in src.rows().iter().zip(tmp.rows_mut().iter_mut()) {
+        let mut acc = 0.0f32;
+        for k in -ri..=ri {
+            acc += srow[reflect(k, W)];
+        }
+        trow[0] = acc * norm;
+        for (x, t) in trow.iter_mut().enumerate().skip(1) {
+            let xi = x as isize;
+            acc += srow[reflect(xi + ri, W)] - srow[reflect(xi - ri - 1, W)];
+            *t = acc * norm;
+        }
+    }
+    // Vertical pass: running sum of whole rows (vectorises over x).
+    let mut acc = [0.0f32; W];
+    for k in -ri..=ri {
+        let row = tmp.row(reflect(k, H));
+        for (a, &v) in acc.iter_mut().zip(row.iter()) {
+            *a += v;
+        }
+    }
+    for (o, &a) in out.row_mut(0).iter_mut().zip(acc.iter()) {
+        *o = a * norm;
+    }
+    for y in 1..H {
+        let yi = y as isize;
+        let add = reflect(yi + ri, H);
+        let sub = reflect(yi - ri - 1, H);
+        for ((a, &p), &m) in acc.iter_mut().zip(tmp.row(add)).zip(tmp.row(sub)) {
+            *a += p - m;
+        }
+        for (o, &a) in out.row_mut(y).iter_mut().zip(acc.iter()) {
+            *o = a * norm;
+        }
+    }
+}
+
+/// Minimum of `src` over the `(2r+1) × (2r+1)` window around each pixel (reflected borders),
+/// into `out`, using `tmp`. At most `2·(2r+1)·W·H` comparisons.
+pub fn min_filter<const W: usize, const H: usize>(
+    src: &ImageF32<W, H>,
+    r: usize,
+    tmp: &mut ImageF32<W, H>,
+    out: &mut ImageF32<W, H>,
+) {
+    let ri = r as isize;
+    for (srow, trow) in src.rows().iter().zip(tmp.rows_mut().iter_mut()) {
+        for (x, t) in trow.iter_mut().enumerate() {
+            let mut m = f32::INFINITY;
+            for k in -ri..=ri {
+                m = m.min(srow[reflect(x as isize + k, W)]);
+            }
+            *t = m;
+        }
+    }
+    for y in 0..H {
+        let orow = out.row_mut(y);
+        orow.fill(f32::INFINITY);
+        for k in -ri..=ri {
+            let trow = tmp.row(reflect(y as isize + k, H));
+            for (o, &v) in orow.iter_mut().zip(trow.iter()) {
+                *o = o.min(v);
+            }
+        }
+    }
+}
+
+/// Scratch memory of [`guided_filter`]: five frame-sized float images. All-zero is valid.
+pub struct GuidedWorkspace<const W: usize, const H: usize> {
+    mean_i: ImageF32<W, H>,
+    mean_p: ImageF32<W, H>,
+    corr: ImageF32<W, H>,
+    prod: ImageF32<W, H>,
+    tmp: ImageF32<W, H>,
+}
+
+impl<const W: usize, const H: usize> GuidedWorkspace<W, H> {
+    /// A zeroed workspace. Usable in a `static`.
+    pub const fn new() -> Self {
+        Self {
+            mean_i: ImageF32::filled(0.0),
+            mean_p: ImageF32::filled(0.0),
+            corr: ImageF32::filled(0.0),
+            prod: ImageF32::filled(0.0),
+            tmp: ImageF32::filled(0.0),
+        }
+    }
+}
+
+impl<const W: usize, const H: usize> Default for GuidedWorkspace<W, H> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Guided filter of `src` with guide `guide`, window radius `r` and regularisation `eps` (in
+/// squared grey units of the guide), into `out`. Six box means: `O(W·H)` whatever `r`.
+pub fn guided_filter<const W: usize, const H: usize>(
+    guide: &ImageF32<W, H>,
+    src: &ImageF32<W, H>,
+    r: usize,
+    eps: f32,
+    ws: &mut GuidedWorkspace<W, H>,
+    out: &mut ImageF32<W, H>,
+) {
+    box_mean(guide, r, &mut ws.tmp, &mut ws.mean_i);
+    box_mean(src, r, &mut ws.tmp, &mut ws.mean_p);
+    // corr ← mean(I·I), out ← mean(I·p) (out is free until the end).
+    ws.prod.map_from(guide, |v| v * v);
+    box_mean(&ws.prod, r, &mut ws.tmp, &mut ws.corr);
+    for ((q, &i), &p) in ws
+        .prod
+        .as_mut_slice()
+        .iter_mut()
+        .zip(guide.as_slice())
+        .zip(src.as_slice())
+    {
+        *q = i * p;
+    }
+    box_mean(&ws.prod, r, &mut ws.tmp, out);
+    // a → prod, b → corr.
+    for k in 0..W * H {
+        let mi = ws.mean_i.as_slice()[k];
+        let mp = ws.mean_p.as_slice()[k];
+        let var = ws.corr.as_slice()[k] - mi * mi;
+        let cov = out.as_slice()[k] - mi * mp;
+        let a = cov / (var + eps);
+        ws.prod.as_mut_slice()[k] = a;
+        ws.corr.as_mut_slice()[k] = mp - a * mi;
+    }
+    box_mean(&ws.prod, r, &mut ws.tmp, &mut ws.mean_i);
+    box_mean(&ws.corr, r, &mut ws.tmp, &mut ws.mean_p);
+    for (k, o) in out.as_mut_slice().iter_mut().enumerate() {
+        *o = ws.mean_i.as_slice()[k] * guide.as_slice()[k] + ws.mean_p.as_slice()[k];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reflect_repeats_the_edge() {
+        assert_eq!(reflect(-1, 5), 0);
+        assert_eq!(reflect(-2, 5), 1);
+        assert_eq!(reflect(5, 5), 4);
+        assert_eq!(reflect(6, 5), 3);
+        assert_eq!(reflect(2, 5), 2);
+    }
+
+    #[test]
+    fn box_mean_of_constant_and_impulse() {
+        let mut img = ImageF32::<9, 7>::filled(2.0);
+        let (mut t, mut o) = (ImageF32::filled(0.0), ImageF32::filled(0.0));
+        box_mean(&img, 2, &mut t, &mut o);
+        assert!(o.as_slice().iter().all(|&v| (v - 2.0).abs() < 1e-6));
+        img.fill(0.0);
+        img.set(4, 3, 25.0);
+        box_mean(&img, 2, &mut t, &mut o);
+        assert!((o.get(4, 3).unwrap() - 1.0).abs() < 1e-6);
+        assert!((o.get(6, 5).unwrap() - 1.0).abs() < 1e-6);
+        assert!(o.get(7, 3).unwrap().abs() < 1e-6);
+    }
+
+    #[test]
+    fn min_filter_spreads_minimum() {
+        let mut img = ImageF32::<8, 8>::filled(1.0);
+        img.set(3, 3, 0.0);
+        let (mut t, mut o) = (ImageF32::filled(0.0), ImageF32::filled(0.0));
+        min_filter(&img, 1, &mut t, &mut o);
+        assert_eq!(o.get(4, 4), Some(0.0));
+        assert_eq!(o.get(5, 5), Some(1.0));
+    }
+
+    #[test]
+    fn guided_filter_keeps_edges_of_its_guide() {
+        // A step guide and a noisy step input: the output keeps the step.
+        let mut g = ImageF32::<32, 8>::filled(0.0);
+        let mut p = ImageF32::<32, 8>::filled(0.0);
+        for y in 0..8 {
+            for x in 0..32 {
+                let v = if x >= 16 { 1.0 } else { 0.0 };
+                g.set(x, y, v);
+                p.set(x, y, v + if (x + y) % 2 == 0 { 0.05 } else { -0.05 });
+            }
+        }
+        let mut ws = GuidedWorkspace::new();
+        let mut o = ImageF32::filled(0.0);
+        guided_filter(&g, &p, 3, 1e-3, &mut ws, &mut o);
+        assert!(o.get(14, 4).unwrap() < 0.1 && o.get(17, 4).unwrap() > 0.9);
+    }
+}

@@ -1,0 +1,440 @@
+//! Vessel segmentation of an enhanced view behind the [`Segmenter`] trait.
+//!
+//! [`VesselnessSegmenter`] is the model-free path: Frangi vesselness at scales from the expected
+//! vessel widths ([`crate::vesselness`]), multi-level Otsu on the response inside the field of
+//! view, hysteresis between the lowest and highest Otsu threshold, and removal of components
+//! below a size. A network segmenter implements the same trait.
+//!
+//! The field of view: X-ray detectors often show a circular field of view with a dark surround.
+//! [`field_of_view_outside`] finds that surround on the (equalised, vessels dark) view; the
+//! caller stores it in [`VesselnessWorkspace::outside_fov`]. All-false (the zeroed workspace)
+//! means the whole image is inside.
+
+use crate::components::{connected_to_border, remove_small, ComponentsWorkspace};
+use crate::image::{ImageF32, Mask};
+use crate::threshold::MAX_OTSU_CLASSES;
+use crate::threshold::{hysteresis, multi_otsu, Histogram, HysteresisWorkspace, ThresholdError};
+use crate::vesselness::{frangi, FrangiParams, HessianWorkspace, VesselnessError};
+use core::fmt;
+
+/// Errors of segmentation.
+#[non_exhaustive]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum SegmentError {
+    /// The vesselness filter refused its parameters or input.
+    Vesselness(VesselnessError),
+    /// A segmentation parameter is out of range.
+    BadParams,
+    /// The input has a NaN or infinite pixel.
+    NonFinite,
+    /// The field of view is empty (the whole view is surround).
+    EmptyFieldOfView,
+}
+
+impl fmt::Display for SegmentError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Vesselness(e) => write!(f, "vesselness: {e}"),
+            Self::BadParams => f.write_str("segmentation parameter out of range"),
+            Self::NonFinite => f.write_str("input has a NaN or infinite pixel"),
+            Self::EmptyFieldOfView => f.write_str("the field of view is empty"),
+        }
+    }
+}
+
+impl core::error::Error for SegmentError {}
+
+impl From<VesselnessError> for SegmentError {
+    fn from(e: VesselnessError) -> Self {
+        Self::Vesselness(e)
+    }
+}
+
+/// A vessel segmenter of enhanced views (vessels bright).
+pub trait Segmenter<const W: usize, const H: usize> {
+    /// Writes the vessel mask of `enhanced` into `mask`. A view without vessels gives an empty
+    /// mask (`Ok`); bad input gives an `Err`, never a panic.
+    fn segment(
+        &mut self,
+        enhanced: &ImageF32<W, H>,
+        mask: &mut Mask<W, H>,
+    ) -> Result<(), SegmentError>;
+}
+
+/// Parameters of [`VesselnessSegmenter`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct VesselnessParams {
+    /// The vesselness filter (scales from the expected widths).
+    pub frangi: FrangiParams,
+    /// Otsu classes of the response, 2 to [`MAX_OTSU_CLASSES`]. Hysteresis keeps pixels above the
+    /// lowest threshold connected to pixels above the highest. Default 3.
+    pub classes: usize,
+    /// Components smaller than this are removed, pixels. Default 40.
+    pub min_component_px: usize,
+    /// Pixels next to the field of view's surround that are never vessel (the filter answers to
+    /// the surround's edge). Default 4.
+    pub fov_margin_px: usize,
+}
+
+impl VesselnessParams {
+    /// The documented defaults.
+    pub const fn new() -> Self {
+        Self {
+            frangi: FrangiParams::new(),
+            classes: 3,
+            min_component_px: 40,
+            fov_margin_px: 4,
+        }
+    }
+}
+
+impl Default for VesselnessParams {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Scratch memory of [`VesselnessSegmenter`]. All-zero is valid (whole image inside the field
+/// of view).
+pub struct VesselnessWorkspace<const W: usize, const H: usize> {
+    /// Pixels outside the field of view (see [`field_of_view_outside`]); all false: none.
+    pub outside_fov: Mask<W, H>,
+    /// The vesselness response of the last call, normalised to `[0, 1]` inside the field of view.
+    pub response: ImageF32<W, H>,
+    input: ImageF32<W, H>,
+    hessian: HessianWorkspace<W, H>,
+    excluded: Mask<W, H>,
+    scratch: Mask<W, H>,
+    hyst: HysteresisWorkspace<W, H>,
+    comps: ComponentsWorkspace<W, H>,
+    hist: Histogram,
+    /// Otsu thresholds of the last call (the first `classes − 1` are valid).
+    pub thresholds: [f32; MAX_OTSU_CLASSES - 1],
+}
+
+impl<const W: usize, const H: usize> VesselnessWorkspace<W, H> {
+    /// A zeroed workspace. Usable in a `static`.
+    pub const fn new() -> Self {
+        Self {
+            outside_fov: Mask::filled(false),
+            response: ImageF32::filled(0.0),
+            input: ImageF32::filled(0.0),
+            hessian: HessianWorkspace::new(),
+            excluded: Mask::filled(false),
+            scratch: Mask::filled(false),
+            hyst: HysteresisWorkspace::new(),
+            comps: ComponentsWorkspace::new(),
+            hist: Histogram::new(),
+            thresholds: [0.0; MAX_OTSU_CLASSES - 1],
+        }
+    }
+}
+
+impl<const W: usize, const H: usize> Default for VesselnessWorkspace<W, H> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// The model-free segmenter: Frangi vesselness, multi-level Otsu with hysteresis, small
+/// components removed.
+pub struct VesselnessSegmenter<'a, const W: usize, const H: usize> {
+    /// Parameters.
+    pub params: VesselnessParams,
+    /// Scratch memory (and the field of view).
+    pub ws: &'a mut VesselnessWorkspace<W, H>,
+}
+
+/// Dilates `src` by a square of radius `r` into `out` (separable, `tmp` for the first pass).
+fn dilate<const W: usize, const H: usize>(
+    src: &Mask<W, H>,
+    r: usize,
+    tmp: &mut Mask<W, H>,
+    out: &mut Mask<W, H>,
+) {
+    for (s, t) in src.rows().iter().zip(tmp.rows_mut().iter_mut()) {
+        for (x, tv) in t.iter_mut().enumerate() {
+            let lo = x.saturating_sub(r);
+            let hi = (x + r).min(W - 1);
+            *tv = s[lo..=hi].iter().any(|&v| v);
+        }
+    }
+    for y in 0..H {
+        let lo = y.saturating_sub(r);
+        let hi = (y + r).min(H - 1);
+        let orow = out.row_mut(y);
+        orow.fill(false);
+        for yy in lo..=hi {
+            for (o, &v) in orow.iter_mut().zip(tmp.row(yy).iter()) {
+                *o |= v;
+            }
+        }
+    }
+}
+
+impl<const W: usize, const H: usize> Segmenter<W, H> for VesselnessSegmenter<'_, W, H> {
+    fn segment(
+        &mut self,
+        enhanced: &ImageF32<W, H>,
+        mask: &mut Mask<W, H>,
+    ) -> Result<(), SegmentError> {
+        let p = &self.params;
+        let ws = &mut *self.ws;
+        mask.fill(false);
+        if p.classes < 2 || p.classes > MAX_OTSU_CLASSES {
+            return Err(SegmentError::BadParams);
+        }
+        if enhanced.as_slice().iter().any(|v| !v.is_finite()) {
+            return Err(SegmentError::NonFinite);
+        }
+        // The surround is replaced by the mean inside, so its edge does not look like a vessel.
+        let (mut sum, mut n) = (0.0f64, 0usize);
+        for (&v, &out) in enhanced.as_slice().iter().zip(ws.outside_fov.as_slice()) {
+            if !out {
+                sum += v as f64;
+                n += 1;
+            }
+        }
+        if n == 0 {
+            return Err(SegmentError::EmptyFieldOfView);
+        }
+        let mean = (sum / n as f64) as f32;
+        for ((d, &v), &out) in ws
+            .input
+            .as_mut_slice()
+            .iter_mut()
+            .zip(enhanced.as_slice())
+            .zip(ws.outside_fov.as_slice())
+        {
+            *d = if out { mean } else { v };
+        }
+        frangi(&ws.input, &p.frangi, &mut ws.hessian, &mut ws.response)?;
+        dilate(
+            &ws.outside_fov,
+            p.fov_margin_px,
+            &mut ws.scratch,
+            &mut ws.excluded,
+        );
+        let mut peak = 0.0f32;
+        for (r, &ex) in ws
+            .response
+            .as_mut_slice()
+            .iter_mut()
+            .zip(ws.excluded.as_slice())
+        {
+            if ex {
+                *r = 0.0;
+            }
+            peak = peak.max(*r);
+        }
+        if peak <= 0.0 {
+            return Ok(()); // no ridge at all: no vessel
+        }
+        for r in ws.response.as_mut_slice() {
+            *r /= peak;
+        }
+        // Otsu over the field of view (not the excluded margin).
+        for (s, &ex) in ws
+            .scratch
+            .as_mut_slice()
+            .iter_mut()
+            .zip(ws.excluded.as_slice())
+        {
+            *s = !ex;
+        }
+        let nt = p.classes - 1;
+        let thr = &mut ws.thresholds[..nt];
+        match ws
+            .hist
+            .from_image(&ws.response, Some(&ws.scratch))
+            .and_then(|_| multi_otsu(&ws.hist, thr))
+        {
+            Ok(()) => {}
+            // A (nearly) flat response has nothing to separate: no vessel.
+            Err(
+                ThresholdError::Constant | ThresholdError::TooFewLevels | ThresholdError::Empty,
+            ) => return Ok(()),
+            Err(_) => return Err(SegmentError::BadParams),
+        }
+        let (low, high) = (thr[0], thr[nt - 1]);
+        hysteresis(&ws.response, low, high, &mut ws.hyst, mask);
+        for (m, &ex) in mask.as_mut_slice().iter_mut().zip(ws.excluded.as_slice()) {
+            *m &= !ex;
+        }
+        remove_small(mask, p.min_component_px, &mut ws.comps);
+        Ok(())
+    }
+}
+
+/// Parameters of [`field_of_view_outside`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct FovParams {
+    /// A pixel may be surround when it is within this fraction of the view's range above the
+    /// view's minimum. Default 0.06.
+    pub dark_fraction: f32,
+    /// If more than this fraction of the view is surround, no surround is reported (a mostly dark
+    /// view is content, not collimation). Default 0.5.
+    pub max_outside_fraction: f32,
+}
+
+impl FovParams {
+    /// The documented defaults.
+    pub const fn new() -> Self {
+        Self {
+            dark_fraction: 0.06,
+            max_outside_fraction: 0.5,
+        }
+    }
+}
+
+impl Default for FovParams {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Finds the dark surround of a circular field of view on `view` (vessels dark): the darkest
+/// pixels (see [`FovParams`]) 8-connected to the image border, into `outside`. Returns the count
+/// (0 when there is no surround; a constant or non-finite view has none).
+pub fn field_of_view_outside<const W: usize, const H: usize>(
+    view: &ImageF32<W, H>,
+    params: &FovParams,
+    dark: &mut Mask<W, H>,
+    ws: &mut ComponentsWorkspace<W, H>,
+    outside: &mut Mask<W, H>,
+) -> usize {
+    outside.fill(false);
+    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    for &v in view.as_slice() {
+        if !v.is_finite() {
+            return 0;
+        }
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !(hi > lo) {
+        return 0;
+    }
+    let cut = lo + params.dark_fraction * (hi - lo);
+    dark.map_from(view, |v| v <= cut);
+    let n = connected_to_border(dark, ws, outside);
+    if n as f32 > params.max_outside_fraction * (W * H) as f32 {
+        outside.fill(false);
+        return 0;
+    }
+    n
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tree() -> Box<ImageF32<64, 64>> {
+        let mut img = Box::new(ImageF32::filled(0.1));
+        for y in 0..64 {
+            for x in 30..34 {
+                img.set(x, y, 0.8);
+            }
+        }
+        for x in 0..30 {
+            for y in 20..23 {
+                img.set(x, y, 0.7);
+            }
+        }
+        img
+    }
+
+    fn small_params() -> VesselnessParams {
+        VesselnessParams {
+            frangi: FrangiParams {
+                min_width_px: 2.5,
+                max_width_px: 6.0,
+                ..FrangiParams::new()
+            },
+            ..VesselnessParams::new()
+        }
+    }
+
+    #[test]
+    fn finds_lines_and_not_background() {
+        let img = tree();
+        let mut ws = Box::new(VesselnessWorkspace::new());
+        let mut seg = VesselnessSegmenter {
+            params: small_params(),
+            ws: &mut ws,
+        };
+        let mut m = Box::new(Mask::filled(false));
+        seg.segment(&img, &mut m).unwrap();
+        assert!(m.get(31, 40).unwrap() && m.get(10, 21).unwrap());
+        assert!(!m.get(10, 50).unwrap() && !m.get(50, 5).unwrap());
+    }
+
+    #[test]
+    fn surround_is_ignored() {
+        let img = tree();
+        let mut ws = Box::new(VesselnessWorkspace::new());
+        for y in 0..64 {
+            for x in 0..64 {
+                let (dx, dy) = (x as f32 - 31.5, y as f32 - 31.5);
+                ws.outside_fov.set(x, y, dx * dx + dy * dy > 30.0 * 30.0);
+            }
+        }
+        let mut seg = VesselnessSegmenter {
+            params: small_params(),
+            ws: &mut ws,
+        };
+        let mut m = Box::new(Mask::filled(false));
+        seg.segment(&img, &mut m).unwrap();
+        assert!(m.get(31, 32).unwrap());
+        assert!(!m.get(0, 0).unwrap() && !m.get(31, 0).unwrap());
+    }
+
+    #[test]
+    fn flat_and_bad_inputs() {
+        let mut ws = Box::new(VesselnessWorkspace::<64, 64>::new());
+        let mut m = Box::new(Mask::filled(true));
+        let flat = Box::new(ImageF32::filled(0.4));
+        let mut seg = VesselnessSegmenter {
+            params: small_params(),
+            ws: &mut ws,
+        };
+        seg.segment(&flat, &mut m).unwrap();
+        assert_eq!(m.count(), 0);
+        let mut nan = Box::new(ImageF32::filled(0.4));
+        nan.set(3, 3, f32::NAN);
+        assert_eq!(seg.segment(&nan, &mut m), Err(SegmentError::NonFinite));
+        seg.params.classes = 1;
+        assert_eq!(seg.segment(&flat, &mut m), Err(SegmentError::BadParams));
+        seg.params.classes = 3;
+        seg.ws.outside_fov.fill(true);
+        assert_eq!(
+            seg.segment(&flat, &mut m),
+            Err(SegmentError::EmptyFieldOfView)
+        );
+    }
+
+    #[test]
+    fn fov_surround_found_on_dark_corners() {
+        let mut view = Box::new(ImageF32::<64, 64>::filled(0.0));
+        for y in 0..64 {
+            for x in 0..64 {
+                let (dx, dy) = (x as f32 - 31.5, y as f32 - 31.5);
+                let inside = dx * dx + dy * dy <= 30.0 * 30.0;
+                view.set(x, y, if inside { 0.5 + 0.004 * x as f32 } else { 0.02 });
+            }
+        }
+        let mut dark = Box::new(Mask::filled(false));
+        let mut ws = Box::new(ComponentsWorkspace::new());
+        let mut out = Box::new(Mask::filled(false));
+        let n = field_of_view_outside(&view, &FovParams::new(), &mut dark, &mut ws, &mut out);
+        assert!(n > 0 && out.get(0, 0).unwrap() && !out.get(32, 32).unwrap());
+        let flat = Box::new(ImageF32::<64, 64>::filled(0.3));
+        assert_eq!(
+            field_of_view_outside(&flat, &FovParams::new(), &mut dark, &mut ws, &mut out),
+            0
+        );
+    }
+}

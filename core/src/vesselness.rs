@@ -1,0 +1,376 @@
+//! Multiscale Hessian vesselness (Frangi et al. 1998) of bright, tubular structures.
+//!
+//! At each scale `σ` the image is smoothed by a Gaussian (separable, truncated at
+//! `truncate · σ`, reflected borders), the Hessian is taken by central differences and
+//! normalised by `σ²`, and its eigenvalues `|λ1| ≤ |λ2|` give Frangi's measure
+//! `V = exp(−R_b² / 2β²) · (1 − exp(−S² / 2c²))` with `R_b = |λ1| / |λ2|`, `S² = λ1² + λ2²`,
+//! and `V = 0` where `λ2 > 0` (a dark structure). `c` is half the largest `S` of the scale unless
+//! set, as in scikit-image's `frangi`. The response is the maximum over the scales.
+//!
+//! Scales come from the expected vessel widths: a bar of width `w` answers most strongly at
+//! `σ = w / (2√3)`; [`FrangiParams`] spaces the scales geometrically between the narrowest
+//! and widest expected vessel.
+
+use crate::config::{MAX_GAUSSIAN_RADIUS, MAX_VESSELNESS_SCALES};
+use crate::image::ImageF32;
+use core::fmt;
+
+/// Errors of the vesselness filter.
+#[non_exhaustive]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum VesselnessError {
+    /// The widths, scale count, `β`, `c` or truncation are out of range, or the widest scale's
+    /// kernel exceeds [`MAX_GAUSSIAN_RADIUS`] or the image.
+    BadParams,
+    /// The input has a NaN or infinite pixel.
+    NonFinite,
+}
+
+impl fmt::Display for VesselnessError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Self::BadParams => "vesselness parameter out of range",
+            Self::NonFinite => "input has a NaN or infinite pixel",
+        })
+    }
+}
+
+impl core::error::Error for VesselnessError {}
+
+/// Parameters of the vesselness filter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct FrangiParams {
+    /// Narrowest expected vessel, pixels of the working image. Default 2.5.
+    pub min_width_px: f32,
+    /// Widest expected vessel, pixels. Default 10.
+    pub max_width_px: f32,
+    /// Number of scales, 1 to [`MAX_VESSELNESS_SCALES`]. Default 4.
+    pub scales: usize,
+    /// Frangi's `β` (sensitivity to blobs). Default 0.5.
+    pub beta: f32,
+    /// Frangi's `c` (sensitivity to structure); 0 takes half the largest `S` of each scale
+    /// (scikit-image's default). Default 0.
+    pub c: f32,
+    /// Gaussian kernel truncation, in `σ`. Default 3.
+    pub truncate: f32,
+}
+
+impl FrangiParams {
+    /// The documented defaults.
+    pub const fn new() -> Self {
+        Self {
+            min_width_px: 2.5,
+            max_width_px: 10.0,
+            scales: 4,
+            beta: 0.5,
+            c: 0.0,
+            truncate: 3.0,
+        }
+    }
+
+    /// The Gaussian scale of scale index `k`.
+    pub fn sigma(&self, k: usize) -> f32 {
+        let s0 = self.min_width_px / (2.0 * libm::sqrtf(3.0));
+        if self.scales <= 1 {
+            return s0;
+        }
+        let ratio = self.max_width_px / self.min_width_px;
+        s0 * libm::powf(ratio, k as f32 / (self.scales - 1) as f32)
+    }
+
+    fn radius(&self, sigma: f32) -> usize {
+        libm::ceilf(self.truncate * sigma) as usize
+    }
+
+    fn valid<const W: usize, const H: usize>(&self) -> bool {
+        if !(self.min_width_px > 0.0
+            && self.max_width_px >= self.min_width_px
+            && self.max_width_px.is_finite()
+            && self.scales >= 1
+            && self.scales <= MAX_VESSELNESS_SCALES
+            && self.beta > 0.0
+            && self.beta.is_finite()
+            && self.c >= 0.0
+            && self.c.is_finite()
+            && self.truncate > 0.0
+            && self.truncate <= 8.0)
+        {
+            return false;
+        }
+        let r = self.radius(self.sigma(self.scales - 1));
+        (1..=MAX_GAUSSIAN_RADIUS).contains(&r) && r < W.min(H)
+    }
+}
+
+impl Default for FrangiParams {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Scratch memory of [`vesselness`]: four frame-sized float images. All-zero is valid.
+pub struct HessianWorkspace<const W: usize, const H: usize> {
+    tmp: ImageF32<W, H>,
+    smooth: ImageF32<W, H>,
+    shape: ImageF32<W, H>,
+    strength: ImageF32<W, H>,
+}
+
+impl<const W: usize, const H: usize> HessianWorkspace<W, H> {
+    /// A zeroed workspace. Usable in a `static`.
+    pub const fn new() -> Self {
+        Self {
+            tmp: ImageF32::filled(0.0),
+            smooth: ImageF32::filled(0.0),
+            shape: ImageF32::filled(0.0),
+            strength: ImageF32::filled(0.0),
+        }
+    }
+}
+
+impl<const W: usize, const H: usize> Default for HessianWorkspace<W, H> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+#[inline]
+fn reflect(i: isize, n: usize) -> usize {
+    let n = n as isize;
+    let j = if i < 0 {
+        -i - 1
+    } else if i >= n {
+        2 * n - i - 1
+    } else {
+        i
+    };
+    j.clamp(0, n - 1) as usize
+}
+
+/// Separable Gaussian smoothing of `src` into `out` (reflected borders), `radius ≤
+/// MAX_GAUSSIAN_RADIUS` and `< min(W, H)` (checked by the caller).
+pub(crate) fn gaussian<const W: usize, const H: usize>(
+    src: &ImageF32<W, H>,
+    sigma: f32,
+    radius: usize,
+    tmp: &mut ImageF32<W, H>,
+    out: &mut ImageF32<W, H>,
+) {
+    let mut kernel = [0.0f32; 2 * MAX_GAUSSIAN_RADIUS + 1];
+    let len = 2 * radius + 1;
+    let mut sum = 0.0f32;
+    for (j, k) in kernel.iter_mut().enumerate().take(len) {
+        let d = j as f32 - radius as f32;
+        *k = libm::expf(-0.5 * d * d / (sigma * sigma));
+        sum += *k;
+    }
+    for k in kernel.iter_mut().take(len) {
+        *k /= sum;
+    }
+    let kernel = &kernel[..len];
+    // Horizontal pass through a padded copy of each row (tap-major loop: vectorises over x).
+    let mut pad = [0.0f32; 4 * MAX_GAUSSIAN_RADIUS + 2];
+    let r = radius as isize;
+    for (srow, trow) in src.rows().iter().zip(tmp.rows_mut().iter_mut()) {
+        if W + 2 * radius <= pad.len() {
+            for (i, p) in pad.iter_mut().enumerate().take(W + 2 * radius) {
+                *p = srow[reflect(i as isize - r, W)];
+            }
+            trow.fill(0.0);
+            for (j, &k) in kernel.iter().enumerate() {
+                for (t, &p) in trow.iter_mut().zip(&pad[j..j + W]) {
+                    *t += k * p;
+                }
+            }
+        } else {
+            trow.fill(0.0);
+            for (j, &k) in kernel.iter().enumerate() {
+                let off = j as isize - r;
+                // Interior, then the reflected borders.
+                let lo = (-off).max(0) as usize;
+                let hi = (W as isize - off.max(0)) as usize;
+                for x in lo..hi.max(lo) {
+                    trow[x] += k * srow[(x as isize + off) as usize];
+                }
+                for x in (0..lo).chain(hi.max(lo)..W) {
+                    trow[x] += k * srow[reflect(x as isize + off, W)];
+                }
+            }
+        }
+    }
+    for y in 0..H {
+        let orow = out.row_mut(y);
+        orow.fill(0.0);
+        for (j, &k) in kernel.iter().enumerate() {
+            let trow = tmp.row(reflect(y as isize + j as isize - r, H));
+            for (o, &t) in orow.iter_mut().zip(trow.iter()) {
+                *o += k * t;
+            }
+        }
+    }
+}
+
+/// Frangi vesselness of the bright structures of `input` into `out` (values in `[0, 1]`), the
+/// maximum over `params.scales` scales. Cost per scale: `2·(2r+1)` multiply-adds per pixel for
+/// the smoothing plus a fixed stencil and two exponentials per pixel.
+pub fn frangi<const W: usize, const H: usize>(
+    input: &ImageF32<W, H>,
+    params: &FrangiParams,
+    ws: &mut HessianWorkspace<W, H>,
+    out: &mut ImageF32<W, H>,
+) -> Result<(), VesselnessError> {
+    if !params.valid::<W, H>() {
+        return Err(VesselnessError::BadParams);
+    }
+    if input.as_slice().iter().any(|v| !v.is_finite()) {
+        return Err(VesselnessError::NonFinite);
+    }
+    out.fill(0.0);
+    let two_beta2 = 2.0 * params.beta * params.beta;
+    for k in 0..params.scales {
+        let sigma = params.sigma(k);
+        let radius = params.radius(sigma);
+        gaussian(input, sigma, radius, &mut ws.tmp, &mut ws.smooth);
+        let norm = sigma * sigma;
+        let mut max_s2 = 0.0f32;
+        for y in 0..H {
+            let ym = y.saturating_sub(1);
+            let yp = (y + 1).min(H - 1);
+            let (rm, r0, rp) = (ws.smooth.row(ym), ws.smooth.row(y), ws.smooth.row(yp));
+            let shape = ws.shape.row_mut(y);
+            for x in 0..W {
+                let xm = x.saturating_sub(1);
+                let xp = (x + 1).min(W - 1);
+                let hxx = (r0[xp] - 2.0 * r0[x] + r0[xm]) * norm;
+                let hyy = (rp[x] - 2.0 * r0[x] + rm[x]) * norm;
+                let hxy = 0.25 * (rp[xp] - rp[xm] - rm[xp] + rm[xm]) * norm;
+                let m = 0.5 * (hxx + hyy);
+                let d = libm::sqrtf(0.25 * (hxx - hyy) * (hxx - hyy) + hxy * hxy);
+                let (e1, e2) = (m + d, m - d);
+                let (l1, l2) = if e1.abs() <= e2.abs() {
+                    (e1, e2)
+                } else {
+                    (e2, e1)
+                };
+                let s2 = l1 * l1 + l2 * l2;
+                max_s2 = max_s2.max(s2);
+                shape[x] = if l2 < 0.0 {
+                    let rb = l1 / l2;
+                    libm::expf(-rb * rb / two_beta2)
+                } else {
+                    0.0
+                };
+                ws.strength.row_mut(y)[x] = s2;
+            }
+        }
+        let two_c2 = if params.c > 0.0 {
+            2.0 * params.c * params.c
+        } else if max_s2 > 0.0 {
+            0.5 * max_s2
+        } else {
+            1.0
+        };
+        for ((o, &sh), &s2) in out
+            .as_mut_slice()
+            .iter_mut()
+            .zip(ws.shape.as_slice())
+            .zip(ws.strength.as_slice())
+        {
+            if sh > 0.0 {
+                let v = sh * (1.0 - libm::expf(-s2 / two_c2));
+                *o = o.max(v);
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn line_image(width: f32) -> Box<ImageF32<48, 48>> {
+        let mut img = Box::new(ImageF32::filled(0.1));
+        for y in 0..48 {
+            for x in 0..48 {
+                let d = (x as f32 - 24.0).abs();
+                if d <= width / 2.0 {
+                    img.set(x, y, 0.9);
+                }
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn bright_line_answers_dark_line_does_not() {
+        let img = line_image(5.0);
+        let mut ws = Box::new(HessianWorkspace::new());
+        let mut out = Box::new(ImageF32::filled(0.0));
+        let p = FrangiParams::new();
+        frangi(&img, &p, &mut ws, &mut out).unwrap();
+        let on = out.get(24, 24).unwrap();
+        let off = out.get(8, 24).unwrap();
+        assert!(on > 0.5 && off < 0.01, "on {on} off {off}");
+        let mut dark = Box::new(ImageF32::filled(0.0));
+        dark.map_from(&img, |v| 1.0 - v);
+        frangi(&dark, &p, &mut ws, &mut out).unwrap();
+        assert!(out.get(24, 24).unwrap() < 0.01);
+    }
+
+    #[test]
+    fn blob_answers_less_than_line() {
+        let mut img = Box::new(ImageF32::<48, 48>::filled(0.1));
+        for y in 20..29 {
+            for x in 20..29 {
+                img.set(x, y, 0.9);
+            }
+        }
+        for y in 0..48 {
+            for x in 5..10 {
+                img.set(x, y, 0.9);
+            }
+        }
+        let mut ws = Box::new(HessianWorkspace::new());
+        let mut out = Box::new(ImageF32::filled(0.0));
+        frangi(&img, &FrangiParams::new(), &mut ws, &mut out).unwrap();
+        assert!(out.get(24, 24).unwrap() < 0.5 * out.get(7, 24).unwrap());
+    }
+
+    #[test]
+    fn scales_follow_widths() {
+        let p = FrangiParams::new();
+        let s0 = p.sigma(0);
+        assert!((s0 - 2.5 / (2.0 * 3f32.sqrt())).abs() < 1e-6);
+        assert!((p.sigma(3) - 10.0 / (2.0 * 3f32.sqrt())).abs() < 1e-5);
+    }
+
+    #[test]
+    fn bad_params_and_input() {
+        let mut ws = Box::new(HessianWorkspace::<16, 16>::new());
+        let mut out = Box::new(ImageF32::filled(0.0));
+        let img = ImageF32::<16, 16>::filled(0.0);
+        let wide = FrangiParams {
+            max_width_px: 40.0,
+            ..FrangiParams::new()
+        };
+        assert_eq!(
+            frangi(&img, &wide, &mut ws, &mut out),
+            Err(VesselnessError::BadParams)
+        );
+        let mut nan = ImageF32::<16, 16>::filled(0.0);
+        nan.set(0, 0, f32::INFINITY);
+        let p = FrangiParams {
+            max_width_px: 5.0,
+            ..FrangiParams::new()
+        };
+        assert_eq!(
+            frangi(&nan, &p, &mut ws, &mut out),
+            Err(VesselnessError::NonFinite)
+        );
+        frangi(&img, &p, &mut ws, &mut out).unwrap();
+        assert!(out.as_slice().iter().all(|&v| v == 0.0));
+    }
+}
