@@ -161,7 +161,7 @@ pub fn enhance<const W: usize, const H: usize>(
     for &d in ws.dark.as_slice() {
         counts[bin(d)] += 1;
     }
-    let wanted = ((W * H) as f32 * params.light_fraction).ceil().max(1.0) as u32;
+    let wanted = libm::ceilf((W * H) as f32 * params.light_fraction).max(1.0) as u32;
     let mut cut = LIGHT_BINS - 1;
     let mut seen = 0u32;
     for b in (0..LIGHT_BINS).rev() {
