@@ -47,6 +47,39 @@ unsafe impl ZeroInit for AssignmentWorkspace {}
 // `new()` is all zeros.
 unsafe impl ZeroInit for PathSet {}
 
+// SAFETY: histograms, quantile tables and a lookup table of integers and floats.
+unsafe impl ZeroInit for vesselnav_core::equalize::EqualizeWorkspace {}
+// SAFETY: float images and a float.
+unsafe impl<const W: usize, const H: usize> ZeroInit
+    for vesselnav_core::enhance::EnhanceWorkspace<W, H>
+{
+}
+// SAFETY: float images.
+unsafe impl<const W: usize, const H: usize> ZeroInit
+    for vesselnav_core::guided::GuidedWorkspace<W, H>
+{
+}
+// SAFETY: float images.
+unsafe impl<const W: usize, const H: usize> ZeroInit
+    for vesselnav_core::vesselness::HessianWorkspace<W, H>
+{
+}
+// SAFETY: masks, float and integer images, a histogram of integers and floats, float thresholds.
+unsafe impl<const W: usize, const H: usize> ZeroInit
+    for vesselnav_core::segment::VesselnessWorkspace<W, H>
+{
+}
+// SAFETY: integer images.
+unsafe impl<const W: usize, const H: usize> ZeroInit
+    for vesselnav_core::components::ComponentsWorkspace<W, H>
+{
+}
+// SAFETY: an integer image.
+unsafe impl<const W: usize, const H: usize> ZeroInit
+    for vesselnav_core::threshold::HysteresisWorkspace<W, H>
+{
+}
+
 /// Allocates a zero-initialised `T` directly on the heap.
 #[cfg(feature = "std")]
 pub fn boxed_zeroed<T: ZeroInit>() -> Box<T> {
@@ -76,5 +109,11 @@ mod tests {
         assert!(p.is_empty());
         let h = boxed_zeroed::<Histogram>();
         assert_eq!(h.total(), 0);
+    }
+
+    #[test]
+    fn zeroed_segmentation_workspace_is_whole_field_of_view() {
+        let ws = boxed_zeroed::<vesselnav_core::segment::VesselnessWorkspace<256, 256>>();
+        assert_eq!(ws.outside_fov.count(), 0);
     }
 }
