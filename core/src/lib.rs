@@ -15,6 +15,9 @@
 //! - [`epipolar`]: fundamental matrix, epipolar lines and epipoles between the two views.
 //! - [`triangulate`]: a 3D point from a pixel pair (DLT, midpoint, paper A's similar triangles),
 //!   with per-view re-projection error.
+//! - [`skeleton`]: hole filling, topology-preserving thinning, iterated spur pruning.
+//! - [`graph`]: the skeleton graph (end points, junctions, ordered edges), shortest paths and
+//!   the [`paths::PathSet`] that matching consumes.
 //! - [`paths`]: ordered 2D paths of one view (skeleton graph edges), the input of matching.
 //! - [`shape_context`]: log-polar shape-context descriptors and their chi-square cost.
 //! - [`assignment`]: one-to-one minimum-cost assignment (Hungarian / Jonker–Volgenant).
@@ -39,5 +42,6 @@ pub mod image;
 pub mod paths;
 pub mod projection;
 pub mod shape_context;
+pub mod skeleton;
 pub mod threshold;
 pub mod triangulate;

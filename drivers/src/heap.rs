@@ -6,6 +6,7 @@
 //! [`boxed_zeroed`] allocates zeroed memory and never touches the stack.
 
 use vesselnav_core::image::Image;
+use vesselnav_core::skeleton::SkeletonWorkspace;
 
 /// Types for which the all-zero bit pattern is a valid value.
 ///
@@ -23,6 +24,9 @@ unsafe impl<const W: usize, const H: usize> ZeroInit for Image<u16, W, H> {}
 unsafe impl<const W: usize, const H: usize> ZeroInit for Image<f32, W, H> {}
 // SAFETY: as above (all-zero bits are `false`).
 unsafe impl<const W: usize, const H: usize> ZeroInit for Image<bool, W, H> {}
+
+// SAFETY: images of `u32` and `u8` only; the all-zero workspace is the one `new()` builds.
+unsafe impl<const W: usize, const H: usize> ZeroInit for SkeletonWorkspace<W, H> {}
 
 /// Allocates a zero-initialised `T` directly on the heap.
 pub fn boxed_zeroed<T: ZeroInit>() -> Box<T> {
