@@ -20,6 +20,9 @@
 //! - [`epipolar`]: fundamental matrix, epipolar lines and epipoles between the two views.
 //! - [`triangulate`]: a 3D point from a pixel pair (DLT, midpoint, paper A's similar triangles),
 //!   with per-view re-projection error.
+//! - [`skeleton`]: hole filling, topology-preserving thinning, iterated spur pruning.
+//! - [`graph`]: the skeleton graph (end points, junctions, ordered edges), shortest paths and
+//!   the [`paths::PathSet`] that matching consumes.
 //! - [`paths`]: ordered 2D paths of one view (skeleton graph edges), the input of matching.
 //! - [`refine`]: sub-pixel refinement of skeleton paths onto the enhanced image's ridge.
 //! - [`shape_context`]: log-polar shape-context descriptors and their chi-square cost.
@@ -50,6 +53,7 @@ pub mod projection;
 pub mod refine;
 pub mod segment;
 pub mod shape_context;
+pub mod skeleton;
 pub mod threshold;
 pub mod triangulate;
 pub mod vesselness;

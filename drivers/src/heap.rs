@@ -13,6 +13,7 @@ use vesselnav_core::image::Image;
 use vesselnav_core::paths::PathSet;
 use vesselnav_core::shape_context::ShapeContexts;
 use vesselnav_core::threshold::{Histogram, HysteresisWorkspace};
+use vesselnav_core::skeleton::SkeletonWorkspace;
 
 /// Types for which the all-zero bit pattern is a valid value.
 ///
@@ -79,6 +80,9 @@ unsafe impl<const W: usize, const H: usize> ZeroInit
     for vesselnav_core::threshold::HysteresisWorkspace<W, H>
 {
 }
+
+// SAFETY: images of `u32` and `u8` only; the all-zero workspace is the one `new()` builds.
+unsafe impl<const W: usize, const H: usize> ZeroInit for SkeletonWorkspace<W, H> {}
 
 /// Allocates a zero-initialised `T` directly on the heap.
 #[cfg(feature = "std")]
