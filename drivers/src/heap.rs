@@ -70,16 +70,6 @@ unsafe impl<const W: usize, const H: usize> ZeroInit
     for vesselnav_core::segment::VesselnessWorkspace<W, H>
 {
 }
-// SAFETY: integer images.
-unsafe impl<const W: usize, const H: usize> ZeroInit
-    for vesselnav_core::components::ComponentsWorkspace<W, H>
-{
-}
-// SAFETY: an integer image.
-unsafe impl<const W: usize, const H: usize> ZeroInit
-    for vesselnav_core::threshold::HysteresisWorkspace<W, H>
-{
-}
 
 // SAFETY: images of `u32` and `u8` only; the all-zero workspace is the one `new()` builds.
 unsafe impl<const W: usize, const H: usize> ZeroInit for SkeletonWorkspace<W, H> {}
