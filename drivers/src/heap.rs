@@ -12,8 +12,8 @@ use vesselnav_core::components::ComponentsWorkspace;
 use vesselnav_core::image::Image;
 use vesselnav_core::paths::PathSet;
 use vesselnav_core::shape_context::ShapeContexts;
-use vesselnav_core::threshold::{Histogram, HysteresisWorkspace};
 use vesselnav_core::skeleton::SkeletonWorkspace;
+use vesselnav_core::threshold::{Histogram, HysteresisWorkspace};
 
 /// Types for which the all-zero bit pattern is a valid value.
 ///
