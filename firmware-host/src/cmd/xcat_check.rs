@@ -11,8 +11,8 @@ use vesselnav_drivers::calib::CalibrationFile;
 /// Arguments of `xcat-check`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// The oracle's `XCAT XRA projections` folder [default: ../shared/data/real/vukicevic_xray_angio/
-    /// Dataset II …/XCAT XRA projections, or below $VESSELNAV_REAL_DATA].
+    /// The oracle's `XCAT XRA projections` folder [default: its place below ../shared/data/real,
+    /// or below $VESSELNAV_REAL_DATA when set].
     #[arg(long)]
     pub data: Option<PathBuf>,
     /// Image units: `mm` (detector millimetres, as in the files) or `px` (pixels of the
