@@ -18,12 +18,15 @@ struct Cli {
 enum Command {
     /// Check a calibration file: validate both views and report their epipolar geometry.
     CheckCalib(cmd::check_calib::Args),
+    /// Simulate a biplane angiography case (and optionally a recording) with exact ground truth.
+    Simulate(cmd::simulate::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::CheckCalib(args) => cmd::check_calib::run(&args),
+        Command::Simulate(args) => cmd::simulate::run(&args),
     };
     if let Err(e) = result {
         eprintln!("vesselnav: {e}");

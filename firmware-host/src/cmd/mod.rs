@@ -1,3 +1,4 @@
 //! One module per `vesselnav` subcommand: its `Args` (clap) and its `run`.
 
 pub mod check_calib;
+pub mod simulate;

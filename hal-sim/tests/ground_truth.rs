@@ -1,0 +1,130 @@
+//! The simulator's ground truth agrees with its own images and calibration.
+
+use vesselnav_core::geometry::Camera;
+use vesselnav_hal_sim::phantom::case::{generate, project_tree, CaseParams};
+use vesselnav_hal_sim::phantom::tree::Kind;
+
+const KINDS: [Kind; 3] = [Kind::Phantom, Kind::Coronary, Kind::Thin];
+
+/// Fraction of visible projected points with a mask pixel within 1 px.
+fn on_mask_fraction(mask: &[bool], size: usize, pts: &[(f64, f64)]) -> f64 {
+    let hit = pts
+        .iter()
+        .filter(|(u, v)| {
+            let (u0, v0) = (u.floor() as i64, v.floor() as i64);
+            (v0 - 1..=v0 + 2).any(|y| {
+                (u0 - 1..=u0 + 2).any(|x| {
+                    let inside = x >= 0 && y >= 0 && (x as usize) < size && (y as usize) < size;
+                    let near = (x as f64 - u).powi(2) + (y as f64 - v).powi(2) <= 1.0;
+                    inside && near && mask[y as usize * size + x as usize]
+                })
+            })
+        })
+        .count();
+    hit as f64 / pts.len().max(1) as f64
+}
+
+#[test]
+fn projected_centerline_lies_on_the_masks_for_every_kind() {
+    for kind in KINDS {
+        for seed in [1, 2, 3] {
+            let case = generate(&CaseParams::new(kind, seed, 256)).unwrap();
+            let calib = case.calibration();
+            for (v, view) in calib.views.iter().enumerate() {
+                // Use the written calibration, not the simulator's own cameras.
+                let cam = Camera::new(view.k, view.r, view.t).unwrap();
+                let proj = project_tree(&case.tree, &cam, (256, 256), None);
+                let pts: Vec<(f64, f64)> = proj
+                    .iter()
+                    .filter(|p| p.visible)
+                    .map(|p| (p.u, p.v))
+                    .collect();
+                assert!(
+                    pts.len() > 100,
+                    "{kind:?} seed {seed} view {v}: {} visible",
+                    pts.len()
+                );
+                let f = on_mask_fraction(&case.frame.masks[v], 256, &pts);
+                assert!(
+                    f >= 0.95,
+                    "{kind:?} seed {seed} view {v}: {:.3} on the mask",
+                    f
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn vessels_are_darker_than_the_background_in_every_view() {
+    for kind in KINDS {
+        for seed in [4, 5] {
+            let case = generate(&CaseParams::new(kind, seed, 256)).unwrap();
+            for v in 0..2 {
+                let (img, mask) = (&case.frame.views[v], &case.frame.masks[v]);
+                // Compare each vessel pixel with the background ring 3-6 px away, so slow
+                // background gradients do not decide the answer.
+                let (mut vessel, mut bg, mut nv, mut nb) = (0.0, 0.0, 0usize, 0usize);
+                let dil = |r: i64| -> Vec<bool> {
+                    let mut out = vec![false; 256 * 256];
+                    for y in 0..256i64 {
+                        for x in 0..256i64 {
+                            if mask[(y * 256 + x) as usize] {
+                                for dy in -r..=r {
+                                    for dx in -r..=r {
+                                        let (xx, yy) = (x + dx, y + dy);
+                                        if (0..256).contains(&xx) && (0..256).contains(&yy) {
+                                            out[(yy * 256 + xx) as usize] = true;
+                                        }
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    out
+                };
+                let (d3, d6) = (dil(3), dil(6));
+                for i in 0..256 * 256 {
+                    if mask[i] {
+                        vessel += img[i] as f64;
+                        nv += 1;
+                    } else if d6[i] && !d3[i] {
+                        bg += img[i] as f64;
+                        nb += 1;
+                    }
+                }
+                let (vessel, bg) = (vessel / nv as f64, bg / nb as f64);
+                assert!(
+                    vessel < bg * 0.99,
+                    "{kind:?} seed {seed} view {v}: vessel {vessel:.0} bg {bg:.0}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn the_same_seed_gives_the_same_bytes() {
+    let dir = std::env::temp_dir().join(format!("vesselnav-sim-det-{}", std::process::id()));
+    let p = CaseParams::new(Kind::Coronary, 11, 128);
+    generate(&p).unwrap().write(dir.join("x")).unwrap();
+    generate(&p).unwrap().write(dir.join("y")).unwrap();
+    for f in [
+        "calib.json",
+        "view_a.png",
+        "view_b.png",
+        "mask_a.png",
+        "mask_b.png",
+        "gt_centerline.csv",
+        "gt_proj_a.csv",
+        "gt_proj_b.csv",
+        "case.json",
+    ] {
+        let a = std::fs::read(dir.join("x").join(f)).unwrap();
+        let b = std::fs::read(dir.join("y").join(f)).unwrap();
+        assert!(a == b, "{f} differs");
+    }
+    let other = generate(&CaseParams::new(Kind::Coronary, 12, 128)).unwrap();
+    assert_ne!(other.frame.views[0], generate(&p).unwrap().frame.views[0]);
+    std::fs::remove_dir_all(&dir).ok();
+}
