@@ -20,6 +20,8 @@ enum Command {
     CheckCalib(cmd::check_calib::Args),
     /// Triangulate the XCAT phantom's centerline from pairs of its 19 views; print the 3D error per pair.
     XcatCheck(cmd::xcat_check::Args),
+    /// Simulate a biplane angiography case (and optionally a recording) with exact ground truth.
+    Simulate(cmd::simulate::Args),
 }
 
 fn main() {
@@ -27,6 +29,7 @@ fn main() {
     let result = match cli.command {
         Command::CheckCalib(args) => cmd::check_calib::run(&args),
         Command::XcatCheck(args) => cmd::xcat_check::run(&args),
+        Command::Simulate(args) => cmd::simulate::run(&args),
     };
     if let Err(e) = result {
         eprintln!("vesselnav: {e}");

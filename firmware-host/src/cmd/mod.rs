@@ -2,3 +2,4 @@
 
 pub mod check_calib;
 pub mod xcat_check;
+pub mod simulate;
