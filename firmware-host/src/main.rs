@@ -18,12 +18,18 @@ struct Cli {
 enum Command {
     /// Check a calibration file: validate both views and report their epipolar geometry.
     CheckCalib(cmd::check_calib::Args),
+    /// Segment the vessels of one view: an 8-bit mask (255 vessel) of the input's size.
+    Segment(cmd::segment::Args),
+    /// Evaluate the segmentation (Dice, ACC, JS) on real angiograms and simulated cases.
+    EvalSeg(cmd::eval_seg::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::CheckCalib(args) => cmd::check_calib::run(&args),
+        Command::Segment(args) => cmd::segment::run(&args),
+        Command::EvalSeg(args) => cmd::eval_seg::run(&args),
     };
     if let Err(e) = result {
         eprintln!("vesselnav: {e}");

@@ -1,0 +1,287 @@
+//! `vesselnav eval-seg [--real DIR] [--cases DIR]`: Dice, accuracy and Jaccard of the vesselness
+//! segmentation against real hand-drawn masks (inside the circular field of view) and against
+//! simulated cases' exact masks, per kind.
+
+use super::segment::Chain2d;
+use crate::error::{cli_err, CliResult};
+use crate::imageio::{mask_to_size, read_mask, GrayImage};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Arguments of `eval-seg`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Folder of real angiograms `N.png` with masks `N_gt.png` (0/255).
+    #[arg(long)]
+    pub real: Option<PathBuf>,
+    /// A simulated case folder (with `case.json`), or a folder of such folders.
+    #[arg(long)]
+    pub cases: Option<PathBuf>,
+    /// Print one line per image.
+    #[arg(long)]
+    pub verbose: bool,
+}
+
+/// Confusion counts of one mask against its reference.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Confusion {
+    /// Vessel in both.
+    pub tp: u64,
+    /// Vessel in the result only.
+    pub fp: u64,
+    /// Vessel in the reference only.
+    pub fn_: u64,
+    /// Background in both.
+    pub tn: u64,
+}
+
+impl Confusion {
+    /// Counts over the pixels where `valid` is true (all when `None`).
+    pub fn count(result: &[bool], truth: &[bool], valid: Option<&[bool]>) -> Self {
+        let mut c = Self::default();
+        for (i, (&r, &t)) in result.iter().zip(truth).enumerate() {
+            if valid.is_some_and(|v| !v[i]) {
+                continue;
+            }
+            match (r, t) {
+                (true, true) => c.tp += 1,
+                (true, false) => c.fp += 1,
+                (false, true) => c.fn_ += 1,
+                (false, false) => c.tn += 1,
+            }
+        }
+        c
+    }
+
+    /// Dice coefficient (= F1): `2TP / (2TP + FP + FN)`; 1 when both are empty.
+    pub fn dice(&self) -> f64 {
+        let d = 2 * self.tp + self.fp + self.fn_;
+        if d == 0 {
+            1.0
+        } else {
+            2.0 * self.tp as f64 / d as f64
+        }
+    }
+
+    /// Jaccard index: `TP / (TP + FP + FN)`; 1 when both are empty.
+    pub fn jaccard(&self) -> f64 {
+        let d = self.tp + self.fp + self.fn_;
+        if d == 0 {
+            1.0
+        } else {
+            self.tp as f64 / d as f64
+        }
+    }
+
+    /// Pixel accuracy.
+    pub fn accuracy(&self) -> f64 {
+        let n = self.tp + self.fp + self.fn_ + self.tn;
+        if n == 0 {
+            1.0
+        } else {
+            (self.tp + self.tn) as f64 / n as f64
+        }
+    }
+}
+
+/// Mean figures of a set of images.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Summary {
+    /// Images.
+    pub n: usize,
+    /// Mean Dice (F1).
+    pub dice: f64,
+    /// Mean accuracy.
+    pub acc: f64,
+    /// Mean Jaccard.
+    pub js: f64,
+}
+
+impl Summary {
+    fn add(&mut self, c: &Confusion) {
+        self.n += 1;
+        self.dice += c.dice();
+        self.acc += c.accuracy();
+        self.js += c.jaccard();
+    }
+
+    fn mean(mut self) -> Self {
+        if self.n > 0 {
+            let n = self.n as f64;
+            self.dice /= n;
+            self.acc /= n;
+            self.js /= n;
+        }
+        self
+    }
+}
+
+/// Segments one view and compares it with `truth` (input size), inside the field of view found
+/// on the view when `use_fov` is set.
+pub fn evaluate_view(
+    chain: &mut Chain2d,
+    view: &GrayImage,
+    truth: &[bool],
+    use_fov: bool,
+) -> CliResult<Confusion> {
+    chain.run(view)?;
+    let (w, h) = (view.width, view.height);
+    let result: Vec<bool> = mask_to_size(&chain.mask, w, h)
+        .iter()
+        .map(|&v| v > 0)
+        .collect();
+    let valid: Option<Vec<bool>> = use_fov.then(|| {
+        mask_to_size(chain.outside_fov(), w, h)
+            .iter()
+            .map(|&v| v == 0)
+            .collect()
+    });
+    Ok(Confusion::count(&result, truth, valid.as_deref()))
+}
+
+fn read_truth(path: &Path, w: usize, h: usize) -> CliResult<Vec<bool>> {
+    let (mw, mh, m) = read_mask(path)?;
+    if (mw, mh) != (w, h) {
+        return Err(cli_err(format!(
+            "{}: mask is {mw}×{mh}, view is {w}×{h}",
+            path.display()
+        )));
+    }
+    Ok(m)
+}
+
+/// Evaluates the real angiograms of `dir` (`N.png` and `N_gt.png`).
+pub fn evaluate_real(chain: &mut Chain2d, dir: &Path, verbose: bool) -> CliResult<Summary> {
+    let mut names: Vec<(u32, PathBuf)> = std::fs::read_dir(dir)
+        .map_err(|e| cli_err(format!("cannot read {}: {e}", dir.display())))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter_map(|p| {
+            let stem = p.file_stem()?.to_str()?.to_owned();
+            let n: u32 = stem.parse().ok()?;
+            (p.extension()? == "png").then_some((n, p))
+        })
+        .collect();
+    names.sort();
+    let mut s = Summary::default();
+    for (n, p) in names {
+        let gt = p.with_file_name(format!("{n}_gt.png"));
+        if !gt.exists() {
+            continue;
+        }
+        let view = GrayImage::read(&p)?;
+        let truth = read_truth(&gt, view.width, view.height)?;
+        let c = evaluate_view(chain, &view, &truth, true)?;
+        if verbose {
+            println!(
+                "real {n:>3}: Dice {:.3} ACC {:.4} JS {:.3}",
+                c.dice(),
+                c.accuracy(),
+                c.jaccard()
+            );
+        }
+        s.add(&c);
+    }
+    Ok(s.mean())
+}
+
+fn case_dirs(dir: &Path) -> CliResult<Vec<PathBuf>> {
+    if dir.join("case.json").exists() {
+        return Ok(vec![dir.to_path_buf()]);
+    }
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| cli_err(format!("cannot read {}: {e}", dir.display())))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join("case.json").exists())
+        .collect();
+    v.sort();
+    Ok(v)
+}
+
+/// Evaluates simulated cases (both views of each), per kind.
+pub fn evaluate_cases(
+    chain: &mut Chain2d,
+    dir: &Path,
+    verbose: bool,
+) -> CliResult<BTreeMap<String, Summary>> {
+    let mut by_kind: BTreeMap<String, Summary> = BTreeMap::new();
+    for case in case_dirs(dir)? {
+        let meta = std::fs::read_to_string(case.join("case.json"))
+            .map_err(|e| cli_err(format!("{}: {e}", case.display())))?;
+        let meta: serde_json::Value = serde_json::from_str(&meta)
+            .map_err(|e| cli_err(format!("{}/case.json: {e}", case.display())))?;
+        let kind = meta["kind"].as_str().unwrap_or("unknown").to_owned();
+        for v in ["a", "b"] {
+            let view_path = case.join(format!("view_{v}.png"));
+            let mask_path = case.join(format!("mask_{v}.png"));
+            if !view_path.exists() || !mask_path.exists() {
+                continue;
+            }
+            let view = GrayImage::read(&view_path)?;
+            let truth = read_truth(&mask_path, view.width, view.height)?;
+            let c = evaluate_view(chain, &view, &truth, false)?;
+            if verbose {
+                println!(
+                    "{} view {v} ({kind}): Dice {:.3} ACC {:.4} JS {:.3}",
+                    case.display(),
+                    c.dice(),
+                    c.accuracy(),
+                    c.jaccard()
+                );
+            }
+            by_kind.entry(kind.clone()).or_default().add(&c);
+        }
+    }
+    Ok(by_kind.into_iter().map(|(k, s)| (k, s.mean())).collect())
+}
+
+fn print_summary(name: &str, s: &Summary) {
+    println!(
+        "{name:<12} n={:<3} Dice/F1 {:.3}  ACC {:.4}  JS {:.3}",
+        s.n, s.dice, s.acc, s.js
+    );
+}
+
+/// Runs `eval-seg`.
+pub fn run(args: &Args) -> CliResult {
+    if args.real.is_none() && args.cases.is_none() {
+        return Err(cli_err("give --real DIR and/or --cases DIR"));
+    }
+    let mut chain = Chain2d::new();
+    if let Some(dir) = &args.real {
+        let s = evaluate_real(&mut chain, dir, args.verbose)?;
+        print_summary("real", &s);
+    }
+    if let Some(dir) = &args.cases {
+        for (kind, s) in evaluate_cases(&mut chain, dir, args.verbose)? {
+            print_summary(&kind, &s);
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn confusion_figures() {
+        let r = [true, true, false, false, true];
+        let t = [true, false, true, false, true];
+        let c = Confusion::count(&r, &t, None);
+        assert_eq!(
+            c,
+            Confusion {
+                tp: 2,
+                fp: 1,
+                fn_: 1,
+                tn: 1
+            }
+        );
+        assert!((c.dice() - 4.0 / 6.0).abs() < 1e-12);
+        assert!((c.jaccard() - 0.5).abs() < 1e-12);
+        assert!((c.accuracy() - 0.6).abs() < 1e-12);
+        let valid = [true, false, true, true, true];
+        let c = Confusion::count(&r, &t, Some(&valid));
+        assert_eq!(c.fp, 0);
+    }
+}

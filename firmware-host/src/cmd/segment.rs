@@ -1,0 +1,151 @@
+//! `vesselnav segment --image IN.png --out MASK.png [--method vesselness]`: the vessel mask of
+//! one view, as an 8-bit PNG (255 vessel, 0 background) of the input's size.
+
+use crate::error::{cli_err, CliResult};
+use crate::imageio::{mask_to_size, write_png_u8, GrayImage};
+use std::path::PathBuf;
+use vesselnav_core::components::ComponentsWorkspace;
+use vesselnav_core::config::{PIPELINE_HEIGHT as PH, PIPELINE_WIDTH as PW};
+use vesselnav_core::enhance::{enhance, EnhanceParams, EnhanceWorkspace};
+use vesselnav_core::equalize::{midway_pair, EqualizeWorkspace};
+use vesselnav_core::image::{ImageF32, Mask};
+use vesselnav_core::segment::{
+    field_of_view_outside, FovParams, Segmenter, VesselnessParams, VesselnessSegmenter,
+    VesselnessWorkspace,
+};
+use vesselnav_drivers::heap::boxed_zeroed;
+
+/// Segmentation methods.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Method {
+    /// Model-free multiscale Hessian vesselness with Otsu thresholds and hysteresis.
+    #[default]
+    Vesselness,
+}
+
+/// Arguments of `segment`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Input view: 8/16-bit grayscale (or RGB) PNG or TIFF, vessels dark.
+    #[arg(long)]
+    pub image: PathBuf,
+    /// Output mask: 8-bit PNG of the input's size, 255 vessel.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Segmentation method.
+    #[arg(long, value_enum, default_value_t = Method::Vesselness)]
+    pub method: Method,
+    /// Also write the enhanced view (pipeline size) to this PNG.
+    #[arg(long)]
+    pub enhanced: Option<PathBuf>,
+}
+
+/// The per-view 2D chain at the pipeline size, with its workspaces on the heap (reused across
+/// views): midway equalisation, enhancement, field of view and vesselness segmentation.
+pub struct Chain2d {
+    /// Enhancement parameters.
+    pub enhance: EnhanceParams,
+    /// Segmentation parameters.
+    pub segment: VesselnessParams,
+    /// Field-of-view parameters.
+    pub fov: FovParams,
+    eq_ws: Box<EqualizeWorkspace>,
+    en_ws: Box<EnhanceWorkspace<PW, PH>>,
+    seg_ws: Box<VesselnessWorkspace<PW, PH>>,
+    comps: Box<ComponentsWorkspace<PW, PH>>,
+    dark: Box<Mask<PW, PH>>,
+    /// The equalised view of the last call.
+    pub equalized: Box<ImageF32<PW, PH>>,
+    /// The enhanced view of the last call.
+    pub enhanced: Box<ImageF32<PW, PH>>,
+    /// The vessel mask of the last call.
+    pub mask: Box<Mask<PW, PH>>,
+    scratch: Box<ImageF32<PW, PH>>,
+}
+
+impl Default for Chain2d {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Chain2d {
+    /// The chain with default parameters.
+    pub fn new() -> Self {
+        Self {
+            enhance: EnhanceParams::new(),
+            segment: VesselnessParams::new(),
+            fov: FovParams::new(),
+            eq_ws: boxed_zeroed(),
+            en_ws: boxed_zeroed(),
+            seg_ws: boxed_zeroed(),
+            comps: boxed_zeroed(),
+            dark: boxed_zeroed(),
+            equalized: boxed_zeroed(),
+            enhanced: boxed_zeroed(),
+            mask: boxed_zeroed(),
+            scratch: boxed_zeroed(),
+        }
+    }
+
+    /// Pixels outside the field of view found on the last view.
+    pub fn outside_fov(&self) -> &Mask<PW, PH> {
+        &self.seg_ws.outside_fov
+    }
+
+    /// Runs the chain on one view (equalised on its own) into [`Chain2d::mask`].
+    pub fn run(&mut self, view: &GrayImage) -> CliResult {
+        let raw = view.to_pipeline_u16();
+        midway_pair(
+            &raw,
+            &raw,
+            &mut self.equalized,
+            &mut self.scratch,
+            &mut self.eq_ws,
+        )
+        .map_err(|e| cli_err(format!("equalisation: {e}")))?;
+        field_of_view_outside(
+            &self.equalized,
+            &self.fov,
+            &mut self.dark,
+            &mut self.comps,
+            &mut self.seg_ws.outside_fov,
+        );
+        enhance(
+            &self.equalized,
+            &mut self.enhanced,
+            &self.enhance,
+            &mut self.en_ws,
+        )
+        .map_err(|e| cli_err(format!("enhancement: {e}")))?;
+        let mut seg = VesselnessSegmenter {
+            params: self.segment,
+            ws: &mut self.seg_ws,
+        };
+        seg.segment(&self.enhanced, &mut self.mask)
+            .map_err(|e| cli_err(format!("segmentation: {e}")))
+    }
+}
+
+/// Runs `segment`.
+pub fn run(args: &Args) -> CliResult {
+    let view = GrayImage::read(&args.image)?;
+    let mut chain = Chain2d::new();
+    match args.method {
+        Method::Vesselness => chain.run(&view)?,
+    }
+    let out = mask_to_size(&chain.mask, view.width, view.height);
+    write_png_u8(&args.out, view.width, view.height, &out)?;
+    if let Some(p) = &args.enhanced {
+        crate::imageio::write_png_unit_f32(p, PW, PH, chain.enhanced.as_slice())?;
+    }
+    let n = out.iter().filter(|&&v| v > 0).count();
+    println!(
+        "{}: {} vessel pixels of {} ({:.1}%)",
+        args.out.display(),
+        n,
+        out.len(),
+        100.0 * n as f64 / out.len() as f64
+    );
+    Ok(())
+}
