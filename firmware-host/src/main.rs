@@ -22,6 +22,10 @@ enum Command {
     XcatCheck(cmd::xcat_check::Args),
     /// Simulate a biplane angiography case (and optionally a recording) with exact ground truth.
     Simulate(cmd::simulate::Args),
+    /// Segment the vessels of one view: an 8-bit mask (255 vessel) of the input's size.
+    Segment(cmd::segment::Args),
+    /// Evaluate the segmentation (Dice, ACC, JS) on real angiograms and simulated cases.
+    EvalSeg(cmd::eval_seg::Args),
 }
 
 fn main() {
@@ -30,6 +34,8 @@ fn main() {
         Command::CheckCalib(args) => cmd::check_calib::run(&args),
         Command::XcatCheck(args) => cmd::xcat_check::run(&args),
         Command::Simulate(args) => cmd::simulate::run(&args),
+        Command::Segment(args) => cmd::segment::run(&args),
+        Command::EvalSeg(args) => cmd::eval_seg::run(&args),
     };
     if let Err(e) = result {
         eprintln!("vesselnav: {e}");

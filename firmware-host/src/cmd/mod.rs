@@ -3,3 +3,5 @@
 pub mod check_calib;
 pub mod xcat_check;
 pub mod simulate;
+pub mod eval_seg;
+pub mod segment;
