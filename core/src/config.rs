@@ -29,3 +29,12 @@ pub const MAX_RECON_BRANCHES: usize = 128;
 /// Most 3D points of a [`crate::reconstruct::Reconstruction`] (all branches together; 4096
 /// points at 0.5 mm spacing is a 2 m vessel tree).
 pub const MAX_RECON_POINTS: usize = 4096;
+/// Most nodes (end points, junction clusters, loop anchors) of a
+/// [`crate::graph::SkeletonGraph`].
+pub const MAX_GRAPH_NODES: usize = 1024;
+/// Most edges of a [`crate::graph::SkeletonGraph`].
+pub const MAX_GRAPH_EDGES: usize = 1024;
+/// Most edge points of a [`crate::graph::SkeletonGraph`], all edges together (node pixels are
+/// repeated at the ends of each edge that meets them). A 256×256 vessel skeleton has well under
+/// 2000 pixels.
+pub const MAX_GRAPH_POINTS: usize = 8192;

@@ -38,6 +38,7 @@ pub mod components;
 pub mod config;
 pub mod epipolar;
 pub mod geometry;
+pub mod graph;
 pub mod image;
 pub mod paths;
 pub mod projection;

@@ -23,7 +23,7 @@ pub enum NodeKind {
 }
 
 impl NodeKind {
-    const fn code(self) -> u8 {
+    pub(crate) const fn code(self) -> u8 {
         match self {
             Self::Endpoint => 1,
             Self::Junction => 2,
@@ -31,7 +31,7 @@ impl NodeKind {
         }
     }
 
-    const fn from_code(c: u8) -> Self {
+    pub(crate) const fn from_code(c: u8) -> Self {
         match c {
             1 => Self::Endpoint,
             2 => Self::Junction,

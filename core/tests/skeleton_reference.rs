@@ -1,10 +1,23 @@
 //! `skeleton` against scikit-image's `skeletonize`/`thin` and OpenCV's `ximgproc.thinning` on
 //! synthetic and real vessel masks (fixtures written by `tools/fixtures_skeleton.py`).
 
+use vesselnav_core::graph::{build, GraphWorkspace, SkeletonGraph};
 use vesselnav_core::image::Mask;
+use vesselnav_core::paths::{NodeKind, PathSet};
 use vesselnav_core::skeleton::{skeletonize, SkeletonParams, SkeletonWorkspace};
 
 const N: usize = 256;
+
+/// Runs `f` on a thread with a large stack: debug builds construct the 256×256 workspaces on the
+/// stack before boxing them.
+fn big_stack(f: impl FnOnce() + Send + 'static) {
+    std::thread::Builder::new()
+        .stack_size(64 << 20)
+        .spawn(f)
+        .unwrap()
+        .join()
+        .unwrap();
+}
 
 struct Case {
     name: String,
@@ -86,6 +99,10 @@ fn f1(ours: &Mask<N, N>, reference: &Mask<N, N>) -> f64 {
 
 #[test]
 fn thinning_agrees_with_scikit_image_and_opencv() {
+    big_stack(thinning_agrees_with_scikit_image_and_opencv_body);
+}
+
+fn thinning_agrees_with_scikit_image_and_opencv_body() {
     let cases = parse();
     assert!(cases.len() >= 8, "fixture cases missing");
     let mut skel = Box::new(Mask::<N, N>::filled(false));
@@ -114,6 +131,10 @@ fn thinning_agrees_with_scikit_image_and_opencv() {
 
 #[test]
 fn pruned_skeleton_stays_on_the_reference() {
+    big_stack(pruned_skeleton_stays_on_the_reference_body);
+}
+
+fn pruned_skeleton_stays_on_the_reference_body() {
     // Pruning and removal of short pieces only take pixels away: what is left lies on
     // scikit-image's skeleton (within 1 px) almost everywhere.
     let mut skel = Box::new(Mask::<N, N>::filled(false));
@@ -130,5 +151,32 @@ fn pruned_skeleton_stays_on_the_reference() {
         let p = hit_rate(&skel, r);
         println!("{:<10} {st:?} precision {p:.4}", c.name);
         assert!(p >= 0.95, "{}: precision {p:.4}", c.name);
+    }
+}
+
+#[test]
+fn real_skeletons_fit_the_graph_and_path_set() {
+    big_stack(real_skeletons_fit_the_graph_and_path_set_body);
+}
+
+fn real_skeletons_fit_the_graph_and_path_set_body() {
+    let mut skel = Box::new(Mask::<N, N>::filled(false));
+    let mut ws = Box::new(SkeletonWorkspace::<N, N>::new());
+    let mut g = Box::new(SkeletonGraph::new());
+    let mut gws = Box::new(GraphWorkspace::<N, N>::new());
+    let mut paths = Box::new(PathSet::new());
+    for c in parse() {
+        skeletonize(&c.mask, &mut skel, &SkeletonParams::DEFAULT, &mut ws).unwrap();
+        let st = build(&skel, &mut g, &mut gws).unwrap();
+        g.to_paths(&mut paths).unwrap();
+        println!("{:<10} {st:?}", c.name);
+        assert_eq!(paths.num_paths(), st.edges);
+        if c.name.starts_with("real_") {
+            // A coronary tree: tips and bifurcations, every path attached to at least one of them.
+            assert!(st.endpoints >= 3 && st.junctions >= 1, "{}: {st:?}", c.name);
+            for i in 0..paths.num_paths() {
+                assert!(paths.ends(i).iter().any(|&k| k != NodeKind::Other));
+            }
+        }
     }
 }

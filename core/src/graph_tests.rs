@@ -1,0 +1,326 @@
+use super::*;
+use crate::config::MAX_PATHS;
+use crate::skeleton::{skeletonize, SkeletonParams, SkeletonWorkspace};
+use proptest::prelude::*;
+
+/// Draws a one-pixel 8-connected digital line from `a` to `b` (both included).
+fn line<const W: usize, const H: usize>(m: &mut Mask<W, H>, a: (i32, i32), b: (i32, i32)) {
+    let n = (b.0 - a.0).abs().max((b.1 - a.1).abs()).max(1);
+    for t in 0..=n {
+        let x = a.0 + ((b.0 - a.0) * t + n / 2 * (b.0 - a.0).signum()) / n;
+        let y = a.1 + ((b.1 - a.1) * t + n / 2 * (b.1 - a.1).signum()) / n;
+        m.set(x as usize, y as usize, true);
+    }
+}
+
+fn capsule<const W: usize, const H: usize>(
+    m: &mut Mask<W, H>,
+    a: (f32, f32),
+    b: (f32, f32),
+    r: f32,
+) {
+    for y in 0..H {
+        for x in 0..W {
+            let (px, py) = (x as f32, y as f32);
+            let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+            let t = (((px - a.0) * dx + (py - a.1) * dy) / (dx * dx + dy * dy)).clamp(0.0, 1.0);
+            let (qx, qy) = (a.0 + t * dx - px, a.1 + t * dy - py);
+            if qx * qx + qy * qy <= r * r {
+                m.set(x, y, true);
+            }
+        }
+    }
+}
+
+fn graph_of<const W: usize, const H: usize>(
+    m: &Mask<W, H>,
+) -> (Box<SkeletonGraph>, Result<GraphStats, GraphError>) {
+    let mut g = Box::new(SkeletonGraph::new());
+    let mut ws = Box::new(GraphWorkspace::<W, H>::new());
+    let r = build(m, &mut g, &mut ws);
+    (g, r)
+}
+
+fn skeleton_of<const W: usize, const H: usize>(m: &Mask<W, H>) -> Box<Mask<W, H>> {
+    let mut s = Box::new(Mask::filled(false));
+    let mut ws = Box::new(SkeletonWorkspace::<W, H>::new());
+    skeletonize(m, &mut s, &SkeletonParams::DEFAULT, &mut ws).unwrap();
+    s
+}
+
+fn cheb(a: [u16; 2], b: [u16; 2]) -> u16 {
+    a[0].abs_diff(b[0]).max(a[1].abs_diff(b[1]))
+}
+
+/// Every edge starts and ends at its nodes' pixels, and its points are 8-adjacent except for the
+/// step between a junction's representative pixel and the cluster pixel where the edge leaves.
+fn check_edges(g: &SkeletonGraph, max_jump: u16) {
+    for e in 0..g.num_edges() {
+        let [a, b] = g.edge_nodes(e).unwrap();
+        let pts = g.edge_points(e);
+        assert!(pts.len() >= 2, "edge {e}");
+        assert_eq!(pts[0], g.node_pos(a).unwrap(), "edge {e} start");
+        assert_eq!(*pts.last().unwrap(), g.node_pos(b).unwrap(), "edge {e} end");
+        for (k, w) in pts.windows(2).enumerate() {
+            let inner = k > 0 && k + 2 < pts.len();
+            let limit = if inner { 1 } else { max_jump };
+            assert!(cheb(w[0], w[1]) <= limit, "edge {e} step {k}: {:?}", w);
+        }
+    }
+}
+
+#[test]
+fn y_shape_gives_three_paths_with_the_right_ends() {
+    let mut m = Box::new(Mask::<48, 48>::filled(false));
+    line(&mut m, (20, 44), (20, 20));
+    line(&mut m, (20, 20), (5, 5));
+    line(&mut m, (20, 20), (35, 5));
+    let (g, st) = graph_of(&m);
+    let st = st.unwrap();
+    assert_eq!(
+        (st.endpoints, st.junctions, st.edges, st.loops),
+        (3, 1, 3, 0)
+    );
+    check_edges(&g, 1);
+    let j = (0..g.num_nodes())
+        .find(|&i| g.node_kind(i) == NodeKind::Junction)
+        .unwrap();
+    assert_eq!(g.node_pos(j), Some([20, 20]));
+    assert_eq!(g.node_degree(j), 3);
+    // Every skeleton pixel is on a path; the junction pixel is shared by the three.
+    assert_eq!(st.points, m.count() + 2);
+
+    let mut paths = Box::new(PathSet::new());
+    g.to_paths(&mut paths).unwrap();
+    assert_eq!(paths.num_paths(), 3);
+    let mut tips = vec![];
+    for i in 0..3 {
+        let ends = paths.ends(i);
+        let p = paths.path(i);
+        let (tip, junction) = match ends {
+            [NodeKind::Endpoint, NodeKind::Junction] => (p[0], *p.last().unwrap()),
+            [NodeKind::Junction, NodeKind::Endpoint] => (*p.last().unwrap(), p[0]),
+            other => panic!("path {i} ends {other:?}"),
+        };
+        assert_eq!(junction, [20.0, 20.0]);
+        tips.push((tip[0] as i32, tip[1] as i32));
+        for w in p.windows(2) {
+            let d = (w[0][0] - w[1][0]).abs().max((w[0][1] - w[1][1]).abs());
+            assert_eq!(d, 1.0, "path {i} not ordered: {w:?}");
+        }
+    }
+    tips.sort();
+    assert_eq!(tips, vec![(5, 5), (20, 44), (35, 5)]);
+    let lens: Vec<usize> = (0..3).map(|i| paths.path(i).len()).collect();
+    assert!(
+        lens.contains(&25) && lens.iter().filter(|&&l| l == 16).count() == 2,
+        "{lens:?}"
+    );
+}
+
+#[test]
+fn thick_shapes_through_skeletonize() {
+    let mut y = Box::new(Mask::<96, 96>::filled(false));
+    capsule(&mut y, (48.0, 92.0), (48.0, 48.0), 4.0);
+    capsule(&mut y, (48.0, 48.0), (10.0, 8.0), 3.5);
+    capsule(&mut y, (48.0, 48.0), (86.0, 8.0), 3.0);
+    let (g, st) = graph_of(&skeleton_of(&y));
+    let st = st.unwrap();
+    assert_eq!((st.endpoints, st.junctions, st.edges), (3, 1, 3), "{st:?}");
+    check_edges(&g, 2);
+
+    let mut cross = Box::new(Mask::<96, 96>::filled(false));
+    capsule(&mut cross, (8.0, 48.0), (88.0, 48.0), 4.0);
+    capsule(&mut cross, (48.0, 8.0), (48.0, 88.0), 4.0);
+    let (g, st) = graph_of(&skeleton_of(&cross));
+    let st = st.unwrap();
+    assert_eq!((st.endpoints, st.edges), (4, 4), "{st:?}");
+    assert!(st.junctions == 1 || st.junctions == 2, "{st:?}");
+    check_edges(&g, 2);
+}
+
+#[test]
+fn ring_is_one_closed_loop() {
+    let mut m = Box::new(Mask::<64, 64>::filled(false));
+    for y in 0..64 {
+        for x in 0..64 {
+            let r2 = (x as f32 - 32.0).powi(2) + (y as f32 - 32.0).powi(2);
+            if (144.0..=324.0).contains(&r2) {
+                m.set(x, y, true);
+            }
+        }
+    }
+    let s = skeleton_of(&m);
+    let (g, st) = graph_of(&s);
+    let st = st.unwrap();
+    assert_eq!((st.nodes, st.loops, st.edges), (1, 1, 1), "{st:?}");
+    assert_eq!(g.node_kind(0), NodeKind::Other);
+    let p = g.edge_points(0);
+    assert_eq!(p[0], *p.last().unwrap(), "closed");
+    assert_eq!(p.len(), s.count() + 1);
+    check_edges(&g, 1);
+    assert!(g.edge_length(0) > 2.0 * 3.0 * 14.0, "{}", g.edge_length(0));
+}
+
+#[test]
+fn straight_line_length_and_empty_skeleton() {
+    let mut m = Box::new(Mask::<32, 8>::filled(false));
+    line(&mut m, (2, 3), (29, 3));
+    let (g, st) = graph_of(&m);
+    assert_eq!(st.unwrap().edges, 1);
+    assert_eq!(g.edge_length(0), 27.0);
+    assert_eq!(g.edge_points(0).len(), 28);
+    let (g, st) = graph_of(&Mask::<32, 8>::filled(false));
+    assert_eq!(st.unwrap(), GraphStats::default());
+    assert_eq!(g.num_nodes(), 0);
+    // An isolated pixel is an end point with no edge; two touching pixels are one edge.
+    let mut m = Mask::<8, 8>::filled(false);
+    m.set(1, 1, true);
+    m.set(5, 5, true);
+    m.set(6, 5, true);
+    let (g, st) = graph_of(&m);
+    assert_eq!((st.unwrap().endpoints, g.num_edges()), (3, 1));
+    assert_eq!(g.edge_points(0), &[[5, 5], [6, 5]]);
+}
+
+#[test]
+fn shortest_path_takes_the_short_branch() {
+    // A ---- J1 ==(short top / long bottom detour)== J2 ---- B, plus a separate line.
+    let mut m = Box::new(Mask::<64, 48>::filled(false));
+    line(&mut m, (2, 10), (20, 10));
+    line(&mut m, (20, 10), (40, 10));
+    line(&mut m, (40, 10), (60, 10));
+    // Corners cut diagonally, as a thinned skeleton has them.
+    line(&mut m, (20, 10), (20, 29));
+    line(&mut m, (21, 30), (39, 30));
+    line(&mut m, (40, 29), (40, 10));
+    line(&mut m, (5, 44), (50, 44));
+    let (g, st) = graph_of(&m);
+    let st = st.unwrap();
+    assert_eq!((st.endpoints, st.junctions), (4, 2), "{st:?}");
+    let find = |p: [u16; 2]| {
+        (0..g.num_nodes())
+            .find(|&i| g.node_pos(i) == Some(p))
+            .unwrap()
+    };
+    let (a, b, c) = (find([2, 10]), find([60, 10]), find([5, 44]));
+    let mut out = Box::new(GraphPath::new());
+    let len = g.shortest_path(a, b, &mut out).unwrap();
+    assert_eq!(len, 58.0);
+    assert_eq!(out.num_edges(), 3);
+    let px: Vec<[u16; 2]> = out.pixels(&g).collect();
+    assert_eq!(px.len(), 59);
+    assert_eq!((px[0], px[58]), ([2, 10], [60, 10]));
+    assert!(px.iter().all(|p| p[1] == 10), "took the detour");
+    // Backwards gives the same length, the reversed pixels.
+    assert_eq!(g.shortest_path(b, a, &mut out).unwrap(), 58.0);
+    let back: Vec<[u16; 2]> = out.pixels(&g).collect();
+    assert_eq!(back.iter().rev().copied().collect::<Vec<_>>(), px);
+    assert_eq!(g.shortest_path(a, c, &mut out), Err(GraphError::NoPath));
+    assert_eq!(g.shortest_path(a, 999, &mut out), Err(GraphError::BadNode));
+    assert_eq!(g.shortest_path(a, a, &mut out), Ok(0.0));
+    assert_eq!(out.num_edges(), 0);
+}
+
+#[test]
+fn capacities_are_errors() {
+    // Isolated pixels every other pixel: far more end points than MAX_GRAPH_NODES.
+    let mut dots = Box::new(Mask::<128, 128>::filled(false));
+    for y in (0..128).step_by(2) {
+        for x in (0..128).step_by(2) {
+            dots.set(x, y, true);
+        }
+    }
+    assert_eq!(graph_of(&dots).1, Err(GraphError::TooManyNodes));
+    // A serpentine line longer than MAX_GRAPH_POINTS.
+    let mut snake = Box::new(Mask::<256, 256>::filled(false));
+    for r in 0..64 {
+        let y = 4 * r;
+        line(&mut snake, (1, y), (254, y));
+        let x = if r % 2 == 0 { 254 } else { 1 };
+        if r < 63 {
+            line(&mut snake, (x, y), (x, y + 4));
+        }
+    }
+    assert!(snake.count() > MAX_GRAPH_POINTS);
+    assert_eq!(graph_of(&snake).1, Err(GraphError::TooManyPoints));
+    // More edges than a PathSet holds.
+    let mut dashes = Box::new(Mask::<128, 128>::filled(false));
+    for k in 0..(MAX_PATHS + 10) {
+        let (x, y) = (4 * (k % 30) as i32, 4 * (k / 30) as i32);
+        line(&mut dashes, (x, y), (x + 2, y));
+    }
+    let (g, st) = graph_of(&dashes);
+    assert_eq!(st.unwrap().edges, MAX_PATHS + 10);
+    let mut paths = Box::new(PathSet::new());
+    assert_eq!(g.to_paths(&mut paths), Err(PathError::TooManyPaths));
+}
+
+fn random_mask(bits: &[u8], density: u8) -> Box<Mask<32, 32>> {
+    let mut m = Box::new(Mask::<32, 32>::filled(false));
+    for (p, &b) in m.as_mut_slice().iter_mut().zip(bits) {
+        *p = b < density;
+    }
+    m
+}
+
+fn check_cover(m: &Mask<32, 32>, g: &SkeletonGraph) {
+    let mut seen = Box::new(Mask::<32, 32>::filled(false));
+    for e in 0..g.num_edges() {
+        for p in g.edge_points(e) {
+            assert_eq!(
+                m.get(p[0] as usize, p[1] as usize),
+                Some(true),
+                "point off the skeleton"
+            );
+            seen.set(p[0] as usize, p[1] as usize, true);
+        }
+    }
+    for n in 0..g.num_nodes() {
+        let p = g.node_pos(n).unwrap();
+        seen.set(p[0] as usize, p[1] as usize, true);
+    }
+    let s = m.as_slice();
+    for i in 0..32 * 32 {
+        if s[i] && code::<32, 32>(s, i).count_ones() <= 2 {
+            assert!(seen.as_slice()[i], "pixel {i} on no edge");
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(96))]
+
+    #[test]
+    fn any_mask_builds_or_errs(bits in proptest::collection::vec(any::<u8>(), 32 * 32), density in 10u8..250) {
+        let m = random_mask(&bits, density);
+        let (g, st) = graph_of(&m);
+        if st.is_ok() {
+            check_cover(&m, &g);
+            let degrees: usize = (0..g.num_nodes()).map(|n| g.node_degree(n)).sum();
+            prop_assert_eq!(degrees, 2 * g.num_edges());
+        }
+        let s = skeleton_of(&m);
+        let (g, st) = graph_of(&s);
+        let st = st.unwrap();
+        check_cover(&s, &g);
+        check_edges(&g, 3);
+        prop_assert_eq!(st.nodes, st.endpoints + st.junctions + st.loops);
+        let mut out = GraphPath::new();
+        for a in 0..g.num_nodes().min(4) {
+            for b in 0..g.num_nodes().min(4) {
+                match g.shortest_path(a, b, &mut out) {
+                    Ok(len) => {
+                        let px: Vec<[u16; 2]> = out.pixels(&g).collect();
+                        if a != b {
+                            prop_assert_eq!(px[0], g.node_pos(a).unwrap());
+                            prop_assert_eq!(*px.last().unwrap(), g.node_pos(b).unwrap());
+                        }
+                        prop_assert!(len >= 0.0);
+                    }
+                    Err(e) => prop_assert_eq!(e, GraphError::NoPath),
+                }
+            }
+        }
+    }
+}
