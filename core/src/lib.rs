@@ -47,6 +47,7 @@ pub mod epipolar;
 pub mod equalize;
 pub mod geometry;
 pub mod guided;
+pub mod graph;
 pub mod image;
 pub mod paths;
 pub mod projection;

@@ -9,6 +9,7 @@
 
 use vesselnav_core::assignment::AssignmentWorkspace;
 use vesselnav_core::components::ComponentsWorkspace;
+use vesselnav_core::graph::{GraphPath, GraphWorkspace, SkeletonGraph};
 use vesselnav_core::image::Image;
 use vesselnav_core::paths::PathSet;
 use vesselnav_core::shape_context::ShapeContexts;
@@ -74,6 +75,13 @@ unsafe impl<const W: usize, const H: usize> ZeroInit
 // SAFETY: images of `u32` and `u8` only; the all-zero workspace is the one `new()` builds.
 unsafe impl<const W: usize, const H: usize> ZeroInit for SkeletonWorkspace<W, H> {}
 
+// SAFETY: images of `u8` and `u32` only.
+unsafe impl<const W: usize, const H: usize> ZeroInit for GraphWorkspace<W, H> {}
+// SAFETY: arrays of integers and floats; all-zero is the empty graph `new()` builds.
+unsafe impl ZeroInit for SkeletonGraph {}
+// SAFETY: arrays of integers, floats and `(f32, u32)` pairs; all-zero is the empty path.
+unsafe impl ZeroInit for GraphPath {}
+
 /// Allocates a zero-initialised `T` directly on the heap.
 #[cfg(feature = "std")]
 pub fn boxed_zeroed<T: ZeroInit>() -> Box<T> {
@@ -109,5 +117,19 @@ mod tests {
     fn zeroed_segmentation_workspace_is_whole_field_of_view() {
         let ws = boxed_zeroed::<vesselnav_core::segment::VesselnessWorkspace<256, 256>>();
         assert_eq!(ws.outside_fov.count(), 0);
+    fn zeroed_skeleton_workspaces_are_empty() {
+        use vesselnav_core::graph::build;
+        use vesselnav_core::skeleton::{skeletonize, SkeletonParams};
+        let mask = boxed_zeroed::<Image<bool, 256, 256>>();
+        let mut skel = boxed_zeroed::<Image<bool, 256, 256>>();
+        let mut sws = boxed_zeroed::<SkeletonWorkspace<256, 256>>();
+        let st = skeletonize(&mask, &mut skel, &SkeletonParams::DEFAULT, &mut sws).unwrap();
+        assert_eq!(st.pixels, 0);
+        let mut g = boxed_zeroed::<SkeletonGraph>();
+        assert_eq!(g.num_nodes(), 0);
+        let mut gws = boxed_zeroed::<GraphWorkspace<256, 256>>();
+        assert_eq!(build(&skel, &mut g, &mut gws).unwrap().nodes, 0);
+        let path = boxed_zeroed::<GraphPath>();
+        assert_eq!(path.num_edges(), 0);
     }
 }
