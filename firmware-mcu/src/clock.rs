@@ -38,7 +38,8 @@ pub struct InstructionClock {
 
 #[inline(always)]
 fn write(reg: usize, v: u32) {
-    // SAFETY: `reg` is one of the CMSDK APB timer 0 registers of the mps2-an386 memory map.
+    // SAFETY: `reg` is one of the CMSDK APB timer 0 registers of the mps2-an386 memory map, or
+    // a debug register of the Cortex-M4 (DEMCR, DWT).
     unsafe { write_volatile(reg as *mut u32, v) }
 }
 
@@ -61,6 +62,20 @@ fn spin(n: u32) {
             options(nomem, nostack)
         )
     }
+}
+
+/// What `DWT.CYCCNT`, the usual Cortex-M cycle counter, counts over a loop of 2000 instructions
+/// after enabling it (`DEMCR.TRCENA`, `DWT_CTRL.CYCCNTENA`). Printed at start-up as the reason
+/// the harness uses the timer: QEMU does not emulate it.
+pub fn dwt_cycles_probe() -> u32 {
+    const DEMCR: usize = 0xE000_EDFC;
+    const DWT_CTRL: usize = 0xE000_1000;
+    const DWT_CYCCNT: usize = 0xE000_1004;
+    write(DEMCR, read(DEMCR) | 1 << 24);
+    write(DWT_CTRL, read(DWT_CTRL) | 1);
+    let before = read(DWT_CYCCNT);
+    spin(core::hint::black_box(1000));
+    read(DWT_CYCCNT).wrapping_sub(before)
 }
 
 impl InstructionClock {

@@ -186,8 +186,10 @@ pub fn run(groups: &[&[Check]]) -> ! {
         }
     };
     hprintln!(
-        "instruction clock: CMSDK APB timer 0, {} ticks per 1000 instructions",
-        clock.ticks_per_kilo_instruction()
+        "instruction clock: CMSDK APB timer 0, {} ticks per 1000 instructions \
+         (DWT.CYCCNT counted {} over 2000 instructions)",
+        clock.ticks_per_kilo_instruction(),
+        clock::dwt_cycles_probe()
     );
     let mut meter = Meter {
         clock,
