@@ -20,6 +20,8 @@ enum Command {
     CheckCalib(cmd::check_calib::Args),
     /// Simulate a biplane angiography case (and optionally a recording) with exact ground truth.
     Simulate(cmd::simulate::Args),
+    /// Compare simulated coronary angiograms with real ones (side-by-side PNG and statistics).
+    SimRealism(cmd::sim_realism::Args),
 }
 
 fn main() {
@@ -27,6 +29,7 @@ fn main() {
     let result = match cli.command {
         Command::CheckCalib(args) => cmd::check_calib::run(&args),
         Command::Simulate(args) => cmd::simulate::run(&args),
+        Command::SimRealism(args) => cmd::sim_realism::run(&args),
     };
     if let Err(e) = result {
         eprintln!("vesselnav: {e}");

@@ -1,4 +1,5 @@
 //! One module per `vesselnav` subcommand: its `Args` (clap) and its `run`.
 
 pub mod check_calib;
+pub mod sim_realism;
 pub mod simulate;

@@ -2,7 +2,7 @@
 //! distractors seen consistently by both views (ribs, spine, a contrast-filled catheter).
 
 use super::rng::Rng;
-use super::xray::Segment;
+use super::xray::{RayCaster, Segment};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
@@ -12,10 +12,19 @@ pub struct AnatomyParams {
     /// Mean line integral of the body (soft tissue), dimensionless (default 2.6: about 13 cm of
     /// water-equivalent tissue at 70 keV).
     pub body_attenuation: f64,
-    /// Peak amplitude of the low-frequency tissue blobs, line-integral units (default 0.35).
+    /// Peak amplitude of the low-frequency tissue blobs, line-integral units (default 0.5).
     pub blob_amplitude: f64,
     /// Number of tissue blobs per view (default 7).
     pub blob_count: usize,
+    /// Amplitudes of the mottled texture (lung markings, overlapping tissue) at cell sizes of
+    /// 1/8, 1/16 and 1/32 of the field, line-integral units (default 0.08, 0.05, 0.03).
+    pub texture: [f64; 3],
+    /// Excess attenuation of the heart (blood and muscle) over the lungs around it, per
+    /// millimetre; 0 turns the heart shadow off (default 0.004).
+    pub heart_mu: f64,
+    /// The heart shadow's size relative to the surface the coronaries lie on (default 1.25:
+    /// pericardial fat and the far wall extend beyond the epicardial arteries).
+    pub heart_scale: f64,
     /// Amplitude of the linear gradient across the field, line-integral units (default 0.25).
     pub gradient: f64,
     /// Extra attenuation below the diaphragm dome (liver), line-integral units; 0 turns it off
@@ -25,11 +34,12 @@ pub struct AnatomyParams {
     pub rib_pairs: usize,
     /// Rib radius, millimetres (default 5).
     pub rib_radius_mm: f64,
-    /// Excess attenuation of rib bone over soft tissue, per millimetre (default 0.025).
+    /// Excess attenuation of rib bone over soft tissue, per millimetre (default 0.006: ribs are
+    /// thin cortical shells, faint behind the heart).
     pub rib_mu: f64,
-    /// Spine: radius in millimetres, 0 turns it off (default 16).
+    /// Spine: radius in millimetres, 0 turns it off (default 20).
     pub spine_radius_mm: f64,
-    /// Excess attenuation of the vertebrae, per millimetre (default 0.02).
+    /// Excess attenuation of the vertebrae, per millimetre (default 0.004).
     pub spine_mu: f64,
     /// Catheter radius, millimetres; 0 turns it off (default 0.9: a 6 F guiding catheter with
     /// its wall).
@@ -43,15 +53,18 @@ impl Default for AnatomyParams {
     fn default() -> Self {
         Self {
             body_attenuation: 2.6,
-            blob_amplitude: 0.35,
+            blob_amplitude: 0.5,
             blob_count: 7,
+            texture: [0.08, 0.05, 0.03],
+            heart_mu: 0.004,
+            heart_scale: 1.25,
             gradient: 0.25,
             diaphragm: 0.45,
             rib_pairs: 9,
             rib_radius_mm: 5.0,
-            rib_mu: 0.025,
-            spine_radius_mm: 16.0,
-            spine_mu: 0.02,
+            rib_mu: 0.006,
+            spine_radius_mm: 20.0,
+            spine_mu: 0.004,
             catheter_radius_mm: 0.9,
             catheter_mu_factor: 0.9,
         }
@@ -65,6 +78,8 @@ impl AnatomyParams {
             body_attenuation: 2.0,
             blob_amplitude: 0.08,
             blob_count: 3,
+            texture: [0.01, 0.0, 0.0],
+            heart_mu: 0.0,
             gradient: 0.1,
             diaphragm: 0.0,
             rib_pairs: 0,
@@ -80,6 +95,7 @@ impl AnatomyParams {
             body_attenuation: 1.2,
             blob_amplitude: 0.2,
             diaphragm: 0.2,
+            heart_mu: 0.003,
             rib_pairs: 0,
             spine_radius_mm: 6.0,
             catheter_radius_mm: 0.0,
@@ -113,6 +129,11 @@ pub fn body_field(rng: &mut Rng, w: usize, h: usize, p: &AnatomyParams) -> Vec<f
     let dome_y = rng.range(0.7, 0.95);
     let dome_k = rng.range(0.5, 1.2);
     let mut out = vec![0.0f32; w * h];
+    for (amp, div) in p.texture.iter().zip([8usize, 16, 32]) {
+        if *amp > 0.0 {
+            value_noise(rng, (w, h), (w / div).max(2), *amp, &mut out);
+        }
+    }
     for y in 0..h {
         let fy = y as f64 / h.max(1) as f64;
         for x in 0..w {
@@ -127,10 +148,54 @@ pub fn body_field(rng: &mut Rng, w: usize, h: usize, p: &AnatomyParams) -> Vec<f
                 let edge = dome_y + dome_k * (fx - dome_x) * (fx - dome_x);
                 l += p.diaphragm / (1.0 + (-(fy - edge) / 0.04).exp());
             }
-            out[y * w + x] = l as f32;
+            out[y * w + x] += l as f32;
         }
     }
     out
+}
+
+/// Adds smooth random texture: uniform values in `[-amp, amp]` on a grid of `cell`-pixel cells,
+/// interpolated with a smoothstep.
+fn value_noise(rng: &mut Rng, (w, h): (usize, usize), cell: usize, amp: f64, out: &mut [f32]) {
+    let (gw, gh) = (w / cell + 2, h / cell + 2);
+    let grid: Vec<f64> = (0..gw * gh).map(|_| rng.range(-amp, amp)).collect();
+    let smooth = |t: f64| t * t * (3.0 - 2.0 * t);
+    for y in 0..h {
+        let fy = y as f64 / cell as f64;
+        let (y0, ty) = (fy.floor() as usize, smooth(fy.fract()));
+        for x in 0..w {
+            let fx = x as f64 / cell as f64;
+            let (x0, tx) = (fx.floor() as usize, smooth(fx.fract()));
+            let g = |xx: usize, yy: usize| grid[yy * gw + xx];
+            let top = g(x0, y0) * (1.0 - tx) + g(x0 + 1, y0) * tx;
+            let bot = g(x0, y0 + 1) * (1.0 - tx) + g(x0 + 1, y0 + 1) * tx;
+            out[y * w + x] += (top * (1.0 - ty) + bot * ty) as f32;
+        }
+    }
+}
+
+/// Adds `mu ×` the chord of every pixel centre's ray through the axis-aligned ellipsoid
+/// (`centre`, `semi` axes, millimetres) to `li`.
+pub fn add_ellipsoid(
+    rc: &RayCaster,
+    (w, h): (usize, usize),
+    centre: Vector3<f64>,
+    semi: Vector3<f64>,
+    mu: f64,
+    li: &mut [f32],
+) {
+    let o = (rc.source() - centre).component_div(&semi);
+    for y in 0..h {
+        for x in 0..w {
+            let d = rc.direction(x as f64, y as f64).component_div(&semi);
+            let a = d.norm_squared();
+            let b = o.dot(&d);
+            let disc = b * b - a * (o.norm_squared() - 1.0);
+            if disc > 0.0 {
+                li[y * w + x] += (mu * 2.0 * disc.sqrt() / a) as f32;
+            }
+        }
+    }
 }
 
 fn polyline(points: &[Vector3<f64>], radius: f64, mu: f64, out: &mut Vec<Segment>) {

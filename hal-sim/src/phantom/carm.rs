@@ -36,7 +36,8 @@ pub struct CArmParams {
     /// Source-to-isocentre distance as a fraction of the SID (default 0.75: magnification 1.33,
     /// SOD 300 mm at SID 400).
     pub sod_fraction: f64,
-    /// Detector side length, millimetres (default 200). The pixel pitch is this over the image
+    /// Detector side length, millimetres (default 140: a cardiac field of about 10 cm at the
+    /// isocentre, as zoomed coronary runs use). The pixel pitch is this over the image
     /// size, so a case looks the same at every `--size`.
     pub detector_mm: f64,
     /// Where the isocentre sits in world coordinates, millimetres (default 0: on the tree's centre).
@@ -59,7 +60,7 @@ impl Default for CArmParams {
             },
             sid_mm: 400.0,
             sod_fraction: 0.75,
-            detector_mm: 200.0,
+            detector_mm: 140.0,
             iso_offset_mm: [0.0; 3],
             principal_offset_px: [[3.0, -2.0], [-2.0, 4.0]],
         }

@@ -11,7 +11,7 @@
 //!   gt_proj_a.csv gt_proj_b.csv  branch,index,u_px,v_px,visible (the centerline projected)
 //! ```
 
-use super::anatomy::{body_field, distractors, AnatomyParams};
+use super::anatomy::{add_ellipsoid, body_field, distractors, AnatomyParams};
 use super::carm::{CArm, CArmParams};
 use super::rng::Rng;
 use super::tree::{self, Kind, TreeParams, VesselTree};
@@ -86,7 +86,7 @@ pub struct CaseParams {
     pub anatomy: AnatomyParams,
     /// The detector chain.
     pub detector: DetectorParams,
-    /// Excess attenuation of contrast-filled blood, per millimetre (defaults: 0.09 for phantom
+    /// Excess attenuation of contrast-filled blood, per millimetre (defaults: 0.17 for phantom
     /// and coronary, 0.07 for thin).
     pub contrast_mu_per_mm: f64,
     /// Rays per pixel side for anti-aliasing vessels and catheter (default 4: 16 rays a pixel).
@@ -100,9 +100,9 @@ impl CaseParams {
     /// Defaults for `kind`, `seed` and a `size × size` detector.
     pub fn new(kind: Kind, seed: u64, size: usize) -> Self {
         let (anatomy, mu) = match kind {
-            Kind::Phantom => (AnatomyParams::tank(), 0.09),
+            Kind::Phantom => (AnatomyParams::tank(), 0.17),
             Kind::Thin => (AnatomyParams::small_animal(), 0.07),
-            Kind::Coronary | Kind::File => (AnatomyParams::default(), 0.09),
+            Kind::Coronary | Kind::File => (AnatomyParams::default(), 0.17),
         };
         Self {
             kind,
@@ -167,11 +167,12 @@ const STREAM_FIELD: u64 = 10;
 const STREAM_GAIN: u64 = 20;
 const STREAM_NOISE: u64 = 1000;
 
-/// The tree of a case: the custom one, or a random one of its kind, centred on the origin.
-pub fn make_tree(p: &CaseParams) -> Result<VesselTree, CaseError> {
+/// The tree of a case: the custom one, or a random one of its kind, centred on the origin; and
+/// the centre of the heart it lies on.
+pub fn make_tree(p: &CaseParams) -> Result<(VesselTree, Vector3<f64>), CaseError> {
     let mut rng = Rng::stream(p.seed, STREAM_TREE);
     let mut t = match (p.kind, &p.custom_tree) {
-        (_, Some(t)) => return Ok(t.clone()),
+        (_, Some(t)) => return Ok((t.clone(), t.bbox_centre())),
         (Kind::Phantom, None) => tree::phantom(&mut rng, &p.tree),
         (Kind::Coronary, None) => tree::coronary(&mut rng, &p.tree),
         (Kind::Thin, None) => tree::thin(&mut rng, &p.tree, p.carm.mm_per_px_at_iso(256)),
@@ -183,12 +184,12 @@ pub fn make_tree(p: &CaseParams) -> Result<VesselTree, CaseError> {
     };
     let c = t.bbox_centre();
     t.translate(-c);
-    Ok(t)
+    Ok((t, -c))
 }
 
 impl Scene {
-    /// Builds the static scene for `p` around `tree`.
-    pub fn new(p: &CaseParams, tree: &VesselTree) -> Result<Self, CaseError> {
+    /// Builds the static scene for `p` around `tree`, whose heart is centred at `heart`.
+    pub fn new(p: &CaseParams, tree: &VesselTree, heart: Vector3<f64>) -> Result<Self, CaseError> {
         if p.size < 16 || p.size > 4096 {
             return Err(CaseError::BadParams(format!(
                 "size {} outside 16..=4096",
@@ -215,13 +216,16 @@ impl Scene {
             s.p1 += iso;
         }
         let (bones, catheter) = (d.bones, d.catheter);
+        let semi = Vector3::from(p.tree.heart_semi_axes_mm) * p.anatomy.heart_scale;
         let fields = [0, 1].map(|v| {
-            body_field(
-                &mut Rng::stream(p.seed, STREAM_FIELD + v as u64),
-                p.size,
-                p.size,
-                &p.anatomy,
-            )
+            let mut rng = Rng::stream(p.seed, STREAM_FIELD + v as u64);
+            let mut f = body_field(&mut rng, p.size, p.size, &p.anatomy);
+            if p.anatomy.heart_mu > 0.0 {
+                let rc = RayCaster::new(&carm.cameras[v], p.size, p.size);
+                let mu = p.anatomy.heart_mu;
+                add_ellipsoid(&rc, (p.size, p.size), heart, semi, mu, &mut f);
+            }
+            f
         });
         let mut g = Rng::stream(p.seed, STREAM_GAIN);
         let [lo, hi] = p.detector.gain_range;
@@ -316,8 +320,8 @@ pub struct Case {
 
 /// Generates the case `p` describes: a full contrast fill at rest.
 pub fn generate(p: &CaseParams) -> Result<Case, CaseError> {
-    let tree = make_tree(p)?;
-    let scene = Scene::new(p, &tree)?;
+    let (tree, heart) = make_tree(p)?;
+    let scene = Scene::new(p, &tree, heart)?;
     let frame = scene.render(&tree, None, 0, 1.0);
     Ok(Case { scene, tree, frame })
 }

@@ -8,6 +8,7 @@
 pub mod anatomy;
 pub mod carm;
 pub mod case;
+pub mod realism;
 pub mod rng;
 pub mod tree;
 pub mod xray;

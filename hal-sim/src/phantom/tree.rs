@@ -308,7 +308,7 @@ fn add_child(
     });
 }
 
-/// Generates a coronary-like tree: a trunk of 90-120 mm and 3-7 side branches of 30-70 mm on an
+/// Generates a coronary-like tree: a trunk of 110-150 mm and 3-7 side branches of 40-90 mm on an
 /// ellipsoidal heart surface.
 pub fn coronary(rng: &mut Rng, p: &TreeParams) -> VesselTree {
     let semi = Vector3::from(p.heart_semi_axes_mm);
@@ -325,12 +325,12 @@ pub fn coronary(rng: &mut Rng, p: &TreeParams) -> VesselTree {
         rng,
         semi: Some(semi),
         step: p.step_mm,
-        turn_sd: 0.012,
+        turn_sd: 0.02,
     };
     let nrm0 = walk.surface_normal(&start).unwrap_or(Vector3::y());
     let down = (-Vector3::y() - nrm0 * (-nrm0.y)).normalize();
     let dir = rotate(&down, &nrm0, walk.rng.range(-0.8, 0.8));
-    let trunk_len = walk.rng.range(90.0, 120.0);
+    let trunk_len = walk.rng.range(110.0, 150.0);
     let (pts, rad) = walk.run(
         start,
         dir,
@@ -363,7 +363,7 @@ pub fn coronary(rng: &mut Rng, p: &TreeParams) -> VesselTree {
             if tree.branches[a.0].radii[a.1] < p.tip_radius_mm * 1.6 {
                 continue;
             }
-            let len = walk.rng.range(30.0, 70.0);
+            let len = walk.rng.range(40.0, 90.0);
             let ratio = walk.rng.range(0.6, 0.8);
             add_child(&mut tree, &mut walk, a, len, p.tip_radius_mm, ratio);
         }

@@ -61,7 +61,13 @@ impl RayCaster {
         }
     }
 
-    fn direction(&self, u: f64, v: f64) -> Vector3<f64> {
+    /// The X-ray source, world millimetres.
+    pub fn source(&self) -> Vector3<f64> {
+        self.source
+    }
+
+    /// Unit world direction of the ray through pixel `(u, v)`.
+    pub fn direction(&self, u: f64, v: f64) -> Vector3<f64> {
         (self.m * Vector3::new(u, v, 1.0)).normalize()
     }
 
@@ -195,9 +201,9 @@ fn chord(p: &Prepared, d: &Vector3<f64>) -> f64 {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DetectorParams {
     /// Mean photons per pixel of an unattenuated ray at 256 × 256 (scaled by the pixel area at
-    /// other sizes).
+    /// other sizes; default 6000).
     pub photons_per_px: f64,
-    /// Scatter-to-primary ratio (default 0.35, cardiac imaging with an anti-scatter grid).
+    /// Scatter-to-primary ratio (default 0.25, cardiac imaging with an anti-scatter grid).
     pub scatter_fraction: f64,
     /// Width of the scatter kernel, millimetres at the detector (default 40).
     pub scatter_sigma_mm: f64,
@@ -217,12 +223,12 @@ pub struct DetectorParams {
 impl Default for DetectorParams {
     fn default() -> Self {
         Self {
-            photons_per_px: 4000.0,
-            scatter_fraction: 0.35,
+            photons_per_px: 6000.0,
+            scatter_fraction: 0.25,
             scatter_sigma_mm: 40.0,
             blur_sigma_mm: 0.5,
             electronic_noise: 3.0,
-            dn_per_photon: 12.0,
+            dn_per_photon: 8.0,
             dark_offset: 1000.0,
             gain_range: [0.8, 1.2],
         }
@@ -367,10 +373,10 @@ mod tests {
         let mut li = vec![0.0f32; 256 * 256];
         let mut mask = vec![false; 256 * 256];
         rc.accumulate(&[s], 4, &mut li, Some(&mut mask));
-        // Projected width: 4 mm × magnification 4/3 / 0.78125 mm pitch ≈ 6.8 px per column.
+        // Projected width: 4 mm × magnification 4/3 / 0.547 mm pitch ≈ 9.8 px per column.
         let col = q.x.round() as usize;
         let n = (0..256).filter(|&v| mask[v * 256 + col]).count();
-        assert!((6..=8).contains(&n), "{n}");
+        assert!((9..=11).contains(&n), "{n}");
         // Anti-aliased profile integrates to the tube's cross-section area (π r²) over the
         // column, in pixels at the isocentre.
         let mm_per_px = CArmParams::default().mm_per_px_at_iso(256);
