@@ -4,6 +4,7 @@
 use crate::error::{cli_err, CliResult};
 use std::path::PathBuf;
 use vesselnav_hal_sim::phantom::case::{generate, CaseParams};
+use vesselnav_hal_sim::phantom::sequence::{write_recording, SequenceParams};
 use vesselnav_hal_sim::phantom::tree::Kind;
 
 /// Tree kind on the command line.
@@ -32,6 +33,13 @@ pub struct Args {
     /// Output folder (created if needed).
     #[arg(long)]
     pub out: PathBuf,
+    /// Also write a recording of this many frames to OUT/recording (contrast filling, cardiac
+    /// motion, gain drift; see docs/recording.md).
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// Heart rate of the recording's cardiac motion, beats per minute (0: no motion).
+    #[arg(long, default_value_t = 72.0)]
+    pub heart_rate: f64,
     /// Source-to-image distance, millimetres (400 as paper A's system; clinical 1000-1200).
     #[arg(long, default_value_t = 400.0)]
     pub sid_mm: f64,
@@ -76,6 +84,16 @@ pub fn run(args: &Args) -> CliResult {
     let p = params(args)?;
     let case = generate(&p).map_err(cli_err)?;
     case.write(&args.out).map_err(cli_err)?;
+    if let Some(frames) = args.frames {
+        let seq = SequenceParams {
+            frames,
+            heart_rate_bpm: args.heart_rate,
+            ..SequenceParams::default()
+        };
+        let dir = args.out.join("recording");
+        let rec = write_recording(&p, &seq, &dir).map_err(cli_err)?;
+        println!("recording of {} frames -> {}", rec.len(), dir.display());
+    }
     let proj = case.projections();
     let visible = |v: usize| proj[v].iter().filter(|q| q.visible).count();
     println!(

@@ -10,5 +10,6 @@ pub mod carm;
 pub mod case;
 pub mod realism;
 pub mod rng;
+pub mod sequence;
 pub mod tree;
 pub mod xray;
