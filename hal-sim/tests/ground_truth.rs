@@ -128,3 +128,48 @@ fn the_same_seed_gives_the_same_bytes() {
     assert_ne!(other.frame.views[0], generate(&p).unwrap().frame.views[0]);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_file_tree_keeps_its_coordinates_and_lies_on_its_masks() {
+    let mut text =
+        String::from("# vtk DataFile Version 3.0\nt\nASCII\nDATASET POLYDATA\nPOINTS 40 float\n");
+    for i in 0..40 {
+        let t = i as f64 / 39.0;
+        text += &format!(
+            "{} {} {}\n",
+            100.0 + 30.0 * (2.0 * t).cos(),
+            -50.0 + 70.0 * t,
+            20.0 * (2.0 * t).sin()
+        );
+    }
+    text += "LINES 1 41\n40";
+    for i in 0..40 {
+        text += &format!(" {i}");
+    }
+    text += "\nPOINT_DATA 40\nSCALARS radii float 1\nLOOKUP_TABLE default\n";
+    for i in 0..40 {
+        text += &format!("{} ", 1.8 - i as f64 * 0.02);
+    }
+    let tree = vesselnav_hal_sim::phantom::vtk::parse(&text).unwrap();
+    let mut p = CaseParams::new(Kind::File, 3, 256);
+    p.custom_tree = Some(tree.clone());
+    let case = generate(&p).unwrap();
+    let first = case.tree.branches[0].points[0];
+    assert!((first - tree.branches[0].points[0]).norm() < 1e-12);
+    assert!(case.tree.branches[0]
+        .points
+        .windows(2)
+        .all(|w| (w[1] - w[0]).norm() <= 0.5 + 1e-9));
+    for (v, proj) in case.projections().iter().enumerate() {
+        let pts: Vec<(f64, f64)> = proj
+            .iter()
+            .filter(|q| q.visible)
+            .map(|q| (q.u, q.v))
+            .collect();
+        assert!(pts.len() > 100);
+        assert!(
+            on_mask_fraction(&case.frame.masks[v], 256, &pts) >= 0.95,
+            "view {v}"
+        );
+    }
+}

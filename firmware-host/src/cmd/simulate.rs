@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use vesselnav_hal_sim::phantom::case::{generate, CaseParams};
 use vesselnav_hal_sim::phantom::sequence::{write_recording, SequenceParams};
 use vesselnav_hal_sim::phantom::tree::Kind;
+use vesselnav_hal_sim::phantom::vtk;
 
 /// Tree kind on the command line.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -24,6 +25,10 @@ pub struct Args {
     /// Kind of vessel tree (and of anatomy around it); with `--tree`, the anatomy to use.
     #[arg(long, value_enum, default_value = "coronary")]
     pub kind: KindArg,
+    /// Draw this centerline (legacy VTK POLYDATA with a per-point `radii` array, millimetres)
+    /// instead of a random tree; its coordinates are kept and the isocentre moves to its centre.
+    #[arg(long)]
+    pub tree: Option<PathBuf>,
     /// Seed of every random choice: the same seed gives the same bytes.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -76,6 +81,11 @@ pub fn params(args: &Args) -> CliResult<CaseParams> {
     p.carm.a.secondary_deg = args.secondary_a;
     p.carm.b.primary_deg = args.primary_b;
     p.carm.b.secondary_deg = args.secondary_b;
+    if let Some(path) = &args.tree {
+        let tree = vtk::read(path).map_err(cli_err)?;
+        p.kind = Kind::File;
+        p.custom_tree = Some(tree);
+    }
     Ok(p)
 }
 

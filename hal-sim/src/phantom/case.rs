@@ -172,7 +172,13 @@ const STREAM_NOISE: u64 = 1000;
 pub fn make_tree(p: &CaseParams) -> Result<(VesselTree, Vector3<f64>), CaseError> {
     let mut rng = Rng::stream(p.seed, STREAM_TREE);
     let mut t = match (p.kind, &p.custom_tree) {
-        (_, Some(t)) => return Ok((t.clone(), t.bbox_centre())),
+        (_, Some(t)) => {
+            // File trees are often sampled coarsely: split their segments to the GT spacing.
+            let mut t = t.clone();
+            t.resample(p.tree.step_mm);
+            let c = t.bbox_centre();
+            return Ok((t, c));
+        }
         (Kind::Phantom, None) => tree::phantom(&mut rng, &p.tree),
         (Kind::Coronary, None) => tree::coronary(&mut rng, &p.tree),
         (Kind::Thin, None) => tree::thin(&mut rng, &p.tree, p.carm.mm_per_px_at_iso(256)),

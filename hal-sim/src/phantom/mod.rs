@@ -12,4 +12,5 @@ pub mod realism;
 pub mod rng;
 pub mod sequence;
 pub mod tree;
+pub mod vtk;
 pub mod xray;
