@@ -4,7 +4,9 @@
 use crate::error::{cli_err, CliResult};
 use std::path::PathBuf;
 use vesselnav_hal_sim::phantom::case::{generate, CaseParams};
+use vesselnav_hal_sim::phantom::sequence::{write_recording, SequenceParams};
 use vesselnav_hal_sim::phantom::tree::Kind;
+use vesselnav_hal_sim::phantom::vtk;
 
 /// Tree kind on the command line.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -23,6 +25,10 @@ pub struct Args {
     /// Kind of vessel tree (and of anatomy around it); with `--tree`, the anatomy to use.
     #[arg(long, value_enum, default_value = "coronary")]
     pub kind: KindArg,
+    /// Draw this centerline (legacy VTK POLYDATA with a per-point `radii` array, millimetres)
+    /// instead of a random tree; its coordinates are kept and the isocentre moves to its centre.
+    #[arg(long)]
+    pub tree: Option<PathBuf>,
     /// Seed of every random choice: the same seed gives the same bytes.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -32,6 +38,13 @@ pub struct Args {
     /// Output folder (created if needed).
     #[arg(long)]
     pub out: PathBuf,
+    /// Also write a recording of this many frames to OUT/recording (contrast filling, cardiac
+    /// motion, gain drift; see docs/recording.md).
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// Heart rate of the recording's cardiac motion, beats per minute (0: no motion).
+    #[arg(long, default_value_t = 72.0)]
+    pub heart_rate: f64,
     /// Source-to-image distance, millimetres (400 as paper A's system; clinical 1000-1200).
     #[arg(long, default_value_t = 400.0)]
     pub sid_mm: f64,
@@ -68,6 +81,11 @@ pub fn params(args: &Args) -> CliResult<CaseParams> {
     p.carm.a.secondary_deg = args.secondary_a;
     p.carm.b.primary_deg = args.primary_b;
     p.carm.b.secondary_deg = args.secondary_b;
+    if let Some(path) = &args.tree {
+        let tree = vtk::read(path).map_err(cli_err)?;
+        p.kind = Kind::File;
+        p.custom_tree = Some(tree);
+    }
     Ok(p)
 }
 
@@ -76,6 +94,16 @@ pub fn run(args: &Args) -> CliResult {
     let p = params(args)?;
     let case = generate(&p).map_err(cli_err)?;
     case.write(&args.out).map_err(cli_err)?;
+    if let Some(frames) = args.frames {
+        let seq = SequenceParams {
+            frames,
+            heart_rate_bpm: args.heart_rate,
+            ..SequenceParams::default()
+        };
+        let dir = args.out.join("recording");
+        let rec = write_recording(&p, &seq, &dir).map_err(cli_err)?;
+        println!("recording of {} frames -> {}", rec.len(), dir.display());
+    }
     let proj = case.projections();
     let visible = |v: usize| proj[v].iter().filter(|q| q.visible).count();
     println!(
