@@ -44,14 +44,15 @@ impl core::error::Error for VesselnessError {}
 pub struct FrangiParams {
     /// Narrowest expected vessel, pixels of the working image. Default 2.5.
     pub min_width_px: f32,
-    /// Widest expected vessel, pixels. Default 10.
+    /// Widest expected vessel, pixels. Default 12.
     pub max_width_px: f32,
     /// Number of scales, 1 to [`MAX_VESSELNESS_SCALES`]. Default 4.
     pub scales: usize,
     /// Frangi's `β` (sensitivity to blobs). Default 0.5.
     pub beta: f32,
     /// Frangi's `c` (sensitivity to structure); 0 takes half the largest `S` of each scale
-    /// (scikit-image's default). Default 0.
+    /// (scikit-image's default, which lifts noise to the level of vessels in a view without any).
+    /// Default 0.1, for enhanced views in `[0, 1]`.
     pub c: f32,
     /// Gaussian kernel truncation, in `σ`. Default 3.
     pub truncate: f32,
@@ -62,10 +63,10 @@ impl FrangiParams {
     pub const fn new() -> Self {
         Self {
             min_width_px: 2.5,
-            max_width_px: 10.0,
+            max_width_px: 12.0,
             scales: 4,
             beta: 0.5,
-            c: 0.0,
+            c: 0.1,
             truncate: 3.0,
         }
     }
@@ -344,7 +345,7 @@ mod tests {
         let p = FrangiParams::new();
         let s0 = p.sigma(0);
         assert!((s0 - 2.5 / (2.0 * 3f32.sqrt())).abs() < 1e-6);
-        assert!((p.sigma(3) - 10.0 / (2.0 * 3f32.sqrt())).abs() < 1e-5);
+        assert!((p.sigma(3) - 12.0 / (2.0 * 3f32.sqrt())).abs() < 1e-5);
     }
 
     #[test]

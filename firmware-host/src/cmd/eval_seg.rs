@@ -20,6 +20,63 @@ pub struct Args {
     /// Print one line per image.
     #[arg(long)]
     pub verbose: bool,
+    /// Parameter overrides (defaults: the library's).
+    #[command(flatten)]
+    pub tune: Tune,
+}
+
+/// Overrides of the chain's parameters, for tuning.
+#[derive(clap::Args, Debug, Default)]
+pub struct Tune {
+    /// Narrowest expected vessel, pixels at the pipeline size.
+    #[arg(long)]
+    pub min_width: Option<f32>,
+    /// Widest expected vessel, pixels at the pipeline size.
+    #[arg(long)]
+    pub max_width: Option<f32>,
+    /// Vesselness scales.
+    #[arg(long)]
+    pub scales: Option<usize>,
+    /// Frangi beta.
+    #[arg(long)]
+    pub beta: Option<f32>,
+    /// Frangi c (0: half the largest Hessian norm per scale).
+    #[arg(long)]
+    pub c: Option<f32>,
+    /// Otsu classes.
+    #[arg(long)]
+    pub classes: Option<usize>,
+    /// Smallest kept component, pixels.
+    #[arg(long)]
+    pub min_component: Option<usize>,
+    /// Dark-channel patch radius.
+    #[arg(long)]
+    pub patch_radius: Option<usize>,
+    /// Haze fraction removed (omega).
+    #[arg(long)]
+    pub omega: Option<f32>,
+    /// Lower bound of the transmission.
+    #[arg(long)]
+    pub t_min: Option<f32>,
+}
+
+impl Tune {
+    /// Applies the overrides to `chain`.
+    pub fn apply(&self, chain: &mut Chain2d) {
+        let f = &mut chain.segment.frangi;
+        f.min_width_px = self.min_width.unwrap_or(f.min_width_px);
+        f.max_width_px = self.max_width.unwrap_or(f.max_width_px);
+        f.scales = self.scales.unwrap_or(f.scales);
+        f.beta = self.beta.unwrap_or(f.beta);
+        f.c = self.c.unwrap_or(f.c);
+        let s = &mut chain.segment;
+        s.classes = self.classes.unwrap_or(s.classes);
+        s.min_component_px = self.min_component.unwrap_or(s.min_component_px);
+        let e = &mut chain.enhance;
+        e.patch_radius = self.patch_radius.unwrap_or(e.patch_radius);
+        e.omega = self.omega.unwrap_or(e.omega);
+        e.t_min = self.t_min.unwrap_or(e.t_min);
+    }
 }
 
 /// Confusion counts of one mask against its reference.
@@ -247,6 +304,7 @@ pub fn run(args: &Args) -> CliResult {
         return Err(cli_err("give --real DIR and/or --cases DIR"));
     }
     let mut chain = Chain2d::new();
+    args.tune.apply(&mut chain);
     if let Some(dir) = &args.real {
         let s = evaluate_real(&mut chain, dir, args.verbose)?;
         print_summary("real", &s);
