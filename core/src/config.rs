@@ -38,3 +38,12 @@ pub const EQUALIZE_QUANTILES: usize = 1024;
 pub const MAX_VESSELNESS_SCALES: usize = 8;
 /// Largest Gaussian kernel radius (pixels) of the vesselness filter; larger scales are an `Err`.
 pub const MAX_GAUSSIAN_RADIUS: usize = 24;
+/// Most nodes (end points, junction clusters, loop anchors) of a
+/// [`crate::graph::SkeletonGraph`].
+pub const MAX_GRAPH_NODES: usize = 1024;
+/// Most edges of a [`crate::graph::SkeletonGraph`].
+pub const MAX_GRAPH_EDGES: usize = 1024;
+/// Most edge points of a [`crate::graph::SkeletonGraph`], all edges together (node pixels are
+/// repeated at the ends of each edge that meets them). A 256×256 vessel skeleton has well under
+/// 2000 pixels.
+pub const MAX_GRAPH_POINTS: usize = 8192;
