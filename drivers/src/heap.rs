@@ -117,6 +117,9 @@ mod tests {
     fn zeroed_segmentation_workspace_is_whole_field_of_view() {
         let ws = boxed_zeroed::<vesselnav_core::segment::VesselnessWorkspace<256, 256>>();
         assert_eq!(ws.outside_fov.count(), 0);
+    }
+
+    #[test]
     fn zeroed_skeleton_workspaces_are_empty() {
         use vesselnav_core::graph::build;
         use vesselnav_core::skeleton::{skeletonize, SkeletonParams};
