@@ -1,7 +1,7 @@
 //! One module per `vesselnav` subcommand: its `Args` (clap) and its `run`.
 
 pub mod check_calib;
-pub mod xcat_check;
-pub mod simulate;
 pub mod eval_seg;
 pub mod segment;
+pub mod simulate;
+pub mod xcat_check;
