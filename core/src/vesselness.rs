@@ -56,6 +56,10 @@ pub struct FrangiParams {
     pub c: f32,
     /// Gaussian kernel truncation, in `σ`. Default 3.
     pub truncate: f32,
+    /// Sensitivity `κ` of the off-centre penalty `exp(−R_g² / 2κ²)`, `R_g = σ·|∇I| / |λ2|`, which
+    /// suppresses the answer beside step edges (the flanks of wide bright bars); 0 turns it off
+    /// (plain Frangi, as scikit-image). Default 0.
+    pub kappa: f32,
 }
 
 impl FrangiParams {
@@ -68,6 +72,7 @@ impl FrangiParams {
             beta: 0.5,
             c: 0.1,
             truncate: 3.0,
+            kappa: 0.0,
         }
     }
 
@@ -95,6 +100,8 @@ impl FrangiParams {
             && self.beta.is_finite()
             && self.c >= 0.0
             && self.c.is_finite()
+            && self.kappa >= 0.0
+            && self.kappa.is_finite()
             && self.truncate > 0.0
             && self.truncate <= 8.0)
         {
@@ -230,6 +237,7 @@ pub fn frangi<const W: usize, const H: usize>(
     }
     out.fill(0.0);
     let two_beta2 = 2.0 * params.beta * params.beta;
+    let two_kappa2 = 2.0 * params.kappa * params.kappa;
     for k in 0..params.scales {
         let sigma = params.sigma(k);
         let radius = params.radius(sigma);
@@ -259,7 +267,16 @@ pub fn frangi<const W: usize, const H: usize>(
                 max_s2 = max_s2.max(s2);
                 shape[x] = if l2 < 0.0 {
                     let rb = l1 / l2;
-                    libm::expf(-rb * rb / two_beta2)
+                    let mut f = libm::expf(-rb * rb / two_beta2);
+                    if two_kappa2 > 0.0 {
+                        // Off-centre penalty: σ·|∇| is small against |λ2| on a ridge's
+                        // centre line and large beside a step edge.
+                        let gx = 0.5 * (r0[xp] - r0[xm]);
+                        let gy = 0.5 * (rp[x] - rm[x]);
+                        let g2 = (gx * gx + gy * gy) * norm;
+                        f *= libm::expf(-g2 / (l2 * l2 * two_kappa2));
+                    }
+                    f
                 } else {
                     0.0
                 };

@@ -43,6 +43,9 @@ pub struct Tune {
     /// Frangi c (0: half the largest Hessian norm per scale).
     #[arg(long)]
     pub c: Option<f32>,
+    /// Off-centre penalty kappa (0: off).
+    #[arg(long)]
+    pub kappa: Option<f32>,
     /// Otsu classes.
     #[arg(long)]
     pub classes: Option<usize>,
@@ -69,6 +72,7 @@ impl Tune {
         f.scales = self.scales.unwrap_or(f.scales);
         f.beta = self.beta.unwrap_or(f.beta);
         f.c = self.c.unwrap_or(f.c);
+        f.kappa = self.kappa.unwrap_or(f.kappa);
         let s = &mut chain.segment;
         s.classes = self.classes.unwrap_or(s.classes);
         s.min_component_px = self.min_component.unwrap_or(s.min_component_px);
