@@ -60,6 +60,10 @@ pub struct FrangiParams {
     /// suppresses the answer beside step edges (the flanks of wide bright bars); 0 turns it off
     /// (plain Frangi, as scikit-image). Default 0.
     pub kappa: f32,
+    /// From this `σ` on, second derivatives are central differences of central differences
+    /// (5-point) instead of the 3-point stencil; both approximate the Gaussian derivatives of
+    /// scikit-image, each best in its range. Default 2.
+    pub wide_stencil_sigma: f32,
 }
 
 impl FrangiParams {
@@ -73,6 +77,7 @@ impl FrangiParams {
             c: 0.1,
             truncate: 3.0,
             kappa: 0.0,
+            wide_stencil_sigma: 2.0,
         }
     }
 
@@ -243,17 +248,33 @@ pub fn frangi<const W: usize, const H: usize>(
         let radius = params.radius(sigma);
         gaussian(input, sigma, radius, &mut ws.tmp, &mut ws.smooth);
         let norm = sigma * sigma;
+        let wide = sigma >= params.wide_stencil_sigma;
         let mut max_s2 = 0.0f32;
         for y in 0..H {
             let ym = y.saturating_sub(1);
             let yp = (y + 1).min(H - 1);
             let (rm, r0, rp) = (ws.smooth.row(ym), ws.smooth.row(y), ws.smooth.row(yp));
+            // Wide stencil (central difference of central differences) at coarse scales.
+            let (rmm, rpp) = (
+                ws.smooth.row(y.saturating_sub(2)),
+                ws.smooth.row((y + 2).min(H - 1)),
+            );
             let shape = ws.shape.row_mut(y);
             for x in 0..W {
                 let xm = x.saturating_sub(1);
                 let xp = (x + 1).min(W - 1);
-                let hxx = (r0[xp] - 2.0 * r0[x] + r0[xm]) * norm;
-                let hyy = (rp[x] - 2.0 * r0[x] + rm[x]) * norm;
+                let (hxx, hyy) = if wide {
+                    let (xmm, xpp) = (x.saturating_sub(2), (x + 2).min(W - 1));
+                    (
+                        0.25 * (r0[xpp] - 2.0 * r0[x] + r0[xmm]) * norm,
+                        0.25 * (rpp[x] - 2.0 * r0[x] + rmm[x]) * norm,
+                    )
+                } else {
+                    (
+                        (r0[xp] - 2.0 * r0[x] + r0[xm]) * norm,
+                        (rp[x] - 2.0 * r0[x] + rm[x]) * norm,
+                    )
+                };
                 let hxy = 0.25 * (rp[xp] - rp[xm] - rm[xp] + rm[xm]) * norm;
                 let m = 0.5 * (hxx + hyy);
                 let d = libm::sqrtf(0.25 * (hxx - hyy) * (hxx - hyy) + hxy * hxy);
