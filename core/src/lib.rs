@@ -10,6 +10,11 @@
 //! - [`clock`]: the [`clock::Clock`] trait: time is an input, never a global.
 //! - [`threshold`]: histograms, multi-level Otsu thresholds and hysteresis.
 //! - [`components`]: connected components of masks and removal of small ones.
+//! - [`equalize`]: midway equalisation of the two views and across frames of a sequence.
+//! - [`guided`]: box means, local minima and the guided filter.
+//! - [`enhance`]: inversion and de-hazing (dark channel, guided transmission).
+//! - [`vesselness`]: multiscale Hessian (Frangi) vesselness.
+//! - [`segment`]: the [`segment::Segmenter`] trait and the vesselness segmenter.
 //! - [`geometry`]: the calibration contract's camera model (K, R, t), projection and rays.
 //! - [`projection`]: RQ decomposition of 3×4 projection matrices into K, R, t.
 //! - [`epipolar`]: fundamental matrix, epipolar lines and epipoles between the two views.
@@ -19,6 +24,7 @@
 //! - [`graph`]: the skeleton graph (end points, junctions, ordered edges), shortest paths and
 //!   the [`paths::PathSet`] that matching consumes.
 //! - [`paths`]: ordered 2D paths of one view (skeleton graph edges), the input of matching.
+//! - [`refine`]: sub-pixel refinement of skeleton paths onto the enhanced image's ridge.
 //! - [`shape_context`]: log-polar shape-context descriptors and their chi-square cost.
 //! - [`assignment`]: one-to-one minimum-cost assignment (Hungarian / Jonker–Volgenant).
 //!
@@ -36,13 +42,19 @@ pub mod assignment;
 pub mod clock;
 pub mod components;
 pub mod config;
+pub mod enhance;
 pub mod epipolar;
+pub mod equalize;
 pub mod geometry;
+pub mod guided;
 pub mod graph;
 pub mod image;
 pub mod paths;
 pub mod projection;
+pub mod refine;
+pub mod segment;
 pub mod shape_context;
 pub mod skeleton;
 pub mod threshold;
 pub mod triangulate;
+pub mod vesselness;

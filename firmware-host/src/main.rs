@@ -18,12 +18,24 @@ struct Cli {
 enum Command {
     /// Check a calibration file: validate both views and report their epipolar geometry.
     CheckCalib(cmd::check_calib::Args),
+    /// Triangulate the XCAT phantom's centerline from pairs of its 19 views; print the 3D error per pair.
+    XcatCheck(cmd::xcat_check::Args),
+    /// Simulate a biplane angiography case (and optionally a recording) with exact ground truth.
+    Simulate(cmd::simulate::Args),
+    /// Segment the vessels of one view: an 8-bit mask (255 vessel) of the input's size.
+    Segment(cmd::segment::Args),
+    /// Evaluate the segmentation (Dice, ACC, JS) on real angiograms and simulated cases.
+    EvalSeg(cmd::eval_seg::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::CheckCalib(args) => cmd::check_calib::run(&args),
+        Command::XcatCheck(args) => cmd::xcat_check::run(&args),
+        Command::Simulate(args) => cmd::simulate::run(&args),
+        Command::Segment(args) => cmd::segment::run(&args),
+        Command::EvalSeg(args) => cmd::eval_seg::run(&args),
     };
     if let Err(e) = result {
         eprintln!("vesselnav: {e}");
