@@ -1,12 +1,22 @@
 //! VesselNav drivers: the hardware side of the data flow (`drivers` → `core` → outputs).
 //!
 //! # Module map
+//! - [`grabber`]: the frame-grabber trait of one detector plane ([`grabber::FrameGrabber`]), frame
+//!   metadata and the frame link's integrity check.
+//! - [`trigger`]: the exposure and frame-valid lines of both planes on embedded-hal 1.0.
+//! - [`acquisition`]: [`acquisition::BiplaneAcquisition`], one trigger and two checked frames per
+//!   cycle, with typed faults (dropped, corrupt, duplicated, desynchronised, late).
+//! - [`protocol`]: the framed, versioned binary protocol to the X-ray controller (COBS + CRC-16)
+//!   over embedded-io; [`link`] (`std`): its adapter on a serial port.
 //! - [`calib`] (`std`): the calibration file contract (JSON).
 //! - [`heap`]: which core workspaces are valid all-zero ([`heap::ZeroInit`]), and (`std`) allocating
 //!   them on the heap without building them on the stack.
 #![cfg_attr(not(feature = "std"), no_std)]
 #![deny(missing_docs)]
 
+pub mod acquisition;
 #[cfg(feature = "std")]
 pub mod calib;
+pub mod grabber;
 pub mod heap;
+pub mod trigger;
