@@ -1,6 +1,12 @@
 //! VesselNav simulated HAL and phantom simulators.
 //!
 //! # Module map
+//! - [`clock`]: a simulated clock whose delays advance it (and the host clock for real-time runs).
+//! - [`pins`]: simulated embedded-hal pins that record their edges with timestamps.
+//! - [`grabber`]: replay grabbers serving a recording's frames when their exposure line fires.
+//! - [`faults`]: a seeded fault-injection wrapper for grabbers (dropped, late, duplicated,
+//!   corrupted, desynchronised frames).
+//! - [`rig`]: the whole simulated biplane rig under the real acquisition.
 //! - [`recording`]: the biplane recording format (manifest + per-frame PNGs), its writer and its
 //!   validating reader, which replay grabbers build on.
 //! - [`phantom`]: the biplane angiography simulator with exact ground truth: vessel trees
@@ -10,5 +16,10 @@
 // `!(x > 0.0)` is how the simulators reject NaN together with non-positive values.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod clock;
+pub mod faults;
+pub mod grabber;
 pub mod phantom;
+pub mod pins;
 pub mod recording;
+pub mod rig;

@@ -1,0 +1,206 @@
+//! Replay grabbers: simulated detector planes that serve a recording's frames on trigger.
+//!
+//! A [`ReplayGrabber`] watches its plane's exposure line through a [`PinProbe`]. The `k`-th rising
+//! edge it sees (from 0) exposes recording frame `k`: the frame becomes ready
+//! [`ReplayParams::readout_us`] after the edge and carries the detector's metadata, sequence id `k`
+//! (the rule of `vesselnav_drivers::grabber`), the edge's time as its exposure timestamp and
+//! [`ReplayParams::exposure_us`]. Gaps in the recording's own sequence ids are not replayed: a
+//! recording is a list of good pairs, and faults are added by [`crate::faults`]. After the
+//! recording's last frame a trigger exposes nothing (the grabber stays silent).
+//!
+//! Both planes of a recording share one [`ReplayDeck`], which decodes each frame pair once.
+
+use crate::pins::PinProbe;
+use crate::recording::{Recording, RecordingError};
+use std::sync::{Arc, Mutex};
+use vesselnav_core::clock::Clock;
+use vesselnav_core::image::ImageU16;
+use vesselnav_drivers::grabber::{FrameGrabber, FrameMeta, GrabError, Plane};
+
+/// Timing of a simulated detector.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ReplayParams {
+    /// Time from the trigger's rising edge until the frame is ready in the grabber. Default
+    /// 5 000 µs (exposure plus readout of a flat panel at cine rates).
+    pub readout_us: u64,
+    /// Exposure duration reported in the metadata. Default 4 000 µs.
+    pub exposure_us: u32,
+}
+
+impl ReplayParams {
+    /// The documented defaults.
+    pub const DEFAULT: Self = Self {
+        readout_us: 5_000,
+        exposure_us: 4_000,
+    };
+}
+
+impl Default for ReplayParams {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+#[derive(Debug, Default)]
+struct Cached {
+    index: Option<usize>,
+    a: Vec<u16>,
+    b: Vec<u16>,
+    decodes: usize,
+}
+
+/// A recording shared by the two planes' grabbers; decodes the last requested pair once.
+#[derive(Debug)]
+pub struct ReplayDeck {
+    recording: Recording,
+    cache: Mutex<Cached>,
+}
+
+impl ReplayDeck {
+    /// Wraps an opened recording.
+    pub fn new(recording: Recording) -> Arc<Self> {
+        Arc::new(Self {
+            recording,
+            cache: Mutex::new(Cached::default()),
+        })
+    }
+
+    /// The recording.
+    pub fn recording(&self) -> &Recording {
+        &self.recording
+    }
+
+    /// Frame pairs decoded so far (each pair once when both planes ask for the same frame).
+    pub fn decodes(&self) -> usize {
+        self.cache.lock().unwrap_or_else(|e| e.into_inner()).decodes
+    }
+
+    /// Copies plane `plane` of frame `index` into `out`.
+    pub fn copy_plane(
+        &self,
+        index: usize,
+        plane: Plane,
+        out: &mut [u16],
+    ) -> Result<(), RecordingError> {
+        let mut c = self.cache.lock().unwrap_or_else(|e| e.into_inner());
+        if c.index != Some(index) {
+            c.index = None;
+            let (a, b) = self.recording.load_frame_vec(index)?;
+            c.a = a;
+            c.b = b;
+            c.index = Some(index);
+            c.decodes += 1;
+        }
+        let src = match plane {
+            Plane::A => &c.a,
+            Plane::B => &c.b,
+        };
+        if src.len() != out.len() {
+            let (w, h) = self.recording.size();
+            return Err(RecordingError::SizeMismatch {
+                what: "buffer".into(),
+                expected: (w, h),
+                got: (out.len() as u32, 1),
+            });
+        }
+        out.copy_from_slice(src);
+        Ok(())
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Exposure {
+    index: u64,
+    at_us: u64,
+}
+
+/// One plane of a replayed recording; see the module documentation.
+#[derive(Debug)]
+pub struct ReplayGrabber<C> {
+    deck: Arc<ReplayDeck>,
+    plane: Plane,
+    exposure_line: PinProbe,
+    clock: C,
+    params: ReplayParams,
+    seen_rises: u64,
+    pending: Option<Exposure>,
+    armed: bool,
+}
+
+impl<C: Clock> ReplayGrabber<C> {
+    /// Plane `plane` of `deck`, exposed by rising edges on `exposure_line`, timed by `clock`.
+    pub fn new(
+        deck: Arc<ReplayDeck>,
+        plane: Plane,
+        exposure_line: PinProbe,
+        clock: C,
+        params: ReplayParams,
+    ) -> Self {
+        let seen_rises = exposure_line.rises().0;
+        Self {
+            deck,
+            plane,
+            exposure_line,
+            clock,
+            params,
+            seen_rises,
+            pending: None,
+            armed: false,
+        }
+    }
+
+    /// Latches a new rising edge of the exposure line. A second edge before the first frame was
+    /// collected overwrites it (the overrun is reported at the next grab).
+    fn watch(&mut self) -> Result<(), GrabError> {
+        let (rises, last) = self.exposure_line.rises();
+        if rises == self.seen_rises {
+            return Ok(());
+        }
+        let overrun = rises - self.seen_rises > 1 || self.pending.is_some();
+        self.seen_rises = rises;
+        self.pending = Some(Exposure {
+            index: rises - 1,
+            at_us: last.unwrap_or(0),
+        });
+        if overrun {
+            return Err(GrabError::Overrun);
+        }
+        Ok(())
+    }
+}
+
+impl<C: Clock, const W: usize, const H: usize> FrameGrabber<W, H> for ReplayGrabber<C> {
+    fn arm(&mut self) -> Result<(), GrabError> {
+        self.armed = true;
+        Ok(())
+    }
+
+    fn try_grab(&mut self, buf: &mut ImageU16<W, H>) -> Result<Option<FrameMeta>, GrabError> {
+        if !self.armed {
+            return Err(GrabError::NotArmed);
+        }
+        self.watch()?;
+        let Some(exp) = self.pending else {
+            return Ok(None);
+        };
+        if self.clock.now_us() < exp.at_us.saturating_add(self.params.readout_us) {
+            return Ok(None);
+        }
+        self.pending = None;
+        let index = usize::try_from(exp.index).unwrap_or(usize::MAX);
+        if index >= self.deck.recording().len() {
+            return Ok(None);
+        }
+        self.deck
+            .copy_plane(index, self.plane, buf.as_mut_slice())
+            .map_err(|e| match e {
+                RecordingError::SizeMismatch { .. } => GrabError::SizeMismatch,
+                _ => GrabError::Hardware,
+            })?;
+        Ok(Some(FrameMeta {
+            sequence: exp.index as u32,
+            timestamp_us: exp.at_us,
+            exposure_us: self.params.exposure_us,
+        }))
+    }
+}
