@@ -3,5 +3,6 @@
 pub mod check_calib;
 pub mod eval_seg;
 pub mod segment;
+pub mod sim_realism;
 pub mod simulate;
 pub mod xcat_check;
