@@ -173,3 +173,36 @@ fn a_file_tree_keeps_its_coordinates_and_lies_on_its_masks() {
         );
     }
 }
+
+/// Median and 90th-percentile ridge width (pixels) and median contrast over both views of a
+/// few cases of `kind`.
+fn widths_and_contrast(kind: Kind) -> (f64, f64, f64) {
+    use vesselnav_hal_sim::phantom::realism::{measure, median, quantile};
+    let (mut w, mut c) = (Vec::new(), Vec::new());
+    for seed in 0..3 {
+        let case = generate(&CaseParams::new(kind, seed, 256)).unwrap();
+        for v in 0..2 {
+            let img: Vec<f64> = case.frame.views[v].iter().map(|&p| p as f64).collect();
+            let s = measure(&img, &case.frame.masks[v], 256, 256);
+            w.extend(s.widths);
+            c.push(s.contrast);
+        }
+    }
+    (median(&mut w), quantile(&mut w, 0.9), median(&mut c))
+}
+
+#[test]
+fn thin_vessels_are_one_to_three_pixels_wide_and_fainter_than_coronaries() {
+    let (w_thin, w90_thin, c_thin) = widths_and_contrast(Kind::Thin);
+    let (w_cor, _, c_cor) = widths_and_contrast(Kind::Coronary);
+    // The ridge width (2d - 1) reads an even width as one pixel less: 1 is a 1-2 px vessel.
+    assert!(
+        w_thin >= 1.0 && w90_thin <= 3.0,
+        "thin widths {w_thin} (p90 {w90_thin})"
+    );
+    assert!(w_cor > w_thin, "coronary {w_cor} vs thin {w_thin}");
+    assert!(
+        c_thin > 0.0 && c_thin < c_cor,
+        "contrast thin {c_thin} coronary {c_cor}"
+    );
+}
