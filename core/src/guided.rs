@@ -44,8 +44,12 @@ pub fn box_mean<const W: usize, const H: usize>(
         }
         trow[0] = acc * norm;
         for (x, t) in trow.iter_mut().enumerate().skip(1) {
-            let xi = x as isize;
-            acc += srow[reflect(xi + ri, W)] - srow[reflect(xi - ri - 1, W)];
+            if x > r && x + r < W {
+                acc += srow[x + r] - srow[x - r - 1];
+            } else {
+                let xi = x as isize;
+                acc += srow[reflect(xi + ri, W)] - srow[reflect(xi - ri - 1, W)];
+            }
             *t = acc * norm;
         }
     }
@@ -83,12 +87,24 @@ pub fn min_filter<const W: usize, const H: usize>(
 ) {
     let ri = r as isize;
     for (srow, trow) in src.rows().iter().zip(tmp.rows_mut().iter_mut()) {
+        // Borders through reflection, the interior tap by tap over whole slices (vectorises).
         for (x, t) in trow.iter_mut().enumerate() {
-            let mut m = f32::INFINITY;
-            for k in -ri..=ri {
-                m = m.min(srow[reflect(x as isize + k, W)]);
+            if x < r || x + r >= W {
+                let mut m = f32::INFINITY;
+                for k in -ri..=ri {
+                    m = m.min(srow[reflect(x as isize + k, W)]);
+                }
+                *t = m;
             }
-            *t = m;
+        }
+        if 2 * r < W {
+            let inner = &mut trow[r..W - r];
+            inner.copy_from_slice(&srow[..W - 2 * r]);
+            for k in 1..=2 * r {
+                for (t, &v) in inner.iter_mut().zip(&srow[k..W - 2 * r + k]) {
+                    *t = t.min(v);
+                }
+            }
         }
     }
     for y in 0..H {
@@ -157,19 +173,30 @@ pub fn guided_filter<const W: usize, const H: usize>(
     }
     box_mean(&ws.prod, r, &mut ws.tmp, out);
     // a → prod, b → corr.
-    for k in 0..W * H {
-        let mi = ws.mean_i.as_slice()[k];
-        let mp = ws.mean_p.as_slice()[k];
-        let var = ws.corr.as_slice()[k] - mi * mi;
-        let cov = out.as_slice()[k] - mi * mp;
-        let a = cov / (var + eps);
-        ws.prod.as_mut_slice()[k] = a;
-        ws.corr.as_mut_slice()[k] = mp - a * mi;
+    for ((((pa, cb), &mi), &mp), &mip) in ws
+        .prod
+        .as_mut_slice()
+        .iter_mut()
+        .zip(ws.corr.as_mut_slice().iter_mut())
+        .zip(ws.mean_i.as_slice())
+        .zip(ws.mean_p.as_slice())
+        .zip(out.as_slice())
+    {
+        let var = *cb - mi * mi;
+        let a = (mip - mi * mp) / (var + eps);
+        *pa = a;
+        *cb = mp - a * mi;
     }
     box_mean(&ws.prod, r, &mut ws.tmp, &mut ws.mean_i);
     box_mean(&ws.corr, r, &mut ws.tmp, &mut ws.mean_p);
-    for (k, o) in out.as_mut_slice().iter_mut().enumerate() {
-        *o = ws.mean_i.as_slice()[k] * guide.as_slice()[k] + ws.mean_p.as_slice()[k];
+    for (((o, &a), &g), &b) in out
+        .as_mut_slice()
+        .iter_mut()
+        .zip(ws.mean_i.as_slice())
+        .zip(guide.as_slice())
+        .zip(ws.mean_p.as_slice())
+    {
+        *o = a * g + b;
     }
 }
 

@@ -56,7 +56,7 @@ pub struct FrangiParams {
     pub c: f32,
     /// Gaussian kernel truncation, in `σ`. Default 3.
     pub truncate: f32,
-    /// Sensitivity `κ` of the off-centre penalty `exp(−R_g² / 2κ²)`, `R_g = σ·|∇I| / |λ2|`, which
+    /// Sensitivity `κ` of the off-centre penalty `exp(−R_g² / 2κ²)`, `R_g = σ·|∇I| / √(S²/2)` (about `σ·|∇I| / |λ2|`), which
     /// suppresses the answer beside step edges (the flanks of wide bright bars); 0 turns it off
     /// (plain Frangi, as scikit-image). Default 0.
     pub kappa: f32,
@@ -149,6 +149,27 @@ impl<const W: usize, const H: usize> Default for HessianWorkspace<W, H> {
     }
 }
 
+/// `e^x` for `x ≤ 0` (`x` is clamped into `[−87, 0]`, NaN counts as −87, so the result is at
+/// least `e^−87 ≈ 1.6e−38`), by range reduction to `|r| ≤ ln2 / 2` and a degree-6 polynomial:
+/// relative error below 2e-6, branch-free (it vectorises), several times faster than `libm::expf`.
+#[inline]
+pub fn exp_neg(x: f32) -> f32 {
+    // Not `clamp`: `max` maps NaN to −87 where `clamp` would keep it.
+    #[allow(clippy::manual_clamp)]
+    let x = x.max(-87.0).min(0.0);
+    let t = x * core::f32::consts::LOG2_E;
+    // Rounds t ≤ 0 to the nearest integer (truncation toward zero of t − ½).
+    let n = (t - 0.5) as i32;
+    // ln 2 in two parts (Cody–Waite), so that r keeps its precision for large |n|.
+    let r = (x - n as f32 * 0.693_145_75) - n as f32 * 1.428_606_8e-6;
+    let p = 1.0
+        + r * (1.0
+            + r * (0.5
+                + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
+    // n ≥ −126 here, so the exponent field is a normal number.
+    p * f32::from_bits(((n + 127) as u32) << 23)
+}
+
 #[inline]
 fn reflect(i: isize, n: usize) -> usize {
     let n = n as isize;
@@ -225,6 +246,79 @@ pub(crate) fn gaussian<const W: usize, const H: usize>(
     }
 }
 
+/// Second derivatives of one row `r0` of the smoothed image (unnormalised): `xx`, `yy`, `xy`,
+/// from the rows two and one above (`rmm`, `rm`) and below (`rp`, `rpp`), border columns
+/// replicated. `wide`: 5-point second differences. Interior columns run as slice arithmetic.
+#[allow(clippy::too_many_arguments)]
+fn second_derivatives<const W: usize>(
+    rmm: &[f32; W],
+    rm: &[f32; W],
+    r0: &[f32; W],
+    rp: &[f32; W],
+    rpp: &[f32; W],
+    wide: bool,
+    xx: &mut [f32; W],
+    yy: &mut [f32; W],
+    xy: &mut [f32; W],
+) {
+    let at = |r: &[f32; W], x: isize| r[x.clamp(0, W as isize - 1) as usize];
+    let one = |x: usize, xx: &mut [f32; W], xy: &mut [f32; W]| {
+        let xi = x as isize;
+        xx[x] = if wide {
+            0.25 * (at(r0, xi + 2) - 2.0 * r0[x] + at(r0, xi - 2))
+        } else {
+            at(r0, xi + 1) - 2.0 * r0[x] + at(r0, xi - 1)
+        };
+        xy[x] = 0.25 * (at(rp, xi + 1) - at(rp, xi - 1) - at(rm, xi + 1) + at(rm, xi - 1));
+    };
+    if W < 5 {
+        for x in 0..W {
+            one(x, xx, xy);
+        }
+    } else {
+        for x in [0, 1, W - 2, W - 1] {
+            one(x, xx, xy);
+        }
+        if wide {
+            for (((o, &a), &b), &c) in xx[2..W - 2]
+                .iter_mut()
+                .zip(&r0[4..])
+                .zip(&r0[2..W - 2])
+                .zip(&r0[..W - 4])
+            {
+                *o = 0.25 * (a - 2.0 * b + c);
+            }
+        } else {
+            for (((o, &a), &b), &c) in xx[1..W - 1]
+                .iter_mut()
+                .zip(&r0[2..])
+                .zip(&r0[1..W - 1])
+                .zip(&r0[..W - 2])
+            {
+                *o = a - 2.0 * b + c;
+            }
+        }
+        for ((((o, &a), &b), &c), &d) in xy[1..W - 1]
+            .iter_mut()
+            .zip(&rp[2..])
+            .zip(&rp[..W - 2])
+            .zip(&rm[2..])
+            .zip(&rm[..W - 2])
+        {
+            *o = 0.25 * (a - b - c + d);
+        }
+    }
+    if wide {
+        for (((o, &a), &b), &c) in yy.iter_mut().zip(rpp).zip(r0).zip(rmm) {
+            *o = 0.25 * (a - 2.0 * b + c);
+        }
+    } else {
+        for (((o, &a), &b), &c) in yy.iter_mut().zip(rp).zip(r0).zip(rm) {
+            *o = a - 2.0 * b + c;
+        }
+    }
+}
+
 /// Frangi vesselness of the bright structures of `input` into `out` (values in `[0, 1]`), the
 /// maximum over `params.scales` scales. Cost per scale: `2·(2r+1)` multiply-adds per pixel for
 /// the smoothing plus a fixed stencil and two exponentials per pixel.
@@ -250,58 +344,54 @@ pub fn frangi<const W: usize, const H: usize>(
         let norm = sigma * sigma;
         let wide = sigma >= params.wide_stencil_sigma;
         let mut max_s2 = 0.0f32;
+        let (mut hxx, mut hyy, mut hxy) = ([0.0f32; W], [0.0f32; W], [0.0f32; W]);
         for y in 0..H {
-            let ym = y.saturating_sub(1);
-            let yp = (y + 1).min(H - 1);
-            let (rm, r0, rp) = (ws.smooth.row(ym), ws.smooth.row(y), ws.smooth.row(yp));
+            let (rm, r0, rp) = (
+                ws.smooth.row(y.saturating_sub(1)),
+                ws.smooth.row(y),
+                ws.smooth.row((y + 1).min(H - 1)),
+            );
             // Wide stencil (central difference of central differences) at coarse scales.
             let (rmm, rpp) = (
                 ws.smooth.row(y.saturating_sub(2)),
                 ws.smooth.row((y + 2).min(H - 1)),
             );
+            second_derivatives(rmm, rm, r0, rp, rpp, wide, &mut hxx, &mut hyy, &mut hxy);
             let shape = ws.shape.row_mut(y);
-            for x in 0..W {
-                let xm = x.saturating_sub(1);
-                let xp = (x + 1).min(W - 1);
-                let (hxx, hyy) = if wide {
-                    let (xmm, xpp) = (x.saturating_sub(2), (x + 2).min(W - 1));
-                    (
-                        0.25 * (r0[xpp] - 2.0 * r0[x] + r0[xmm]) * norm,
-                        0.25 * (rpp[x] - 2.0 * r0[x] + rmm[x]) * norm,
-                    )
-                } else {
-                    (
-                        (r0[xp] - 2.0 * r0[x] + r0[xm]) * norm,
-                        (rp[x] - 2.0 * r0[x] + rm[x]) * norm,
-                    )
-                };
-                let hxy = 0.25 * (rp[xp] - rp[xm] - rm[xp] + rm[xm]) * norm;
-                let m = 0.5 * (hxx + hyy);
-                let d = libm::sqrtf(0.25 * (hxx - hyy) * (hxx - hyy) + hxy * hxy);
+            let strength = ws.strength.row_mut(y);
+            // Branch-free per pixel, so that it vectorises.
+            for ((((sh, st), &a), &c), &b) in shape
+                .iter_mut()
+                .zip(strength.iter_mut())
+                .zip(hxx.iter())
+                .zip(hyy.iter())
+                .zip(hxy.iter())
+            {
+                let (a, b, c) = (a * norm, b * norm, c * norm);
+                let m = 0.5 * (a + c);
+                let d = libm::sqrtf(0.25 * (a - c) * (a - c) + b * b);
                 let (e1, e2) = (m + d, m - d);
-                let (l1, l2) = if e1.abs() <= e2.abs() {
-                    (e1, e2)
-                } else {
-                    (e2, e1)
-                };
+                let small_first = e1.abs() <= e2.abs();
+                let l1 = if small_first { e1 } else { e2 };
+                let l2 = if small_first { e2 } else { e1 };
                 let s2 = l1 * l1 + l2 * l2;
+                let rb = l1 / if l2 < 0.0 { l2 } else { -1.0 };
+                let f = exp_neg(-rb * rb / two_beta2);
+                *sh = if l2 < 0.0 { f } else { 0.0 };
+                *st = s2;
                 max_s2 = max_s2.max(s2);
-                shape[x] = if l2 < 0.0 {
-                    let rb = l1 / l2;
-                    let mut f = libm::expf(-rb * rb / two_beta2);
-                    if two_kappa2 > 0.0 {
-                        // Off-centre penalty: σ·|∇| is small against |λ2| on a ridge's
-                        // centre line and large beside a step edge.
-                        let gx = 0.5 * (r0[xp] - r0[xm]);
-                        let gy = 0.5 * (rp[x] - rm[x]);
-                        let g2 = (gx * gx + gy * gy) * norm;
-                        f *= libm::expf(-g2 / (l2 * l2 * two_kappa2));
-                    }
-                    f
-                } else {
-                    0.0
-                };
-                ws.strength.row_mut(y)[x] = s2;
+            }
+            if two_kappa2 > 0.0 {
+                // Off-centre penalty: σ·|∇| is small against |λ2| on a ridge's centre line and
+                // large beside a step edge. |λ2| ≥ sqrt(S²/2).
+                for x in 0..W {
+                    let (xm, xp) = (x.saturating_sub(1), (x + 1).min(W - 1));
+                    let gx = 0.5 * (r0[xp] - r0[xm]);
+                    let gy = 0.5 * (rp[x] - rm[x]);
+                    let g2 = (gx * gx + gy * gy) * norm;
+                    let l2sq = (0.5 * strength[x]).max(f32::MIN_POSITIVE);
+                    shape[x] *= exp_neg(-g2 / (l2sq * two_kappa2));
+                }
             }
         }
         let two_c2 = if params.c > 0.0 {
@@ -317,10 +407,7 @@ pub fn frangi<const W: usize, const H: usize>(
             .zip(ws.shape.as_slice())
             .zip(ws.strength.as_slice())
         {
-            if sh > 0.0 {
-                let v = sh * (1.0 - libm::expf(-s2 / two_c2));
-                *o = o.max(v);
-            }
+            *o = o.max(sh * (1.0 - exp_neg(-s2 / two_c2)));
         }
     }
     Ok(())
@@ -376,6 +463,19 @@ mod tests {
         let mut out = Box::new(ImageF32::filled(0.0));
         frangi(&img, &FrangiParams::new(), &mut ws, &mut out).unwrap();
         assert!(out.get(24, 24).unwrap() < 0.5 * out.get(7, 24).unwrap());
+    }
+
+    #[test]
+    fn exp_neg_matches_libm() {
+        let mut x = 0.0f32;
+        while x > -87.0 {
+            let (a, b) = (exp_neg(x), libm::expf(x));
+            assert!((a - b).abs() <= 2e-6 * b + 1e-37, "{x}: {a} vs {b}");
+            x -= 0.0137;
+        }
+        assert!(exp_neg(f32::NAN) < 1e-37);
+        assert!(exp_neg(f32::NEG_INFINITY) < 1e-37);
+        assert_eq!(exp_neg(0.0), 1.0);
     }
 
     #[test]

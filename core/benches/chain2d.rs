@@ -1,0 +1,126 @@
+//! The per-view 2D chain on 256×256 views: each step and the whole chain (midway equalisation,
+//! field of view, enhancement, vesselness segmentation). `tools/bench_chain2d.py` times the
+//! scikit-image / OpenCV equivalents on the same synthetic view.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use std::hint::black_box;
+use vesselnav_core::components::{remove_small, ComponentsWorkspace};
+use vesselnav_core::enhance::{enhance, EnhanceParams, EnhanceWorkspace};
+use vesselnav_core::equalize::{midway_pair, EqualizeWorkspace};
+use vesselnav_core::guided::{guided_filter, GuidedWorkspace};
+use vesselnav_core::image::{ImageF32, ImageU16, Mask};
+use vesselnav_core::segment::{
+    field_of_view_outside, FovParams, Segmenter, VesselnessParams, VesselnessSegmenter,
+    VesselnessWorkspace,
+};
+use vesselnav_core::threshold::{hysteresis, multi_otsu, Histogram, HysteresisWorkspace};
+use vesselnav_core::vesselness::{frangi, HessianWorkspace};
+
+const N: usize = 256;
+
+/// The synthetic view of `tools/bench_chain2d.py` (same formula): a bright, sloping background,
+/// a dark curved vessel with two branches, hash noise; 16-bit, vessels dark.
+fn view(shift: f32) -> Box<ImageU16<N, N>> {
+    let mut img = Box::new(ImageU16::filled(0));
+    for y in 0..N {
+        for x in 0..N {
+            let (xf, yf) = (x as f32, y as f32);
+            let mut v = 0.55 + 0.25 * xf / N as f32 + 0.1 * yf / N as f32 + shift;
+            let c = 128.0 + 40.0 * (yf / 40.0).sin();
+            let d0 = (xf - c).abs();
+            let d1 = (yf - 0.5 * xf - 20.0).abs() / 1.118;
+            let d2 = (yf + 0.7 * xf - 300.0).abs() / 1.221;
+            v -= 0.25 * (-d0 * d0 / (2.0 * 3.0 * 3.0)).exp();
+            v -= 0.18 * (-d1 * d1 / (2.0 * 1.8 * 1.8)).exp();
+            v -= 0.15 * (-d2 * d2 / (2.0 * 1.2 * 1.2)).exp();
+            let h = ((y * N + x) as u32).wrapping_mul(2_654_435_761);
+            v += 0.04 * (h as f32 / u32::MAX as f32 - 0.5);
+            img.set(x, y, (v.clamp(0.0, 1.0) * 65_535.0) as u16);
+        }
+    }
+    img
+}
+
+fn bench(c: &mut Criterion) {
+    let a = view(0.0);
+    let b = view(0.05);
+    let mut eq_ws = Box::new(EqualizeWorkspace::new());
+    let mut ea = Box::new(ImageF32::<N, N>::filled(0.0));
+    let mut eb = Box::new(ImageF32::<N, N>::filled(0.0));
+    let mut en_ws = Box::new(EnhanceWorkspace::<N, N>::new());
+    let mut enhanced = Box::new(ImageF32::<N, N>::filled(0.0));
+    let mut seg_ws = Box::new(VesselnessWorkspace::<N, N>::new());
+    let mut hess = Box::new(HessianWorkspace::<N, N>::new());
+    let mut resp = Box::new(ImageF32::<N, N>::filled(0.0));
+    let mut mask = Box::new(Mask::<N, N>::filled(false));
+    let mut dark = Box::new(Mask::<N, N>::filled(false));
+    let mut comps = Box::new(ComponentsWorkspace::<N, N>::new());
+    let mut gws = Box::new(GuidedWorkspace::<N, N>::new());
+    let mut hyst = Box::new(HysteresisWorkspace::<N, N>::new());
+    let ep = EnhanceParams::new();
+    let sp = VesselnessParams::new();
+    let fp = FovParams::new();
+
+    midway_pair(&a, &b, &mut ea, &mut eb, &mut eq_ws).unwrap();
+    enhance(&ea, &mut enhanced, &ep, &mut en_ws).unwrap();
+    frangi(&enhanced, &sp.frangi, &mut hess, &mut resp).unwrap();
+
+    let mut g = c.benchmark_group("chain2d_256");
+    g.bench_function("midway_pair (two views)", |bn| {
+        bn.iter(|| midway_pair(black_box(&a), &b, &mut ea, &mut eb, &mut eq_ws).unwrap())
+    });
+    g.bench_function("field_of_view", |bn| {
+        bn.iter(|| field_of_view_outside(black_box(&ea), &fp, &mut dark, &mut comps, &mut mask))
+    });
+    g.bench_function("guided_filter r8", |bn| {
+        bn.iter(|| guided_filter(black_box(&ea), &eb, 8, 1e-3, &mut gws, &mut resp))
+    });
+    g.bench_function("enhance", |bn| {
+        bn.iter(|| enhance(black_box(&ea), &mut enhanced, &ep, &mut en_ws).unwrap())
+    });
+    g.bench_function("frangi 4 scales", |bn| {
+        bn.iter(|| frangi(black_box(&enhanced), &sp.frangi, &mut hess, &mut resp).unwrap())
+    });
+    let mut hist = Histogram::new();
+    g.bench_function("multi_otsu 3 classes", |bn| {
+        bn.iter(|| {
+            hist.from_image(black_box(&resp), None).unwrap();
+            let mut t = [0.0f32; 2];
+            multi_otsu(&hist, &mut t).unwrap();
+            t
+        })
+    });
+    g.bench_function("hysteresis + remove_small", |bn| {
+        bn.iter(|| {
+            hysteresis(black_box(&resp), 0.1, 0.3, &mut hyst, &mut mask);
+            remove_small(&mut mask, 40, &mut comps)
+        })
+    });
+    g.bench_function("segment (vesselness segmenter)", |bn| {
+        bn.iter(|| {
+            let mut s = VesselnessSegmenter {
+                params: sp,
+                ws: &mut seg_ws,
+            };
+            s.segment(black_box(&enhanced), &mut mask).unwrap()
+        })
+    });
+    g.bench_function("whole chain per view", |bn| {
+        bn.iter(|| {
+            // Equalisation is shared by the two views of a pair: half of it per view is charged
+            // by equalising the view with itself.
+            midway_pair(black_box(&a), &a, &mut ea, &mut eb, &mut eq_ws).unwrap();
+            field_of_view_outside(&ea, &fp, &mut dark, &mut comps, &mut seg_ws.outside_fov);
+            enhance(&ea, &mut enhanced, &ep, &mut en_ws).unwrap();
+            let mut s = VesselnessSegmenter {
+                params: sp,
+                ws: &mut seg_ws,
+            };
+            s.segment(&enhanced, &mut mask).unwrap()
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
