@@ -246,6 +246,7 @@ pub struct GraphWorkspace<const W: usize, const H: usize> {
     class: Image<u8, W, H>,
     node: Image<u32, W, H>,
     queue: Image<u32, W, H>,
+    list: Image<u32, W, H>,
 }
 
 impl<const W: usize, const H: usize> GraphWorkspace<W, H> {
@@ -255,6 +256,7 @@ impl<const W: usize, const H: usize> GraphWorkspace<W, H> {
             class: Image::filled(0),
             node: Image::filled(0),
             queue: Image::filled(0),
+            list: Image::filled(0),
         }
     }
 }
@@ -265,7 +267,6 @@ impl<const W: usize, const H: usize> Default for GraphWorkspace<W, H> {
     }
 }
 
-const BACKGROUND: u8 = 0;
 const PATH: u8 = 1;
 const END: u8 = 2;
 const JUNCTION: u8 = 3;
@@ -277,7 +278,8 @@ fn pos<const W: usize>(i: usize) -> [u16; 2] {
 }
 
 /// Builds the graph of skeleton `skel` into `graph` (cleared first). On an `Err` the graph holds
-/// what was built before the capacity ran out. At most about `30·W·H` pixel visits.
+/// what was built before the capacity ran out. One pass over the frame, then about 30 visits per
+/// skeleton pixel.
 pub fn build<const W: usize, const H: usize>(
     skel: &Mask<W, H>,
     graph: &mut SkeletonGraph,
@@ -291,22 +293,28 @@ pub fn build<const W: usize, const H: usize>(
     let class = ws.class.as_mut_slice();
     let node = ws.node.as_mut_slice();
     let queue = ws.queue.as_mut_slice();
-    for i in 0..W * H {
-        class[i] = if !s[i] {
-            BACKGROUND
-        } else {
-            match code::<W, H>(s, i).count_ones() {
+    // The skeleton's pixels in scan order; only they (and their neighbours, which are skeleton
+    // pixels too) are read from `class` and `node` below.
+    let list = ws.list.as_mut_slice();
+    let mut n = 0usize;
+    for (i, &p) in s.iter().enumerate() {
+        if p {
+            list[n] = i as u32;
+            n += 1;
+            class[i] = match code::<W, H>(s, i).count_ones() {
                 0 | 1 => END,
                 2 => PATH,
                 _ => JUNCTION,
-            }
-        };
-        node[i] = u32::MAX;
+            };
+            node[i] = u32::MAX;
+        }
     }
+    let list = &list[..n];
     let mut stats = GraphStats::default();
 
     // Nodes: end points, and junction clusters merged by a breadth-first fill.
-    for i in 0..W * H {
+    for &i in list {
+        let i = i as usize;
         match class[i] {
             END => {
                 node[i] = graph.add_node(NodeKind::Endpoint, pos::<W>(i))?;
@@ -355,7 +363,8 @@ pub fn build<const W: usize, const H: usize>(
     }
 
     // Edges from every node pixel into each of its chains.
-    for p in 0..W * H {
+    for &p in list {
+        let p = p as usize;
         if class[p] != END && class[p] != JUNCTION {
             continue;
         }
@@ -387,7 +396,8 @@ pub fn build<const W: usize, const H: usize>(
     }
 
     // Closed loops with no node: an anchor node and one edge around.
-    for p in 0..W * H {
+    for &p in list {
+        let p = p as usize;
         if class[p] != PATH {
             continue;
         }

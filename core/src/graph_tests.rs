@@ -222,8 +222,23 @@ fn shortest_path_takes_the_short_branch() {
     assert_eq!(out.num_edges(), 0);
 }
 
+/// Runs `f` on a thread with a large stack: debug builds construct the 256×256 workspace on the
+/// stack before boxing it.
+fn big_stack(f: impl FnOnce() + Send + 'static) {
+    std::thread::Builder::new()
+        .stack_size(64 << 20)
+        .spawn(f)
+        .unwrap()
+        .join()
+        .unwrap();
+}
+
 #[test]
 fn capacities_are_errors() {
+    big_stack(capacities_are_errors_body);
+}
+
+fn capacities_are_errors_body() {
     // Isolated pixels every other pixel: far more end points than MAX_GRAPH_NODES.
     let mut dots = Box::new(Mask::<128, 128>::filled(false));
     for y in (0..128).step_by(2) {

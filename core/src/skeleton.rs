@@ -228,7 +228,7 @@ pub(crate) const SIMPLE: [bool; 256] = table(2);
 const REDUNDANT: [bool; 256] = table(3);
 
 /// The 8-neighbourhood code of pixel `i` (bits as `DX`/`DY`); outside the image is background.
-#[inline]
+#[inline(always)]
 pub(crate) fn code<const W: usize, const H: usize>(s: &[bool], i: usize) -> u8 {
     let (x, y) = (i % W, i / W);
     let (l, r, u, d) = (x > 0, x + 1 < W, y > 0, y + 1 < H);
@@ -270,60 +270,6 @@ pub(crate) fn code<const W: usize, const H: usize>(s: &[bool], i: usize) -> u8 {
 #[inline]
 pub(crate) fn step<const W: usize>(i: usize, k: usize) -> usize {
     (i as isize + DY[k] * W as isize + DX[k]) as usize
-}
-
-/// Fills 4-connected background regions of at most `max_area` pixels that do not touch the
-/// border. Returns (holes, pixels). At most `5·W·H` pixel visits.
-fn fill_holes<const W: usize, const H: usize>(
-    s: &mut [bool],
-    max_area: usize,
-    ws: &mut SkeletonWorkspace<W, H>,
-) -> (u32, u32) {
-    let mark = ws.mark.as_mut_slice();
-    let queue = ws.list.as_mut_slice();
-    mark.fill(0);
-    let (mut holes, mut pixels) = (0u32, 0u32);
-    for start in 0..W * H {
-        if s[start] || mark[start] != 0 {
-            continue;
-        }
-        mark[start] = 1;
-        queue[0] = start as u32;
-        let (mut head, mut tail, mut border) = (0usize, 1usize, false);
-        while head < tail {
-            let i = queue[head] as usize;
-            head += 1;
-            let (x, y) = (i % W, i / W);
-            border |= x == 0 || y == 0 || x + 1 == W || y + 1 == H;
-            let mut visit = |j: usize| {
-                if !s[j] && mark[j] == 0 {
-                    mark[j] = 1;
-                    queue[tail] = j as u32;
-                    tail += 1;
-                }
-            };
-            if x + 1 < W {
-                visit(i + 1);
-            }
-            if x > 0 {
-                visit(i - 1);
-            }
-            if y + 1 < H {
-                visit(i + W);
-            }
-            if y > 0 {
-                visit(i - W);
-            }
-        }
-        if !border && tail <= max_area {
-            holes += 1;
-            pixels += tail as u32;
-            for &q in &queue[..tail] {
-                s[q as usize] = true;
-            }
-        }
-    }
-    (holes, pixels)
 }
 
 /// Flag of a thinning candidate that had two neighbours when the sub-iteration started.
@@ -394,179 +340,10 @@ fn thin<const W: usize, const H: usize>(
             n = kept;
         }
         if deleted == 0 {
-            cleanup::<W, H>(s, max_iter);
             return (iter, false);
         }
     }
-    cleanup::<W, H>(s, max_iter);
     (max_iter, true)
-}
-
-/// Deletes redundant pixels (simple, at least two neighbours) in raster order until none is
-/// left or `max_passes` passes over the image were made.
-fn cleanup<const W: usize, const H: usize>(s: &mut [bool], max_passes: u32) {
-    for _ in 0..max_passes {
-        let mut changed = false;
-        for i in 0..W * H {
-            if s[i] && REDUNDANT[code::<W, H>(s, i) as usize] {
-                s[i] = false;
-                changed = true;
-            }
-        }
-        if !changed {
-            return;
-        }
-    }
-}
-
-/// Length (pixels, the junction excluded) of the spur that starts at end point `e`, if it reaches
-/// a junction within fewer than `max_len` pixels.
-fn trace_spur<const W: usize, const H: usize>(
-    s: &[bool],
-    e: usize,
-    max_len: usize,
-) -> Option<usize> {
-    let c = code::<W, H>(s, e);
-    if c.count_ones() != 1 {
-        return None;
-    }
-    let mut prev = e;
-    let mut cur = step::<W>(e, c.trailing_zeros() as usize);
-    let mut len = 1usize;
-    while len < max_len {
-        let c = code::<W, H>(s, cur);
-        match c.count_ones() {
-            0 | 1 => return None,
-            2 => {}
-            _ => return Some(len),
-        }
-        len += 1;
-        let mut next = cur;
-        for k in 0..8 {
-            if c & (1 << k) != 0 {
-                let j = step::<W>(cur, k);
-                if j != prev {
-                    next = j;
-                }
-            }
-        }
-        prev = cur;
-        cur = next;
-    }
-    None
-}
-
-/// Deletes the spur that starts at end point `e` (end points one after the other, at most
-/// `max_len` pixels) and then the redundant pixels it leaves at its junction.
-fn remove_spur<const W: usize, const H: usize>(s: &mut [bool], e: usize, max_len: usize) {
-    let mut cur = e;
-    let mut last = None;
-    for _ in 0..max_len {
-        let c = code::<W, H>(s, cur);
-        if c.count_ones() != 1 {
-            break;
-        }
-        s[cur] = false;
-        last = Some(cur);
-        cur = step::<W>(cur, c.trailing_zeros() as usize);
-    }
-    if let Some(l) = last {
-        let c = code::<W, H>(s, l);
-        for k in 0..8 {
-            if c & (1 << k) != 0 {
-                let j = step::<W>(l, k);
-                if REDUNDANT[code::<W, H>(s, j) as usize] {
-                    s[j] = false;
-                }
-            }
-        }
-    }
-}
-
-/// Prunes spurs shorter than `spur_len`, round after round. Returns (rounds, capped, removed).
-fn prune<const W: usize, const H: usize>(
-    s: &mut [bool],
-    spur_len: usize,
-    max_rounds: u32,
-    ws: &mut SkeletonWorkspace<W, H>,
-) -> (u32, bool, u32) {
-    let ends = ws.list.as_mut_slice();
-    let lens = ws.aux.as_mut_slice();
-    let mut removed = 0u32;
-    for round in 1..=max_rounds {
-        let mut n = 0usize;
-        for i in 0..W * H {
-            if s[i] {
-                if let Some(len) = trace_spur::<W, H>(s, i, spur_len) {
-                    ends[n] = i as u32;
-                    lens[n] = len as u32;
-                    n += 1;
-                }
-            }
-        }
-        let mut this_round = 0u32;
-        // Shortest first; a spur is re-traced because earlier removals may have merged it into a
-        // longer branch.
-        for len in 1..spur_len.min(W * H) {
-            for k in 0..n {
-                if lens[k] as usize != len {
-                    continue;
-                }
-                let e = ends[k] as usize;
-                if s[e] && trace_spur::<W, H>(s, e, spur_len).is_some() {
-                    remove_spur::<W, H>(s, e, spur_len);
-                    this_round += 1;
-                }
-            }
-        }
-        removed += this_round;
-        if this_round == 0 {
-            return (round, false, removed);
-        }
-    }
-    (max_rounds, true, removed)
-}
-
-/// Removes 8-connected components of fewer than `min_len` pixels. Returns how many.
-fn remove_short<const W: usize, const H: usize>(
-    s: &mut [bool],
-    min_len: usize,
-    ws: &mut SkeletonWorkspace<W, H>,
-) -> u32 {
-    let mark = ws.mark.as_mut_slice();
-    let queue = ws.list.as_mut_slice();
-    mark.fill(0);
-    let mut removed = 0u32;
-    for start in 0..W * H {
-        if !s[start] || mark[start] != 0 {
-            continue;
-        }
-        mark[start] = 1;
-        queue[0] = start as u32;
-        let (mut head, mut tail) = (0usize, 1usize);
-        while head < tail {
-            let i = queue[head] as usize;
-            head += 1;
-            let c = code::<W, H>(s, i);
-            for k in 0..8 {
-                if c & (1 << k) != 0 {
-                    let j = step::<W>(i, k);
-                    if mark[j] == 0 {
-                        mark[j] = 1;
-                        queue[tail] = j as u32;
-                        tail += 1;
-                    }
-                }
-            }
-        }
-        if tail < min_len {
-            removed += 1;
-            for &q in &queue[..tail] {
-                s[q as usize] = false;
-            }
-        }
-    }
-    removed
 }
 
 /// Skeleton of `mask` into `skel`: optional hole filling, topology-preserving thinning, iterated
@@ -595,16 +372,45 @@ pub fn skeletonize<const W: usize, const H: usize>(
         (stats.holes_filled, stats.hole_pixels) = fill_holes(s, params.max_hole_area, ws);
     }
     (stats.thin_iterations, stats.thin_capped) = thin(s, params.max_thin_iterations, ws);
+    // From here on only the skeleton's pixels are visited.
+    let mut n = 0usize;
+    let pixels = ws.cand.as_mut_slice();
+    for (i, &p) in s.iter().enumerate() {
+        if p {
+            pixels[n] = i as u32;
+            n += 1;
+        }
+    }
+    let pixels = &ws.cand.as_slice()[..n];
+    cleanup::<W, H>(s, pixels, params.max_thin_iterations);
     if params.spur_len > 1 {
-        (stats.prune_rounds, stats.prune_capped, stats.spurs_removed) =
-            prune(s, params.spur_len, params.max_prune_rounds, ws);
+        (stats.prune_rounds, stats.prune_capped, stats.spurs_removed) = prune::<W, H>(
+            s,
+            pixels,
+            params.spur_len,
+            params.max_prune_rounds,
+            ws.list.as_mut_slice(),
+            ws.aux.as_mut_slice(),
+        );
     }
     if params.min_component_len > 1 {
-        stats.components_removed = remove_short(s, params.min_component_len, ws);
+        stats.components_removed = remove_short::<W, H>(
+            s,
+            pixels,
+            params.min_component_len,
+            ws.mark.as_mut_slice(),
+            ws.list.as_mut_slice(),
+        );
     }
-    stats.pixels = s.iter().filter(|&&p| p).count() as u32;
+    stats.pixels = pixels.iter().filter(|&&p| s[p as usize]).count() as u32;
     Ok(stats)
 }
+
+#[path = "skeleton_post.rs"]
+mod post;
+#[cfg(test)]
+use post::trace_spur;
+use post::{cleanup, fill_holes, prune, remove_short};
 
 #[cfg(test)]
 #[path = "skeleton_tests.rs"]

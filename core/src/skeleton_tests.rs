@@ -230,6 +230,30 @@ fn tiny_hole_is_filled_but_only_when_asked() {
 }
 
 #[test]
+fn holes_open_to_the_outside_are_not_filled() {
+    // A 3×3 hole inside a square frame, then the same frame with a one-pixel gap: the second
+    // region is small and narrow but reaches the outside, so it is no hole.
+    let mut m = Box::new(Mask::<16, 16>::filled(false));
+    for y in 4..9 {
+        for x in 4..9 {
+            m.set(x, y, !(5..8).contains(&x) || !(5..8).contains(&y));
+        }
+    }
+    let mut filled = m.clone();
+    let mut ws = Box::new(SkeletonWorkspace::<16, 16>::new());
+    assert_eq!(fill_holes(filled.as_mut_slice(), 9, &mut ws), (1, 9));
+    assert_eq!(
+        fill_holes(m.clone().as_mut_slice(), 8, &mut ws),
+        (0, 0),
+        "too large"
+    );
+    m.set(8, 6, false);
+    let mut open = m.clone();
+    assert_eq!(fill_holes(open.as_mut_slice(), 9, &mut ws), (0, 0));
+    assert_eq!(*open, *m);
+}
+
+#[test]
 fn y_shape_keeps_three_branches_and_loses_its_spurs() {
     let mut m = Box::new(Mask::<64, 64>::filled(false));
     draw_line(&mut m, (32.0, 60.0), (32.0, 32.0), 2.5);

@@ -26,6 +26,8 @@ enum Command {
     Segment(cmd::segment::Args),
     /// Evaluate the segmentation (Dice, ACC, JS) on real angiograms and simulated cases.
     EvalSeg(cmd::eval_seg::Args),
+    /// Skeleton and skeleton graph of one view (or mask): mask, skeleton, overlay and paths.
+    Skeleton(cmd::skeleton::Args),
 }
 
 fn main() {
@@ -36,6 +38,7 @@ fn main() {
         Command::Simulate(args) => cmd::simulate::run(&args),
         Command::Segment(args) => cmd::segment::run(&args),
         Command::EvalSeg(args) => cmd::eval_seg::run(&args),
+        Command::Skeleton(args) => cmd::skeleton::run(&args),
     };
     if let Err(e) = result {
         eprintln!("vesselnav: {e}");

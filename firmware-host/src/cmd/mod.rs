@@ -1,7 +1,8 @@
 //! One module per `vesselnav` subcommand: its `Args` (clap) and its `run`.
 
 pub mod check_calib;
-pub mod xcat_check;
-pub mod simulate;
 pub mod eval_seg;
 pub mod segment;
+pub mod simulate;
+pub mod skeleton;
+pub mod xcat_check;
