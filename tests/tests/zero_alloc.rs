@@ -11,8 +11,11 @@
 use vesselnav_core::assignment::AssignmentWorkspace;
 use vesselnav_core::components::{self, ComponentsWorkspace};
 use vesselnav_core::epipolar;
+use vesselnav_core::graph::{self, GraphPath, GraphWorkspace, SkeletonGraph};
 use vesselnav_core::image::{ImageF32, Mask};
+use vesselnav_core::paths::{NodeKind, PathSet};
 use vesselnav_core::shape_context::{self, ShapeContextParams, ShapeContexts};
+use vesselnav_core::skeleton::{self, SkeletonParams, SkeletonWorkspace};
 use vesselnav_core::threshold::{self, Histogram, HysteresisWorkspace};
 use vesselnav_core::triangulate;
 use vesselnav_drivers::heap::boxed_zeroed;
@@ -167,4 +170,99 @@ fn zero_alloc_assignment_solve() {
     for r in 0..scenes::ASSIGNMENT_SIDE {
         assert_eq!(ws.col_of_row(r), Some(scenes::optimal_column(r)));
     }
+}
+
+fn vessel_mask() -> Box<Mask<W, H>> {
+    let mut mask = boxed_zeroed::<Mask<W, H>>();
+    for y in 0..H {
+        for x in 0..W {
+            mask.set(x, y, scenes::is_vessel(x, y));
+        }
+    }
+    mask
+}
+
+fn vessel_skeleton() -> Box<Mask<W, H>> {
+    let mask = vessel_mask();
+    let mut skel = boxed_zeroed::<Mask<W, H>>();
+    let mut ws = boxed_zeroed::<SkeletonWorkspace<W, H>>();
+    skeleton::skeletonize(&mask, &mut skel, &SkeletonParams::DEFAULT, &mut ws).unwrap();
+    skel
+}
+
+fn vessel_graph() -> Box<SkeletonGraph> {
+    let skel = vessel_skeleton();
+    let mut g = boxed_zeroed::<SkeletonGraph>();
+    let mut ws = boxed_zeroed::<GraphWorkspace<W, H>>();
+    graph::build(&skel, &mut g, &mut ws).unwrap();
+    g
+}
+
+#[test]
+fn zero_alloc_skeleton_skeletonize() {
+    let mask = vessel_mask();
+    let mut skel = boxed_zeroed::<Mask<W, H>>();
+    let mut ws = boxed_zeroed::<SkeletonWorkspace<W, H>>();
+    let st = assert_no_alloc("skeleton::skeletonize", || {
+        skeleton::skeletonize(&mask, &mut skel, &SkeletonParams::DEFAULT, &mut ws)
+    })
+    .unwrap();
+    assert!(!st.thin_capped && !st.prune_capped, "{st:?}");
+    let mut cws = boxed_zeroed::<ComponentsWorkspace<W, H>>();
+    assert_eq!(
+        components::label(&skel, &mut cws),
+        scenes::VESSEL_COMPONENTS
+    );
+    assert!(skel
+        .as_slice()
+        .iter()
+        .zip(mask.as_slice())
+        .all(|(&s, &m)| !s || m));
+}
+
+#[test]
+fn zero_alloc_graph_build() {
+    let skel = vessel_skeleton();
+    let mut g = boxed_zeroed::<SkeletonGraph>();
+    let mut ws = boxed_zeroed::<GraphWorkspace<W, H>>();
+    let st = assert_no_alloc("graph::build", || graph::build(&skel, &mut g, &mut ws)).unwrap();
+    // The crossing pair has four tips, the separate segment two.
+    assert_eq!(st.endpoints, 6, "{st:?}");
+    assert!(st.junctions >= 1 && st.loops == 0, "{st:?}");
+}
+
+#[test]
+fn zero_alloc_graph_shortest_path() {
+    let g = vessel_graph();
+    let nearest = |p: [f32; 2]| {
+        (0..g.num_nodes())
+            .filter(|&n| g.node_kind(n) == NodeKind::Endpoint)
+            .min_by_key(|&n| {
+                let q = g.node_pos(n).unwrap();
+                let (dx, dy) = (f32::from(q[0]) - p[0], f32::from(q[1]) - p[1]);
+                (dx * dx + dy * dy) as u32
+            })
+            .unwrap()
+    };
+    let s = scenes::VESSELS[0];
+    let (a, b) = (nearest([s[0], s[1]]), nearest([s[2], s[3]]));
+    let mut out = boxed_zeroed::<GraphPath>();
+    let len = assert_no_alloc("SkeletonGraph::shortest_path", || {
+        g.shortest_path(a, b, &mut out)
+    })
+    .unwrap();
+    let straight = ((s[2] - s[0]).powi(2) + (s[3] - s[1]).powi(2)).sqrt();
+    assert!(
+        len > straight - 4.0 * scenes::VESSEL_RADIUS && len < straight * 1.1,
+        "{len} vs {straight}"
+    );
+}
+
+#[test]
+fn zero_alloc_graph_to_paths() {
+    let g = vessel_graph();
+    let mut paths = boxed_zeroed::<PathSet>();
+    assert_no_alloc("SkeletonGraph::to_paths", || g.to_paths(&mut paths)).unwrap();
+    assert_eq!(paths.num_paths(), g.num_edges());
+    assert_eq!(paths.num_points(), g.num_points());
 }
