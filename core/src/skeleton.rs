@@ -221,6 +221,7 @@ const fn table(kind: usize) -> [bool; 256] {
     t
 }
 
+#[cfg(test)]
 const ZS: [[bool; 256]; 2] = [table(0), table(1)];
 /// Simple points.
 pub(crate) const SIMPLE: [bool; 256] = table(2);
@@ -272,80 +273,6 @@ pub(crate) fn step<const W: usize>(i: usize, k: usize) -> usize {
     (i as isize + DY[k] * W as isize + DX[k]) as usize
 }
 
-/// Flag of a thinning candidate that had two neighbours when the sub-iteration started.
-const TIP: u32 = 1 << 31;
-
-/// Topology-preserving Zhang–Suen thinning in place. Returns (iterations, capped).
-fn thin<const W: usize, const H: usize>(
-    s: &mut [bool],
-    max_iter: u32,
-    ws: &mut SkeletonWorkspace<W, H>,
-) -> (u32, bool) {
-    let mark = ws.mark.as_mut_slice();
-    let list = ws.list.as_mut_slice();
-    let cand = ws.cand.as_mut_slice();
-    mark.fill(0);
-    // The work list holds every foreground pixel that is not interior; an interior pixel joins it
-    // when one of its neighbours is deleted. Each pixel is listed at most once (`mark`).
-    let mut n = 0usize;
-    for i in 0..W * H {
-        if s[i] && code::<W, H>(s, i) != 0xFF {
-            mark[i] = 1;
-            list[n] = i as u32;
-            n += 1;
-        }
-    }
-    for iter in 1..=max_iter {
-        let mut deleted = 0usize;
-        for table in &ZS {
-            let mut nc = 0usize;
-            for &p in &list[..n] {
-                let i = p as usize;
-                let c = code::<W, H>(s, i);
-                if s[i] && table[c as usize] {
-                    cand[nc] = p | if c.count_ones() == 2 { TIP } else { 0 };
-                    nc += 1;
-                }
-            }
-            for &p in &cand[..nc] {
-                let i = (p & !TIP) as usize;
-                let c = code::<W, H>(s, i);
-                if !SIMPLE[c as usize] || (p & TIP != 0 && c.count_ones() < 2) {
-                    continue;
-                }
-                s[i] = false;
-                deleted += 1;
-                for k in 0..8 {
-                    if c & (1 << k) != 0 {
-                        let j = step::<W>(i, k);
-                        if mark[j] == 0 {
-                            mark[j] = 1;
-                            list[n] = j as u32;
-                            n += 1;
-                        }
-                    }
-                }
-            }
-            // Drop deleted and interior pixels from the list.
-            let mut kept = 0usize;
-            for r in 0..n {
-                let i = list[r] as usize;
-                if s[i] && code::<W, H>(s, i) != 0xFF {
-                    list[kept] = list[r];
-                    kept += 1;
-                } else {
-                    mark[i] = 0;
-                }
-            }
-            n = kept;
-        }
-        if deleted == 0 {
-            return (iter, false);
-        }
-    }
-    (max_iter, true)
-}
-
 /// Skeleton of `mask` into `skel`: optional hole filling, topology-preserving thinning, iterated
 /// spur pruning and removal of short components (see the module documentation).
 ///
@@ -362,25 +289,40 @@ pub fn skeletonize<const W: usize, const H: usize>(
     if params.max_thin_iterations == 0 || params.max_prune_rounds == 0 {
         return Err(SkeletonError::InvalidParams);
     }
-    if W.checked_mul(H).is_none_or(|n| n >= TIP as usize) {
+    if W.checked_mul(H).is_none_or(|n| n > u32::MAX as usize) {
         return Err(SkeletonError::ImageTooLarge);
     }
     let mut stats = SkeletonStats::default();
     skel.copy_from(mask);
     let s = skel.as_mut_slice();
+    ws.mark.fill(0);
+    let bits = ws.aux.as_mut_slice();
+    thin::pack::<W, H>(s, bits);
     if params.max_hole_area > 0 {
-        (stats.holes_filled, stats.hole_pixels) = fill_holes(s, params.max_hole_area, ws);
+        (stats.holes_filled, stats.hole_pixels) = fill_holes::<W, H>(
+            s,
+            bits,
+            params.max_hole_area,
+            ws.mark.as_mut_slice(),
+            ws.cand.as_mut_slice(),
+            ws.list.as_mut_slice(),
+        );
     }
-    (stats.thin_iterations, stats.thin_capped) = thin(s, params.max_thin_iterations, ws);
+    (stats.thin_iterations, stats.thin_capped) = thin::thin::<W, H>(
+        s,
+        bits,
+        ws.cand.as_mut_slice(),
+        ws.list.as_mut_slice(),
+        ws.mark.as_mut_slice(),
+        params.max_thin_iterations,
+    );
     // From here on only the skeleton's pixels are visited.
     let mut n = 0usize;
     let pixels = ws.cand.as_mut_slice();
-    for (i, &p) in s.iter().enumerate() {
-        if p {
-            pixels[n] = i as u32;
-            n += 1;
-        }
-    }
+    thin::for_each_set::<W, H>(bits, |i| {
+        pixels[n] = i as u32;
+        n += 1;
+    });
     let pixels = &ws.cand.as_slice()[..n];
     cleanup::<W, H>(s, pixels, params.max_thin_iterations);
     if params.spur_len > 1 {
@@ -408,6 +350,8 @@ pub fn skeletonize<const W: usize, const H: usize>(
 
 #[path = "skeleton_post.rs"]
 mod post;
+#[path = "skeleton_thin.rs"]
+mod thin;
 #[cfg(test)]
 use post::trace_spur;
 use post::{cleanup, fill_holes, prune, remove_short};

@@ -1,51 +1,51 @@
 //! The steps of [`super::skeletonize`] around thinning: hole filling before it; clean-up,
 //! pruning and removal of short pieces after it. After thinning every step visits only the
-//! skeleton's pixels (a list built once), never the whole frame again.
+//! skeleton's pixels (a list built once), never the whole frame again. Each step leaves the
+//! workspace's `mark` bytes all zero.
 
-use super::{code, step, SkeletonWorkspace, REDUNDANT};
+use super::thin::{next_bit, words};
+use super::{code, step, REDUNDANT};
 
 /// Fills 4-connected background regions of at most `max_area` pixels that do not touch the
-/// border. Returns (holes, pixels).
+/// border, in `s` and its bit rows. Returns (holes, pixels).
 ///
 /// A pixel of such a hole lies in a row run of background of at most `max_area` pixels bounded
-/// by foreground on both sides, so one pass over the rows marks the candidates (`mark` = 1) and
-/// a breadth-first fill from each candidate is abandoned as soon as it reaches a background pixel
-/// that is not one. At most `6·W·H` pixel visits, about `W·H` for a vessel mask.
+/// by foreground on both sides, so the row runs give the candidates (listed in `cands`, marked
+/// in `mark`) and a breadth-first fill (`queue`) from each candidate is abandoned as soon as it
+/// reaches a background pixel that is not one. `mark` is all zero on entry and on return. Work:
+/// the runs of each row, then a few visits per candidate.
 pub(super) fn fill_holes<const W: usize, const H: usize>(
     s: &mut [bool],
+    bits: &mut [u32],
     max_area: usize,
-    ws: &mut SkeletonWorkspace<W, H>,
+    mark: &mut [u8],
+    cands: &mut [u32],
+    queue: &mut [u32],
 ) -> (u32, u32) {
     const CANDIDATE: u8 = 1;
     const DONE: u8 = 2;
     const OPEN: u8 = 3;
-    let mark = ws.mark.as_mut_slice();
-    let queue = ws.list.as_mut_slice();
-    mark.fill(0);
-    let mut any = false;
+    let wr = words(W);
+    let mut nc = 0usize;
     for y in 1..H.saturating_sub(1) {
-        let row = &s[y * W..(y + 1) * W];
-        let mut x = 0;
+        let row = &bits[y * wr..(y + 1) * wr];
+        let mut x = next_bit(row, 0, W, false);
         while x < W {
-            if row[x] {
-                x += 1;
-                continue;
+            let end = next_bit(row, x, W, true);
+            if x > 0 && end < W && end - x <= max_area {
+                let run = y * W + x..y * W + end;
+                mark[run.clone()].fill(CANDIDATE);
+                for (slot, i) in cands[nc..nc + run.len()].iter_mut().zip(run.clone()) {
+                    *slot = i as u32;
+                }
+                nc += run.len();
             }
-            let start = x;
-            while x < W && !row[x] {
-                x += 1;
-            }
-            if start > 0 && x < W && x - start <= max_area {
-                mark[y * W + start..y * W + x].fill(CANDIDATE);
-                any = true;
-            }
+            x = next_bit(row, end, W, false);
         }
     }
     let (mut holes, mut pixels) = (0u32, 0u32);
-    if !any {
-        return (0, 0);
-    }
-    for first in W..W * H.saturating_sub(1) {
+    for &first in &cands[..nc] {
+        let first = first as usize;
         if mark[first] != CANDIDATE {
             continue;
         }
@@ -55,10 +55,9 @@ pub(super) fn fill_holes<const W: usize, const H: usize>(
         while head < tail && !open {
             let i = queue[head] as usize;
             head += 1;
-            // Candidates never touch the left or right border; above and below are checked.
-            for j in [i - 1, i + 1, i.wrapping_sub(W), i + W] {
-                if j >= W * H || s[j] || mark[j] == DONE {
-                    open |= j >= W * H;
+            // Candidates are never in the first or last row or column.
+            for j in [i - 1, i + 1, i - W, i + W] {
+                if s[j] || mark[j] == DONE {
                     continue;
                 }
                 if mark[j] != CANDIDATE || tail >= max_area {
@@ -79,9 +78,14 @@ pub(super) fn fill_holes<const W: usize, const H: usize>(
             holes += 1;
             pixels += tail as u32;
             for &q in &queue[..tail] {
-                s[q as usize] = true;
+                let q = q as usize;
+                s[q] = true;
+                bits[(q / W) * wr + (q % W) / 32] |= 1 << (q % 32);
             }
         }
+    }
+    for &c in &cands[..nc] {
+        mark[c as usize] = 0;
     }
     (holes, pixels)
 }
@@ -230,9 +234,6 @@ pub(super) fn remove_short<const W: usize, const H: usize>(
     mark: &mut [u8],
     queue: &mut [u32],
 ) -> u32 {
-    for &p in pixels {
-        mark[p as usize] = 0;
-    }
     let mut removed = 0u32;
     for &p in pixels {
         let start = p as usize;
@@ -263,6 +264,9 @@ pub(super) fn remove_short<const W: usize, const H: usize>(
                 s[q as usize] = false;
             }
         }
+    }
+    for &p in pixels {
+        mark[p as usize] = 0;
     }
     removed
 }

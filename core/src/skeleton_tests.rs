@@ -116,6 +116,29 @@ fn redundant_pixels<const W: usize, const H: usize>(m: &Mask<W, H>) -> usize {
         .count()
 }
 
+/// Hole filling on its own (packs the bit rows first).
+fn fill_only<const W: usize, const H: usize>(
+    s: &mut [bool],
+    max_area: usize,
+    ws: &mut SkeletonWorkspace<W, H>,
+) -> (u32, u32) {
+    ws.mark.fill(0);
+    thin::pack::<W, H>(s, ws.aux.as_mut_slice());
+    let r = fill_holes::<W, H>(
+        s,
+        ws.aux.as_mut_slice(),
+        max_area,
+        ws.mark.as_mut_slice(),
+        ws.cand.as_mut_slice(),
+        ws.list.as_mut_slice(),
+    );
+    assert!(
+        ws.mark.as_slice().iter().all(|&m| m == 0),
+        "marks left behind"
+    );
+    r
+}
+
 #[allow(dead_code)]
 pub(crate) fn show<const W: usize, const H: usize>(m: &Mask<W, H>, s: &Mask<W, H>) {
     for y in 0..H {
@@ -150,6 +173,42 @@ fn tables_match_definitions() {
     assert!(!ZS[0][BIT_E as usize]);
     let corner = BIT_W | BIT_S | (1 << 5); // W, S, SW set: pixel at the NE corner of a block
     assert!(ZS[0][corner as usize]);
+}
+
+#[test]
+fn bit_parallel_candidates_match_the_tables() {
+    // Every neighbourhood, at every bit position of a word (and across word borders).
+    for x in [0usize, 1, 30, 31, 32, 33, 62] {
+        for n in 0..=255u8 {
+            let mut m = Mask::<64, 3>::filled(false);
+            m.set(x, 1, true);
+            for k in 0..8 {
+                if n & (1 << k) != 0 {
+                    let (nx, ny) = (x as isize + DX[k], 1 + DY[k]);
+                    if !(0..64).contains(&nx) {
+                        continue;
+                    }
+                    m.set(nx as usize, ny as usize, true);
+                }
+            }
+            let c = code::<64, 3>(m.as_slice(), 64 + x);
+            let mut bits = [0u32; 6];
+            thin::pack::<64, 3>(m.as_slice(), &mut bits);
+            for (pass, table) in ZS.iter().enumerate() {
+                let (cand, tips) = thin::candidates(
+                    Some(&bits[0..2]),
+                    &bits[2..4],
+                    Some(&bits[4..6]),
+                    x / 32,
+                    pass,
+                );
+                let got = cand & (1 << (x % 32)) != 0;
+                assert_eq!(got, table[c as usize], "x {x} code {c:#010b} pass {pass}");
+                let tip = tips & (1 << (x % 32)) != 0;
+                assert_eq!(tip, got && c.count_ones() == 2);
+            }
+        }
+    }
 }
 
 #[test]
@@ -241,15 +300,15 @@ fn holes_open_to_the_outside_are_not_filled() {
     }
     let mut filled = m.clone();
     let mut ws = Box::new(SkeletonWorkspace::<16, 16>::new());
-    assert_eq!(fill_holes(filled.as_mut_slice(), 9, &mut ws), (1, 9));
+    assert_eq!(fill_only(filled.as_mut_slice(), 9, &mut ws), (1, 9));
     assert_eq!(
-        fill_holes(m.clone().as_mut_slice(), 8, &mut ws),
+        fill_only(m.clone().as_mut_slice(), 8, &mut ws),
         (0, 0),
         "too large"
     );
     m.set(8, 6, false);
     let mut open = m.clone();
-    assert_eq!(fill_holes(open.as_mut_slice(), 9, &mut ws), (0, 0));
+    assert_eq!(fill_only(open.as_mut_slice(), 9, &mut ws), (0, 0));
     assert_eq!(*open, *m);
 }
 
@@ -413,7 +472,7 @@ fn check_invariants(m: &Mask<32, 32>) {
         filled.copy_from(m);
         let mut ws = Box::new(SkeletonWorkspace::<32, 32>::new());
         if fill > 0 {
-            fill_holes(filled.as_mut_slice(), fill, &mut ws);
+            fill_only(filled.as_mut_slice(), fill, &mut ws);
         }
         assert!(subset(&s, &filled), "skeleton outside the mask");
         assert_eq!(fg_components(&s), fg_components(&filled), "components");
