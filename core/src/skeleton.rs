@@ -221,6 +221,7 @@ const fn table(kind: usize) -> [bool; 256] {
     t
 }
 
+#[cfg(test)]
 const ZS: [[bool; 256]; 2] = [table(0), table(1)];
 /// Simple points.
 pub(crate) const SIMPLE: [bool; 256] = table(2);
@@ -228,7 +229,7 @@ pub(crate) const SIMPLE: [bool; 256] = table(2);
 const REDUNDANT: [bool; 256] = table(3);
 
 /// The 8-neighbourhood code of pixel `i` (bits as `DX`/`DY`); outside the image is background.
-#[inline]
+#[inline(always)]
 pub(crate) fn code<const W: usize, const H: usize>(s: &[bool], i: usize) -> u8 {
     let (x, y) = (i % W, i / W);
     let (l, r, u, d) = (x > 0, x + 1 < W, y > 0, y + 1 < H);
@@ -272,303 +273,6 @@ pub(crate) fn step<const W: usize>(i: usize, k: usize) -> usize {
     (i as isize + DY[k] * W as isize + DX[k]) as usize
 }
 
-/// Fills 4-connected background regions of at most `max_area` pixels that do not touch the
-/// border. Returns (holes, pixels). At most `5·W·H` pixel visits.
-fn fill_holes<const W: usize, const H: usize>(
-    s: &mut [bool],
-    max_area: usize,
-    ws: &mut SkeletonWorkspace<W, H>,
-) -> (u32, u32) {
-    let mark = ws.mark.as_mut_slice();
-    let queue = ws.list.as_mut_slice();
-    mark.fill(0);
-    let (mut holes, mut pixels) = (0u32, 0u32);
-    for start in 0..W * H {
-        if s[start] || mark[start] != 0 {
-            continue;
-        }
-        mark[start] = 1;
-        queue[0] = start as u32;
-        let (mut head, mut tail, mut border) = (0usize, 1usize, false);
-        while head < tail {
-            let i = queue[head] as usize;
-            head += 1;
-            let (x, y) = (i % W, i / W);
-            border |= x == 0 || y == 0 || x + 1 == W || y + 1 == H;
-            let mut visit = |j: usize| {
-                if !s[j] && mark[j] == 0 {
-                    mark[j] = 1;
-                    queue[tail] = j as u32;
-                    tail += 1;
-                }
-            };
-            if x + 1 < W {
-                visit(i + 1);
-            }
-            if x > 0 {
-                visit(i - 1);
-            }
-            if y + 1 < H {
-                visit(i + W);
-            }
-            if y > 0 {
-                visit(i - W);
-            }
-        }
-        if !border && tail <= max_area {
-            holes += 1;
-            pixels += tail as u32;
-            for &q in &queue[..tail] {
-                s[q as usize] = true;
-            }
-        }
-    }
-    (holes, pixels)
-}
-
-/// Flag of a thinning candidate that had two neighbours when the sub-iteration started.
-const TIP: u32 = 1 << 31;
-
-/// Topology-preserving Zhang–Suen thinning in place. Returns (iterations, capped).
-fn thin<const W: usize, const H: usize>(
-    s: &mut [bool],
-    max_iter: u32,
-    ws: &mut SkeletonWorkspace<W, H>,
-) -> (u32, bool) {
-    let mark = ws.mark.as_mut_slice();
-    let list = ws.list.as_mut_slice();
-    let cand = ws.cand.as_mut_slice();
-    mark.fill(0);
-    // The work list holds every foreground pixel that is not interior; an interior pixel joins it
-    // when one of its neighbours is deleted. Each pixel is listed at most once (`mark`).
-    let mut n = 0usize;
-    for i in 0..W * H {
-        if s[i] && code::<W, H>(s, i) != 0xFF {
-            mark[i] = 1;
-            list[n] = i as u32;
-            n += 1;
-        }
-    }
-    for iter in 1..=max_iter {
-        let mut deleted = 0usize;
-        for table in &ZS {
-            let mut nc = 0usize;
-            for &p in &list[..n] {
-                let i = p as usize;
-                let c = code::<W, H>(s, i);
-                if s[i] && table[c as usize] {
-                    cand[nc] = p | if c.count_ones() == 2 { TIP } else { 0 };
-                    nc += 1;
-                }
-            }
-            for &p in &cand[..nc] {
-                let i = (p & !TIP) as usize;
-                let c = code::<W, H>(s, i);
-                if !SIMPLE[c as usize] || (p & TIP != 0 && c.count_ones() < 2) {
-                    continue;
-                }
-                s[i] = false;
-                deleted += 1;
-                for k in 0..8 {
-                    if c & (1 << k) != 0 {
-                        let j = step::<W>(i, k);
-                        if mark[j] == 0 {
-                            mark[j] = 1;
-                            list[n] = j as u32;
-                            n += 1;
-                        }
-                    }
-                }
-            }
-            // Drop deleted and interior pixels from the list.
-            let mut kept = 0usize;
-            for r in 0..n {
-                let i = list[r] as usize;
-                if s[i] && code::<W, H>(s, i) != 0xFF {
-                    list[kept] = list[r];
-                    kept += 1;
-                } else {
-                    mark[i] = 0;
-                }
-            }
-            n = kept;
-        }
-        if deleted == 0 {
-            cleanup::<W, H>(s, max_iter);
-            return (iter, false);
-        }
-    }
-    cleanup::<W, H>(s, max_iter);
-    (max_iter, true)
-}
-
-/// Deletes redundant pixels (simple, at least two neighbours) in raster order until none is
-/// left or `max_passes` passes over the image were made.
-fn cleanup<const W: usize, const H: usize>(s: &mut [bool], max_passes: u32) {
-    for _ in 0..max_passes {
-        let mut changed = false;
-        for i in 0..W * H {
-            if s[i] && REDUNDANT[code::<W, H>(s, i) as usize] {
-                s[i] = false;
-                changed = true;
-            }
-        }
-        if !changed {
-            return;
-        }
-    }
-}
-
-/// Length (pixels, the junction excluded) of the spur that starts at end point `e`, if it reaches
-/// a junction within fewer than `max_len` pixels.
-fn trace_spur<const W: usize, const H: usize>(
-    s: &[bool],
-    e: usize,
-    max_len: usize,
-) -> Option<usize> {
-    let c = code::<W, H>(s, e);
-    if c.count_ones() != 1 {
-        return None;
-    }
-    let mut prev = e;
-    let mut cur = step::<W>(e, c.trailing_zeros() as usize);
-    let mut len = 1usize;
-    while len < max_len {
-        let c = code::<W, H>(s, cur);
-        match c.count_ones() {
-            0 | 1 => return None,
-            2 => {}
-            _ => return Some(len),
-        }
-        len += 1;
-        let mut next = cur;
-        for k in 0..8 {
-            if c & (1 << k) != 0 {
-                let j = step::<W>(cur, k);
-                if j != prev {
-                    next = j;
-                }
-            }
-        }
-        prev = cur;
-        cur = next;
-    }
-    None
-}
-
-/// Deletes the spur that starts at end point `e` (end points one after the other, at most
-/// `max_len` pixels) and then the redundant pixels it leaves at its junction.
-fn remove_spur<const W: usize, const H: usize>(s: &mut [bool], e: usize, max_len: usize) {
-    let mut cur = e;
-    let mut last = None;
-    for _ in 0..max_len {
-        let c = code::<W, H>(s, cur);
-        if c.count_ones() != 1 {
-            break;
-        }
-        s[cur] = false;
-        last = Some(cur);
-        cur = step::<W>(cur, c.trailing_zeros() as usize);
-    }
-    if let Some(l) = last {
-        let c = code::<W, H>(s, l);
-        for k in 0..8 {
-            if c & (1 << k) != 0 {
-                let j = step::<W>(l, k);
-                if REDUNDANT[code::<W, H>(s, j) as usize] {
-                    s[j] = false;
-                }
-            }
-        }
-    }
-}
-
-/// Prunes spurs shorter than `spur_len`, round after round. Returns (rounds, capped, removed).
-fn prune<const W: usize, const H: usize>(
-    s: &mut [bool],
-    spur_len: usize,
-    max_rounds: u32,
-    ws: &mut SkeletonWorkspace<W, H>,
-) -> (u32, bool, u32) {
-    let ends = ws.list.as_mut_slice();
-    let lens = ws.aux.as_mut_slice();
-    let mut removed = 0u32;
-    for round in 1..=max_rounds {
-        let mut n = 0usize;
-        for i in 0..W * H {
-            if s[i] {
-                if let Some(len) = trace_spur::<W, H>(s, i, spur_len) {
-                    ends[n] = i as u32;
-                    lens[n] = len as u32;
-                    n += 1;
-                }
-            }
-        }
-        let mut this_round = 0u32;
-        // Shortest first; a spur is re-traced because earlier removals may have merged it into a
-        // longer branch.
-        for len in 1..spur_len.min(W * H) {
-            for k in 0..n {
-                if lens[k] as usize != len {
-                    continue;
-                }
-                let e = ends[k] as usize;
-                if s[e] && trace_spur::<W, H>(s, e, spur_len).is_some() {
-                    remove_spur::<W, H>(s, e, spur_len);
-                    this_round += 1;
-                }
-            }
-        }
-        removed += this_round;
-        if this_round == 0 {
-            return (round, false, removed);
-        }
-    }
-    (max_rounds, true, removed)
-}
-
-/// Removes 8-connected components of fewer than `min_len` pixels. Returns how many.
-fn remove_short<const W: usize, const H: usize>(
-    s: &mut [bool],
-    min_len: usize,
-    ws: &mut SkeletonWorkspace<W, H>,
-) -> u32 {
-    let mark = ws.mark.as_mut_slice();
-    let queue = ws.list.as_mut_slice();
-    mark.fill(0);
-    let mut removed = 0u32;
-    for start in 0..W * H {
-        if !s[start] || mark[start] != 0 {
-            continue;
-        }
-        mark[start] = 1;
-        queue[0] = start as u32;
-        let (mut head, mut tail) = (0usize, 1usize);
-        while head < tail {
-            let i = queue[head] as usize;
-            head += 1;
-            let c = code::<W, H>(s, i);
-            for k in 0..8 {
-                if c & (1 << k) != 0 {
-                    let j = step::<W>(i, k);
-                    if mark[j] == 0 {
-                        mark[j] = 1;
-                        queue[tail] = j as u32;
-                        tail += 1;
-                    }
-                }
-            }
-        }
-        if tail < min_len {
-            removed += 1;
-            for &q in &queue[..tail] {
-                s[q as usize] = false;
-            }
-        }
-    }
-    removed
-}
-
 /// Skeleton of `mask` into `skel`: optional hole filling, topology-preserving thinning, iterated
 /// spur pruning and removal of short components (see the module documentation).
 ///
@@ -585,26 +289,72 @@ pub fn skeletonize<const W: usize, const H: usize>(
     if params.max_thin_iterations == 0 || params.max_prune_rounds == 0 {
         return Err(SkeletonError::InvalidParams);
     }
-    if W.checked_mul(H).is_none_or(|n| n >= TIP as usize) {
+    if W.checked_mul(H).is_none_or(|n| n > u32::MAX as usize) {
         return Err(SkeletonError::ImageTooLarge);
     }
     let mut stats = SkeletonStats::default();
     skel.copy_from(mask);
     let s = skel.as_mut_slice();
+    ws.mark.fill(0);
+    let bits = ws.aux.as_mut_slice();
+    thin::pack::<W, H>(s, bits);
     if params.max_hole_area > 0 {
-        (stats.holes_filled, stats.hole_pixels) = fill_holes(s, params.max_hole_area, ws);
+        (stats.holes_filled, stats.hole_pixels) = fill_holes::<W, H>(
+            s,
+            bits,
+            params.max_hole_area,
+            ws.mark.as_mut_slice(),
+            ws.cand.as_mut_slice(),
+            ws.list.as_mut_slice(),
+        );
     }
-    (stats.thin_iterations, stats.thin_capped) = thin(s, params.max_thin_iterations, ws);
+    (stats.thin_iterations, stats.thin_capped) = thin::thin::<W, H>(
+        s,
+        bits,
+        ws.cand.as_mut_slice(),
+        ws.list.as_mut_slice(),
+        ws.mark.as_mut_slice(),
+        params.max_thin_iterations,
+    );
+    // From here on only the skeleton's pixels are visited.
+    let mut n = 0usize;
+    let pixels = ws.cand.as_mut_slice();
+    thin::for_each_set::<W, H>(bits, |i| {
+        pixels[n] = i as u32;
+        n += 1;
+    });
+    let pixels = &ws.cand.as_slice()[..n];
+    cleanup::<W, H>(s, pixels, params.max_thin_iterations);
     if params.spur_len > 1 {
-        (stats.prune_rounds, stats.prune_capped, stats.spurs_removed) =
-            prune(s, params.spur_len, params.max_prune_rounds, ws);
+        (stats.prune_rounds, stats.prune_capped, stats.spurs_removed) = prune::<W, H>(
+            s,
+            pixels,
+            params.spur_len,
+            params.max_prune_rounds,
+            ws.list.as_mut_slice(),
+            ws.aux.as_mut_slice(),
+        );
     }
     if params.min_component_len > 1 {
-        stats.components_removed = remove_short(s, params.min_component_len, ws);
+        stats.components_removed = remove_short::<W, H>(
+            s,
+            pixels,
+            params.min_component_len,
+            ws.mark.as_mut_slice(),
+            ws.list.as_mut_slice(),
+        );
     }
-    stats.pixels = s.iter().filter(|&&p| p).count() as u32;
+    stats.pixels = pixels.iter().filter(|&&p| s[p as usize]).count() as u32;
     Ok(stats)
 }
+
+#[path = "skeleton_post.rs"]
+mod post;
+#[path = "skeleton_thin.rs"]
+mod thin;
+#[cfg(test)]
+use post::trace_spur;
+use post::{cleanup, fill_holes, prune, remove_short};
 
 #[cfg(test)]
 #[path = "skeleton_tests.rs"]
