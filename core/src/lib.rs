@@ -18,6 +18,9 @@
 //! - [`paths`]: ordered 2D paths of one view (skeleton graph edges), the input of matching.
 //! - [`shape_context`]: log-polar shape-context descriptors and their chi-square cost.
 //! - [`assignment`]: one-to-one minimum-cost assignment (Hungarian / Jonker–Volgenant).
+//! - [`matching`]: path-to-path and point-to-point correspondences between the two views
+//!   (epipolar coordinates, tip anchors, order-preserving alignment, rounds of assignment).
+//! - [`reconstruct`]: triangulated, smoothed, resampled 3D centerline branches from the matches.
 //!
 //! # Rules
 //! Sizes are compile-time, capacities are named constants, a full capacity is an `Err`, every
@@ -36,8 +39,10 @@ pub mod config;
 pub mod epipolar;
 pub mod geometry;
 pub mod image;
+pub mod matching;
 pub mod paths;
 pub mod projection;
+pub mod reconstruct;
 pub mod shape_context;
 pub mod threshold;
 pub mod triangulate;

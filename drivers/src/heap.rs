@@ -24,6 +24,14 @@ unsafe impl<const W: usize, const H: usize> ZeroInit for Image<f32, W, H> {}
 // SAFETY: as above (all-zero bits are `false`).
 unsafe impl<const W: usize, const H: usize> ZeroInit for Image<bool, W, H> {}
 
+// SAFETY: plain arrays of floats, integers and `bool`s (path points, shape-context counts,
+// assignment matrices, alignment tables) and structs of them; all-zero is the empty workspace.
+unsafe impl ZeroInit for vesselnav_core::matching::MatchWorkspace {}
+// SAFETY: arrays of correspondences and pairs (floats, integers, `bool`s) and counters.
+unsafe impl ZeroInit for vesselnav_core::matching::Matches {}
+// SAFETY: arrays of points and branches (floats, integers) and counters.
+unsafe impl ZeroInit for vesselnav_core::reconstruct::Reconstruction {}
+
 /// Allocates a zero-initialised `T` directly on the heap.
 pub fn boxed_zeroed<T: ZeroInit>() -> Box<T> {
     let b = Box::<T>::new_zeroed();
@@ -34,6 +42,15 @@ pub fn boxed_zeroed<T: ZeroInit>() -> Box<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn zeroed_matching_buffers_are_empty() {
+        let m = boxed_zeroed::<vesselnav_core::matching::Matches>();
+        assert!(m.is_empty() && m.all().is_empty());
+        let r = boxed_zeroed::<vesselnav_core::reconstruct::Reconstruction>();
+        assert!(r.is_empty() && r.all_points().is_empty());
+        let _ws = boxed_zeroed::<vesselnav_core::matching::MatchWorkspace>();
+    }
 
     #[test]
     fn zeroed_image_on_heap() {

@@ -1,0 +1,716 @@
+//! Matching of the two views' skeleton paths: which 2D point of view B images the same vessel
+//! point as a given point of view A.
+//!
+//! Paper A matches skeleton endpoints by shape context and a bipartite assignment. VesselNav keeps
+//! the endpoints as anchors and adds what the calibration and the skeleton order give:
+//!
+//! 1. **Preparation** ([`prepare`]): each path is smoothed (a symmetric moving average that keeps
+//!    its ends), and every point gets its *epipolar coordinate* φ: the angle, around the baseline
+//!    joining the two sources, of the plane through the baseline and the point's ray. Corresponding
+//!    points have the same φ in both views exactly (their rays span the same epipolar plane), so
+//!    the epipolar constraint becomes a 1D comparison, and an epipolar line meets a polyline where φ
+//!    crosses a value (a sub-pixel intersection, not a pixel snap).
+//! 2. **Anchors**: the tips ([`NodeKind::Endpoint`] ends) of both views are paired by a min-cost
+//!    assignment on their shape-context chi-square cost (5×12 log-polar bins, paper A eq. 9) plus
+//!    their epipolar distance; a tip farther than [`MatchParams::anchor_tol_px`] from the other's
+//!    epipolar line is no candidate.
+//! 3. **Order-preserving alignment** ([`align`]): for a pair of paths, a local dynamic-programming
+//!    alignment of path A's points to path B's segments, monotone along B in either direction,
+//!    with gaps and partial overlap, scoring points of A whose φ lies on a B segment (within the
+//!    epipolar tolerance).
+//! 4. **Branch-to-branch correspondence** in rounds: every candidate pair of paths (overlapping φ
+//!    ranges) is scored by its coverage (share of both paths' still free points that the alignment
+//!    uses) and its consistent anchors; a min-cost assignment over path pairs picks one partner per
+//!    path; accepted pairs claim their points, and the next round matches what is left, so a vessel
+//!    split into several paths in one view (crossings create junctions that differ between views)
+//!    is matched piece by piece. Seeds are confident pairs (long, covering both paths, clearly
+//!    cheaper than any alternative of either path); every other pair must attach to earlier
+//!    matches (an end whose triangulated point and pixels in both views lie close to an already
+//!    matched one, [`MatchParams::join_mm`], [`MatchParams::join_px`]): junctions are consistent
+//!    in 3D, so the tree grows from its seeds along its own topology.
+//! 5. **Per-point refinement**: the B position is the intersection of A's epipolar line with B's
+//!    polyline; where a vessel runs nearly parallel to the epipolar lines (the intersection is
+//!    ill-conditioned) the position is interpolated along B by arc length between well-conditioned
+//!    neighbours and the confidence lowered; points whose order along B would go backwards are
+//!    dropped, and so are points whose midpoint triangulation re-projects worse than
+//!    [`MatchParams::max_reproj_px`].
+//!
+//! Work is bounded by the capacities: at most `MAX_PATHS²` pair evaluations per round (only pairs
+//! whose paths changed are re-evaluated), each at most `2·MAX_ALIGN_SAMPLES²` cells, and at most
+//! [`MatchParams::max_rounds`] rounds.
+
+mod align;
+mod prepare;
+
+use crate::assignment::{AssignmentError, AssignmentWorkspace};
+use crate::config::{MAX_MATCHED_BRANCHES, MAX_MATCHES, MAX_PATHS, MAX_PATH_POINTS};
+use crate::geometry::{BiplaneGeometry, GeometryError};
+use crate::paths::{NodeKind, PathSet};
+use crate::shape_context::{ShapeContextParams, ShapeContexts};
+use crate::triangulate::TriangulateParams;
+use core::fmt;
+
+/// Parameters of [`match_views`]. Pixel values are in each view's pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct MatchParams {
+    /// Half width of the moving average that smooths each path before matching (points; default 2,
+    /// a 5-point window that removes the staircase of pixel skeletons; at most 16, 0 disables).
+    pub smooth_radius: usize,
+    /// Epipolar tolerance: a point of A is a candidate for a segment of B that its epipolar line
+    /// misses by at most this (default 1.5 px, skeleton jitter after smoothing).
+    pub epipolar_tol_px: f32,
+    /// Correspondences whose midpoint triangulation re-projects worse than this in either view are
+    /// rejected (default 2 px).
+    pub max_reproj_px: f32,
+    /// Alignment score lost per skipped point of A inside an alignment (a matched point scores up
+    /// to 1; default 0.25: short gaps at crossings are bridged, long ones end the alignment).
+    pub gap_penalty: f32,
+    /// Fewest aligned points for a pair of paths to be accepted (default 5).
+    pub min_match_points: usize,
+    /// Least coverage, of the better-covered path of a pair, for the pair to be accepted (default
+    /// 0.6: a short piece of a split vessel is covered almost fully by its partner).
+    pub min_coverage: f32,
+    /// Highest cost of a seed pair, accepted without attaching to earlier matches (default 0.3;
+    /// the cost is `1 − mean coverage − anchor bonus`).
+    pub seed_max_cost: f32,
+    /// Fewest aligned points of a seed pair (default 15).
+    pub seed_min_points: usize,
+    /// Least coverage of both paths of a seed pair (default 0.75).
+    pub seed_min_coverage: f32,
+    /// A seed's cost must be lower by this than every other candidate of its two paths (default
+    /// 0.1: an ambiguous pair is never a seed).
+    pub seed_margin: f32,
+    /// Highest pair cost accepted in later rounds, where a pair must also attach in 3D (default 0.75).
+    pub max_cost: f32,
+    /// A pair that is no seed must attach: an end whose triangulated point lies within this
+    /// distance of an already matched one (default 2.5 mm: branches start on their parent, split
+    /// pieces continue their vessel)...
+    pub join_mm: f32,
+    /// ...and whose pixels lie within this distance of that match's pixels in both views (default
+    /// 5 px), so that it continues the same junction rather than a vessel that passes nearby.
+    pub join_px: f32,
+    /// Most rounds of pair assignment (default 32; at most 64).
+    pub max_rounds: usize,
+    /// A correspondence is ill-conditioned where the sine of the angle between the path and the
+    /// epipolar lines is below this in either view (default 0.2, about 11.5°); its B position is
+    /// interpolated along B and its confidence scaled by the sine over this value.
+    pub ambiguity_sin: f32,
+    /// Largest epipolar distance of two tips paired as anchors (default 4 px).
+    pub anchor_tol_px: f32,
+    /// Cost bonus of a pair of paths per consistent anchor (default 0.1).
+    pub anchor_bonus: f32,
+    /// Shape context of the tips (default: 5 radial × 12 angular bins, paper A).
+    pub shape_context: ShapeContextParams,
+    /// Triangulation used by the re-projection check.
+    pub triangulate: TriangulateParams,
+}
+
+impl Default for MatchParams {
+    fn default() -> Self {
+        Self {
+            smooth_radius: 2,
+            epipolar_tol_px: 1.5,
+            max_reproj_px: 2.0,
+            gap_penalty: 0.25,
+            min_match_points: 5,
+            min_coverage: 0.6,
+            seed_max_cost: 0.3,
+            seed_min_points: 15,
+            seed_min_coverage: 0.75,
+            seed_margin: 0.0,
+            max_cost: 0.75,
+            join_mm: 5.0,
+            join_px: 20.0,
+            max_rounds: 32,
+            ambiguity_sin: 0.2,
+            anchor_tol_px: 4.0,
+            anchor_bonus: 0.1,
+            shape_context: ShapeContextParams::default(),
+            triangulate: TriangulateParams::DEFAULT,
+        }
+    }
+}
+
+impl MatchParams {
+    fn valid(&self) -> bool {
+        let pos = |x: f32| x > 0.0 && x.is_finite();
+        let unit = |x: f32| (0.0..=1.0).contains(&x);
+        self.smooth_radius <= 16
+            && pos(self.epipolar_tol_px)
+            && pos(self.max_reproj_px)
+            && self.gap_penalty >= 0.0
+            && self.gap_penalty.is_finite()
+            && self.min_match_points >= 2
+            && unit(self.min_coverage)
+            && self.seed_max_cost.is_finite()
+            && self.max_cost.is_finite()
+            && pos(self.join_mm)
+            && pos(self.join_px)
+            && self.seed_min_points >= 2
+            && unit(self.seed_min_coverage)
+            && self.seed_margin >= 0.0
+            && self.seed_margin.is_finite()
+            && (1..=64).contains(&self.max_rounds)
+            && unit(self.ambiguity_sin)
+            && pos(self.anchor_tol_px)
+            && self.anchor_bonus >= 0.0
+            && self.anchor_bonus.is_finite()
+            && self.triangulate.min_ray_angle_rad.is_finite()
+    }
+}
+
+/// Why [`match_views`] failed.
+#[non_exhaustive]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum MatchError {
+    /// A parameter is out of range or not finite.
+    BadParams,
+    /// A view has no path.
+    EmptyView,
+    /// The calibration has no usable epipolar geometry (coincident sources, a source on the other
+    /// view's optical axis).
+    Geometry(GeometryError),
+    /// More matched pairs than [`MAX_MATCHED_BRANCHES`].
+    CapacityExceeded,
+    /// The assignment solver failed.
+    Assignment(AssignmentError),
+}
+
+impl fmt::Display for MatchError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::BadParams => f.write_str("invalid matching parameters"),
+            Self::EmptyView => f.write_str("a view has no skeleton path"),
+            Self::Geometry(e) => write!(f, "no epipolar geometry: {e}"),
+            Self::CapacityExceeded => f.write_str("too many matched path pairs for the capacity"),
+            Self::Assignment(e) => write!(f, "path assignment failed: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for MatchError {}
+
+/// One point correspondence: a point of path A and where the same vessel point lies on path B.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Correspondence {
+    /// Index of the point within its path of view A (`a.path(path_a)[index_a]`).
+    pub index_a: u32,
+    /// The point of A after smoothing, pixels `[u, v]`.
+    pub pa: [f32; 2],
+    /// The corresponding sub-pixel position on B's smoothed polyline, pixels `[u, v]`.
+    pub pb: [f32; 2],
+    /// Arc length of `pb` along path B from its first point, pixels (monotone within a pair:
+    /// increasing, or decreasing for a reversed pair).
+    pub s_b: f32,
+    /// Distance of `pb` from the epipolar line of `pa`, pixels.
+    pub epipolar_px: f32,
+    /// Larger re-projection error of the two views after midpoint triangulation, pixels.
+    pub reproj_px: f32,
+    /// Confidence in `[0, 1]`: 1 for a clean epipolar intersection, lower in the tolerance band
+    /// and where the vessel runs nearly parallel to the epipolar lines.
+    pub confidence: f32,
+    /// `true` when `pb` was interpolated along B because the intersection was ill-conditioned.
+    pub interpolated: bool,
+}
+
+/// A matched pair of paths and where its correspondences are stored.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct MatchedPair {
+    /// Path index in view A.
+    pub path_a: u16,
+    /// Path index in view B.
+    pub path_b: u16,
+    /// `true` when path B runs against path A (its arc length decreases along the pair).
+    pub reversed: bool,
+    /// The assignment round (0 = seeding) that accepted the pair.
+    pub round: u8,
+    /// The pair's cost when accepted.
+    pub cost: f32,
+    /// First correspondence of the pair in [`Matches::all`].
+    pub first: u32,
+    /// Number of correspondences.
+    pub len: u32,
+}
+
+/// The output of [`match_views`]: matched path pairs, each with its ordered correspondences
+/// (ordered by increasing `index_a`). Every point of A appears at most once, and the B arcs of
+/// different pairs never overlap. The all-zero value is a valid, empty set.
+#[derive(Clone)]
+pub struct Matches {
+    pairs: [MatchedPair; MAX_MATCHED_BRANCHES],
+    corr: [Correspondence; MAX_MATCHES],
+    n_pairs: u32,
+    n_corr: u32,
+}
+
+impl Default for Matches {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Matches {
+    /// An empty set (usable in a `static`).
+    pub const fn new() -> Self {
+        const C: Correspondence = Correspondence {
+            index_a: 0,
+            pa: [0.0; 2],
+            pb: [0.0; 2],
+            s_b: 0.0,
+            epipolar_px: 0.0,
+            reproj_px: 0.0,
+            confidence: 0.0,
+            interpolated: false,
+        };
+        const P: MatchedPair = MatchedPair {
+            path_a: 0,
+            path_b: 0,
+            reversed: false,
+            round: 0,
+            cost: 0.0,
+            first: 0,
+            len: 0,
+        };
+        Self {
+            pairs: [P; MAX_MATCHED_BRANCHES],
+            corr: [C; MAX_MATCHES],
+            n_pairs: 0,
+            n_corr: 0,
+        }
+    }
+
+    /// Removes everything.
+    pub fn clear(&mut self) {
+        self.n_pairs = 0;
+        self.n_corr = 0;
+    }
+
+    /// Number of matched path pairs.
+    pub fn num_pairs(&self) -> usize {
+        self.n_pairs as usize
+    }
+
+    /// `true` when no pair is matched.
+    pub fn is_empty(&self) -> bool {
+        self.n_pairs == 0
+    }
+
+    /// Number of correspondences, all pairs together.
+    pub fn num_correspondences(&self) -> usize {
+        self.n_corr as usize
+    }
+
+    /// Pair `i` (in the order pairs were accepted).
+    pub fn pair(&self, i: usize) -> Option<&MatchedPair> {
+        self.pairs[..self.num_pairs()].get(i)
+    }
+
+    /// The matched pairs.
+    pub fn pairs(&self) -> &[MatchedPair] {
+        &self.pairs[..self.num_pairs()]
+    }
+
+    /// The correspondences of pair `i`, ordered along path A (empty out of range).
+    pub fn correspondences(&self, i: usize) -> &[Correspondence] {
+        match self.pair(i) {
+            Some(p) => &self.corr[p.first as usize..(p.first + p.len) as usize],
+            None => &[],
+        }
+    }
+
+    /// Every correspondence, pairs one after the other.
+    pub fn all(&self) -> &[Correspondence] {
+        &self.corr[..self.num_correspondences()]
+    }
+}
+
+/// What [`match_views`] did, for logs and evaluation.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct MatchStats {
+    /// Tip pairs accepted as anchors.
+    pub anchors: u32,
+    /// Path pairs whose epipolar ranges overlap (evaluated at least once).
+    pub candidate_pairs: u32,
+    /// Alignments computed, all rounds together.
+    pub pair_evaluations: u32,
+    /// Assignment rounds run.
+    pub rounds: u32,
+    /// Matched path pairs.
+    pub pairs: u32,
+    /// Correspondences kept.
+    pub correspondences: u32,
+    /// Correspondences interpolated along B (ill-conditioned intersections).
+    pub interpolated: u32,
+    /// Correspondences dropped because their order along B went backwards.
+    pub rejected_order: u32,
+    /// Correspondences dropped by the re-projection check.
+    pub rejected_reproj: u32,
+    /// Pairs assigned after the first round but rejected for not attaching in 3D.
+    pub rejected_unattached: u32,
+    /// Paths of A with no correspondence.
+    pub unmatched_paths_a: u32,
+    /// Paths of B with no correspondence.
+    pub unmatched_paths_b: u32,
+    /// Mean epipolar distance of the kept correspondences, pixels.
+    pub mean_epipolar_px: f32,
+}
+
+/// Scratch of [`match_views`]. All-zero is a valid value; [`MatchWorkspace::new`] is `const`.
+/// About 1 MB: place it in a `static` or allocate it zeroed.
+#[derive(Clone)]
+pub struct MatchWorkspace {
+    pub(crate) view_a: prepare::ViewData,
+    pub(crate) view_b: prepare::ViewData,
+    pub(crate) sc_a: ShapeContexts,
+    pub(crate) sc_b: ShapeContexts,
+    pub(crate) assign: AssignmentWorkspace,
+    pub(crate) align: align::AlignScratch,
+    /// Anchor partner of each end of each A path: `path_b · 2 + end_b + 1`, 0 for none.
+    pub(crate) anchor_of_a: [[u16; 2]; MAX_PATHS],
+    /// Cached pair cost (`f32::INFINITY` bits are never stored: invalid pairs keep `valid` false).
+    pub(crate) pair_cost: [[f32; MAX_PATHS]; MAX_PATHS],
+    pub(crate) pair_valid: [[bool; MAX_PATHS]; MAX_PATHS],
+    /// Pairs set aside because they did not attach yet (re-allowed after new matches).
+    pub(crate) pair_deferred: [[bool; MAX_PATHS]; MAX_PATHS],
+    /// Cached smaller coverage and aligned point count of each pair (seed test).
+    pub(crate) pair_cov_min: [[f32; MAX_PATHS]; MAX_PATHS],
+    pub(crate) pair_matched: [[u16; MAX_PATHS]; MAX_PATHS],
+    pub(crate) pair_candidate: [[bool; MAX_PATHS]; MAX_PATHS],
+    pub(crate) dirty_a: [bool; MAX_PATHS],
+    pub(crate) dirty_b: [bool; MAX_PATHS],
+    /// Midpoint-triangulated world point of each kept correspondence (attachment test), mm.
+    pub(crate) x3: [[f32; 3]; MAX_MATCHES],
+    /// Scratch of one pair's refined correspondences before filtering.
+    pub(crate) tmp: [Correspondence; MAX_PATH_POINTS],
+    pub(crate) tmp_seg: [u32; MAX_PATH_POINTS],
+    pub(crate) tmp_cond: [f32; MAX_PATH_POINTS],
+}
+
+impl Default for MatchWorkspace {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl MatchWorkspace {
+    /// An empty workspace (usable in a `static`).
+    pub const fn new() -> Self {
+        const C: Correspondence = Correspondence {
+            index_a: 0,
+            pa: [0.0; 2],
+            pb: [0.0; 2],
+            s_b: 0.0,
+            epipolar_px: 0.0,
+            reproj_px: 0.0,
+            confidence: 0.0,
+            interpolated: false,
+        };
+        Self {
+            view_a: prepare::ViewData::new(),
+            view_b: prepare::ViewData::new(),
+            sc_a: ShapeContexts::new(),
+            sc_b: ShapeContexts::new(),
+            assign: AssignmentWorkspace::new(),
+            align: align::AlignScratch::new(),
+            anchor_of_a: [[0; 2]; MAX_PATHS],
+            pair_cost: [[0.0; MAX_PATHS]; MAX_PATHS],
+            pair_valid: [[false; MAX_PATHS]; MAX_PATHS],
+            pair_deferred: [[false; MAX_PATHS]; MAX_PATHS],
+            pair_cov_min: [[0.0; MAX_PATHS]; MAX_PATHS],
+            pair_matched: [[0; MAX_PATHS]; MAX_PATHS],
+            pair_candidate: [[false; MAX_PATHS]; MAX_PATHS],
+            dirty_a: [false; MAX_PATHS],
+            dirty_b: [false; MAX_PATHS],
+            x3: [[0.0; 3]; MAX_MATCHES],
+            tmp: [C; MAX_PATH_POINTS],
+            tmp_seg: [0; MAX_PATH_POINTS],
+            tmp_cond: [0.0; MAX_PATH_POINTS],
+        }
+    }
+}
+
+/// A cost no accepted pair reaches; stands for "no candidate" in the assignment matrices.
+const FORBIDDEN: f64 = 1e6;
+
+/// Matches the paths of view A to those of view B (see the module documentation).
+///
+/// `out` is cleared first. An empty `out` with `Ok` means that nothing matched (the stats say how
+/// far it got); the pipeline turns that into an empty reconstruction with a reason.
+///
+/// # Errors
+/// [`MatchError::BadParams`], [`MatchError::EmptyView`] when a path set is empty,
+/// [`MatchError::Geometry`] when the calibration has no epipolar geometry,
+/// [`MatchError::CapacityExceeded`] when more than [`MAX_MATCHED_BRANCHES`] pairs would be kept.
+pub fn match_views(
+    a: &PathSet,
+    b: &PathSet,
+    geom: &BiplaneGeometry,
+    params: &MatchParams,
+    ws: &mut MatchWorkspace,
+    out: &mut Matches,
+) -> Result<MatchStats, MatchError> {
+    out.clear();
+    if !params.valid() {
+        return Err(MatchError::BadParams);
+    }
+    if a.is_empty() || b.is_empty() {
+        return Err(MatchError::EmptyView);
+    }
+    let mut stats = MatchStats::default();
+    let epi = prepare::Epipolar::new(geom).map_err(MatchError::Geometry)?;
+    ws.view_a
+        .fill(a, &epi, prepare::Side::A, params.smooth_radius);
+    ws.view_b
+        .fill(b, &epi, prepare::Side::B, params.smooth_radius);
+    stats.anchors = prepare::anchors(a, b, &epi, params, ws);
+    let (na, nb) = (a.num_paths(), b.num_paths());
+    let margin = f64::from(params.epipolar_tol_px) * epi.rad_per_px_b;
+    for i in 0..na {
+        for j in 0..nb {
+            let ra = ws.view_a.phi_range[i];
+            let rb = ws.view_b.phi_range[j];
+            let c = ra[0] <= rb[1] + margin && rb[0] <= ra[1] + margin;
+            ws.pair_candidate[i][j] = c;
+            ws.pair_valid[i][j] = false;
+            ws.pair_deferred[i][j] = false;
+            stats.candidate_pairs += u32::from(c);
+        }
+    }
+    ws.dirty_a[..na].fill(true);
+    ws.dirty_b[..nb].fill(true);
+    for round in 0..params.max_rounds {
+        stats.rounds += 1;
+        evaluate_dirty(a, b, params, margin, ws, &mut stats);
+        ws.assign.reset(na, nb).map_err(MatchError::Assignment)?;
+        for i in 0..na {
+            for j in 0..nb {
+                let c = if ws.pair_valid[i][j] {
+                    f64::from(ws.pair_cost[i][j])
+                } else {
+                    FORBIDDEN
+                };
+                ws.assign.set(i, j, c);
+            }
+        }
+        ws.assign.solve().map_err(MatchError::Assignment)?;
+        let ctx = Ctx {
+            a,
+            nb,
+            epi: &epi,
+            params,
+            margin,
+            round,
+        };
+        let (accepted, rejected) = accept_round(&ctx, ws, out, &mut stats)?;
+        if accepted > 0 {
+            // New matches may let deferred pairs attach now.
+            for i in 0..na {
+                for j in 0..nb {
+                    if ws.pair_deferred[i][j] {
+                        ws.pair_deferred[i][j] = false;
+                        ws.pair_valid[i][j] = true;
+                    }
+                }
+            }
+        } else if out.is_empty() {
+            // No seed at all: start from the single cheapest pair rather than from nothing.
+            if accept_cheapest(&ctx, ws, out, &mut stats)? == 0 {
+                break;
+            }
+        } else if rejected == 0 {
+            break;
+        }
+    }
+    finish_stats(a, b, out, &mut stats);
+    Ok(stats)
+}
+
+/// Re-evaluates the cached cost of every candidate pair whose paths changed.
+fn evaluate_dirty(
+    a: &PathSet,
+    b: &PathSet,
+    params: &MatchParams,
+    margin: f64,
+    ws: &mut MatchWorkspace,
+    stats: &mut MatchStats,
+) {
+    for i in 0..a.num_paths() {
+        for j in 0..b.num_paths() {
+            if !ws.pair_candidate[i][j] || !(ws.dirty_a[i] || ws.dirty_b[j]) {
+                continue;
+            }
+            stats.pair_evaluations += 1;
+            let best = align::best_alignment(i, j, params, margin, ws);
+            ws.pair_valid[i][j] = false;
+            ws.pair_deferred[i][j] = false;
+            if let Some(r) = best {
+                let anchors = consistent_anchors(ws, i, j, r.reversed);
+                let cost = 1.0 - 0.5 * (r.cov_a + r.cov_b) - params.anchor_bonus * anchors as f32;
+                if r.matched >= params.min_match_points
+                    && r.cov_a.max(r.cov_b) >= params.min_coverage
+                {
+                    ws.pair_cost[i][j] = cost;
+                    ws.pair_cov_min[i][j] = r.cov_a.min(r.cov_b);
+                    ws.pair_matched[i][j] = r.matched as u16;
+                    ws.pair_valid[i][j] = true;
+                }
+            }
+        }
+    }
+    ws.dirty_a.fill(false);
+    ws.dirty_b.fill(false);
+}
+
+/// Number of ends of A path `i` whose anchor partner is the matching end of B path `j`.
+fn consistent_anchors(ws: &MatchWorkspace, i: usize, j: usize, reversed: bool) -> u32 {
+    let mut n = 0;
+    for end in 0..2 {
+        let code = ws.anchor_of_a[i][end];
+        if code == 0 {
+            continue;
+        }
+        let (pb, eb) = (usize::from((code - 1) / 2), usize::from((code - 1) % 2));
+        let want = if reversed { 1 - end } else { end };
+        if pb == j && eb == want {
+            n += 1;
+        }
+    }
+    n
+}
+
+/// What one round of acceptance works on.
+pub(crate) struct Ctx<'a> {
+    pub a: &'a PathSet,
+    pub nb: usize,
+    pub epi: &'a prepare::Epipolar,
+    pub params: &'a MatchParams,
+    /// Epipolar tolerance in φ units (radians).
+    pub margin: f64,
+    pub round: usize,
+}
+
+/// `true` when pair `(i, j)` is a seed: long, covering both paths, and clearly cheaper than every
+/// other candidate of path `i` of A and path `j` of B.
+fn is_seed(ctx: &Ctx<'_>, ws: &MatchWorkspace, i: usize, j: usize) -> bool {
+    let p = ctx.params;
+    let c = ws.pair_cost[i][j];
+    if !ws.pair_valid[i][j]
+        || c > p.seed_max_cost
+        || usize::from(ws.pair_matched[i][j]) < p.seed_min_points
+        || ws.pair_cov_min[i][j] < p.seed_min_coverage
+    {
+        return false;
+    }
+    let clear = |other: f32| other >= c + p.seed_margin;
+    (0..ctx.nb).all(|jj| jj == j || !ws.pair_valid[i][jj] || clear(ws.pair_cost[i][jj]))
+        && (0..ctx.a.num_paths())
+            .all(|ii| ii == i || !ws.pair_valid[ii][j] || clear(ws.pair_cost[ii][j]))
+}
+
+/// Commits the assigned pairs of one round, cheapest first: seeds as they are, other pairs up to
+/// [`MatchParams::max_cost`] if they attach to earlier matches. Returns how many were accepted
+/// and how many were set aside (rejected or deferred).
+fn accept_round(
+    ctx: &Ctx<'_>,
+    ws: &mut MatchWorkspace,
+    out: &mut Matches,
+    stats: &mut MatchStats,
+) -> Result<(usize, usize), MatchError> {
+    let na = ctx.a.num_paths();
+    let mut accepted = 0;
+    let mut rejected = 0;
+    let mut taken = [false; MAX_PATHS];
+    // Each pass takes the cheapest remaining assigned pair (at most `na` passes).
+    for _ in 0..na {
+        let mut best: Option<(usize, usize, f32)> = None;
+        for (i, t) in taken.iter().enumerate().take(na) {
+            if *t {
+                continue;
+            }
+            let Some(j) = ws.assign.col_of_row(i) else {
+                continue;
+            };
+            if !ws.pair_valid[i][j] || ws.pair_cost[i][j] > ctx.params.max_cost {
+                continue;
+            }
+            let c = ws.pair_cost[i][j];
+            if best.is_none_or(|(_, _, bc)| c < bc) {
+                best = Some((i, j, c));
+            }
+        }
+        let Some((i, j, cost)) = best else { break };
+        taken[i] = true;
+        let seed = is_seed(ctx, ws, i, j);
+        if !seed && out.is_empty() {
+            continue;
+        }
+        if align::commit_pair(ctx, i, j, cost, !seed, ws, out, stats)? {
+            accepted += 1;
+            ws.dirty_a[i] = true;
+            ws.dirty_b[j] = true;
+        } else {
+            rejected += 1;
+        }
+    }
+    Ok((accepted, rejected))
+}
+
+/// Commits the cheapest valid pair (up to [`MatchParams::max_cost`]) as a seed.
+fn accept_cheapest(
+    ctx: &Ctx<'_>,
+    ws: &mut MatchWorkspace,
+    out: &mut Matches,
+    stats: &mut MatchStats,
+) -> Result<usize, MatchError> {
+    let mut best: Option<(usize, usize, f32)> = None;
+    for i in 0..ctx.a.num_paths() {
+        for j in 0..ctx.nb {
+            let c = ws.pair_cost[i][j];
+            if ws.pair_valid[i][j]
+                && c <= ctx.params.max_cost
+                && best.is_none_or(|(_, _, bc)| c < bc)
+            {
+                best = Some((i, j, c));
+            }
+        }
+    }
+    let Some((i, j, cost)) = best else {
+        return Ok(0);
+    };
+    let ok = align::commit_pair(ctx, i, j, cost, false, ws, out, stats)?;
+    if ok {
+        ws.dirty_a[i] = true;
+        ws.dirty_b[j] = true;
+    }
+    Ok(usize::from(ok))
+}
+
+fn finish_stats(a: &PathSet, b: &PathSet, out: &Matches, stats: &mut MatchStats) {
+    let mut seen_a = [false; MAX_PATHS];
+    let mut seen_b = [false; MAX_PATHS];
+    for p in out.pairs() {
+        if p.len > 0 {
+            seen_a[usize::from(p.path_a)] = true;
+            seen_b[usize::from(p.path_b)] = true;
+        }
+    }
+    stats.unmatched_paths_a = seen_a[..a.num_paths()].iter().filter(|s| !**s).count() as u32;
+    stats.unmatched_paths_b = seen_b[..b.num_paths()].iter().filter(|s| !**s).count() as u32;
+    stats.pairs = out.num_pairs() as u32;
+    stats.correspondences = out.num_correspondences() as u32;
+    let n = out.num_correspondences();
+    if n > 0 {
+        let s: f64 = out.all().iter().map(|c| f64::from(c.epipolar_px)).sum();
+        stats.mean_epipolar_px = (s / n as f64) as f32;
+    }
+}
+
+/// `true` for a path end that is a free vessel tip.
+fn is_tip(kind: NodeKind) -> bool {
+    kind == NodeKind::Endpoint
+}

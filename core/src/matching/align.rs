@@ -1,0 +1,572 @@
+//! Order-preserving alignment of one path of A to one path of B, and the refinement of an
+//! accepted alignment into sub-pixel correspondences.
+//!
+//! The alignment is a local dynamic program over `K` samples of path A (rows) and `S` segments of
+//! path B (columns, in either direction). `H[k][m]` is the best score of an alignment of A's first
+//! `k + 1` samples with B's first `m + 1` segments; a sample matched to a segment whose φ range
+//! holds the sample's φ scores 1 (less in the tolerance band), a skipped sample of A costs the gap
+//! penalty, skipping B segments is free (B may be foreshortened), consecutive samples may share a
+//! segment (A may be foreshortened), and scores never drop below zero (free start and end, so
+//! partial overlap is allowed). Claimed points of A and segments of B are barriers. Work: `K·S`
+//! cells per direction, `K, S ≤ MAX_ALIGN_SAMPLES`.
+
+use super::prepare::ViewData;
+use super::{
+    Correspondence, Ctx, MatchError, MatchParams, MatchStats, MatchWorkspace, MatchedPair, Matches,
+};
+use crate::config::{MAX_ALIGN_SAMPLES, MAX_MATCHED_BRANCHES};
+use crate::triangulate::triangulate_midpoint_with;
+use nalgebra::Point2;
+
+const N: usize = MAX_ALIGN_SAMPLES;
+const CODE_ZERO: u8 = 0;
+const CODE_MATCH: u8 = 1;
+const CODE_SKIP_A: u8 = 2;
+const CODE_SKIP_B: u8 = 3;
+/// Trace bit: the match at this cell continues the alignment of the cell above.
+const PRED_UP: u8 = 4;
+
+/// Scratch of the alignment (part of [`MatchWorkspace`]).
+#[derive(Clone)]
+pub(crate) struct AlignScratch {
+    a_idx: [u32; N],
+    a_ok: [bool; N],
+    b_idx: [u32; N],
+    seg_lo: [f64; N],
+    seg_hi: [f64; N],
+    seg_ok: [bool; N],
+    h_prev: [f32; N],
+    h_cur: [f32; N],
+    trace: [u8; N * N],
+    path_k: [u16; N],
+    path_m: [u16; N],
+    best_k: [u16; N],
+    best_m: [u16; N],
+    n_path: u32,
+    n_best: u32,
+    k_count: u32,
+    s_count: u32,
+}
+
+impl AlignScratch {
+    pub const fn new() -> Self {
+        Self {
+            a_idx: [0; N],
+            a_ok: [false; N],
+            b_idx: [0; N],
+            seg_lo: [0.0; N],
+            seg_hi: [0.0; N],
+            seg_ok: [false; N],
+            h_prev: [0.0; N],
+            h_cur: [0.0; N],
+            trace: [0; N * N],
+            path_k: [0; N],
+            path_m: [0; N],
+            best_k: [0; N],
+            best_m: [0; N],
+            n_path: 0,
+            n_best: 0,
+            k_count: 0,
+            s_count: 0,
+        }
+    }
+}
+
+/// The best alignment of a pair of paths.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Alignment {
+    pub matched: usize,
+    pub cov_a: f32,
+    pub cov_b: f32,
+    pub reversed: bool,
+}
+
+/// Sampling stride that keeps at most `N` samples of an `n`-point path (first and last included).
+fn stride(n: usize) -> usize {
+    (n.saturating_sub(1)).div_ceil(N - 2).max(1)
+}
+
+/// Samples path `i` of A and path `j` of B into the scratch; returns (available samples of A,
+/// available segments of B).
+fn setup(va: &ViewData, vb: &ViewData, i: usize, j: usize, s: &mut AlignScratch) -> (usize, usize) {
+    let ra = va.range(i);
+    let sa = stride(ra.len());
+    let mut k = 0;
+    let mut q = ra.start;
+    while q < ra.end && k < N {
+        s.a_idx[k] = q as u32;
+        k += 1;
+        if q == ra.end - 1 {
+            break;
+        }
+        q = (q + sa).min(ra.end - 1);
+    }
+    s.k_count = k as u32;
+    let rb = vb.range(j);
+    let sb = stride(rb.len());
+    let mut m = 0;
+    let mut q = rb.start;
+    while q < rb.end && m < N {
+        s.b_idx[m] = q as u32;
+        m += 1;
+        if q == rb.end - 1 {
+            break;
+        }
+        q = (q + sb).min(rb.end - 1);
+    }
+    s.s_count = m.saturating_sub(1) as u32;
+    let mut avail_a = 0;
+    for k in 0..s.k_count as usize {
+        let ok = !va.used[s.a_idx[k] as usize];
+        s.a_ok[k] = ok;
+        avail_a += usize::from(ok);
+    }
+    let mut avail_b = 0;
+    for m in 0..s.s_count as usize {
+        let (p0, p1) = (s.b_idx[m] as usize, s.b_idx[m + 1] as usize);
+        let mut lo = f64::INFINITY;
+        let mut hi = f64::NEG_INFINITY;
+        let mut ok = true;
+        for p in p0..=p1 {
+            lo = lo.min(vb.phi[p]);
+            hi = hi.max(vb.phi[p]);
+            if p < p1 && vb.used[p] {
+                ok = false;
+            }
+        }
+        s.seg_lo[m] = lo;
+        s.seg_hi[m] = hi;
+        s.seg_ok[m] = ok;
+        avail_b += usize::from(ok);
+    }
+    (avail_a, avail_b)
+}
+
+/// Score of matching sample `k` (epipolar coordinate `phi`) to segment `m`; `None` when it is no
+/// candidate.
+fn weight(s: &AlignScratch, phi: f64, k: usize, m: usize, margin: f64) -> Option<f32> {
+    if !s.a_ok[k] || !s.seg_ok[m] {
+        return None;
+    }
+    let (lo, hi) = (s.seg_lo[m], s.seg_hi[m]);
+    let d = if phi < lo {
+        lo - phi
+    } else if phi > hi {
+        phi - hi
+    } else {
+        return Some(1.0);
+    };
+    if d <= margin {
+        Some((1.0 - 0.5 * d / margin) as f32)
+    } else {
+        None
+    }
+}
+
+/// Runs the dynamic program in one direction and traces the best alignment back into
+/// `path_k`/`path_m` (increasing `k`; `m` in DP order). Returns the best score.
+fn run(va: &ViewData, s: &mut AlignScratch, reversed: bool, margin: f64, gap: f32) -> f32 {
+    let (kc, sc) = (s.k_count as usize, s.s_count as usize);
+    s.n_path = 0;
+    if kc == 0 || sc == 0 {
+        return 0.0;
+    }
+    s.h_prev[..sc].fill(0.0);
+    let mut best = 0.0f32;
+    let mut end = (0usize, 0usize);
+    for k in 0..kc {
+        let phi = va.phi[s.a_idx[k] as usize];
+        let row_ok = s.a_ok[k];
+        let mut left = 0.0f32;
+        for m in 0..sc {
+            let seg = if reversed { sc - 1 - m } else { m };
+            let up = if k > 0 { s.h_prev[m] } else { 0.0 };
+            let (mut h, mut code) = (0.0f32, CODE_ZERO);
+            let mut pred = 0u8;
+            if row_ok && s.seg_ok[seg] {
+                if let Some(w) = weight(s, phi, k, seg, margin) {
+                    let sv = w + up.max(0.0);
+                    if up > 0.0 {
+                        pred = PRED_UP;
+                    }
+                    if sv > best {
+                        best = sv;
+                        end = (k, m);
+                    }
+                    h = sv;
+                    code = CODE_MATCH;
+                }
+                if up - gap > h {
+                    h = up - gap;
+                    code = CODE_SKIP_A;
+                }
+                if left > h {
+                    h = left;
+                    code = CODE_SKIP_B;
+                }
+            }
+            s.trace[k * N + m] = code | pred;
+            s.h_cur[m] = h;
+            left = h;
+        }
+        s.h_prev[..sc].copy_from_slice(&s.h_cur[..sc]);
+    }
+    if best <= 0.0 {
+        return 0.0;
+    }
+    // Trace back from the best match; every step lowers k or m, so k + m + 2 steps suffice.
+    let (mut k, mut m) = end;
+    let mut at_match = true;
+    let mut n = 0usize;
+    for _ in 0..(kc + sc + 2) {
+        let t = s.trace[k * N + m];
+        if at_match {
+            s.path_k[n] = k as u16;
+            s.path_m[n] = m as u16;
+            n += 1;
+            if t & PRED_UP == 0 || k == 0 {
+                break;
+            }
+            k -= 1;
+            at_match = false;
+            continue;
+        }
+        match t & 3 {
+            CODE_MATCH => at_match = true,
+            CODE_SKIP_A if k > 0 => k -= 1,
+            CODE_SKIP_B if m > 0 => m -= 1,
+            _ => break,
+        }
+    }
+    s.path_k[..n].reverse();
+    s.path_m[..n].reverse();
+    s.n_path = n as u32;
+    best
+}
+
+/// Aligns path `i` of A with path `j` of B in both directions and keeps the better one (its path
+/// stays in the scratch for [`commit_pair`]). `None` when nothing aligns.
+pub(crate) fn best_alignment(
+    i: usize,
+    j: usize,
+    params: &MatchParams,
+    margin: f64,
+    ws: &mut MatchWorkspace,
+) -> Option<Alignment> {
+    let s = &mut ws.align;
+    let (avail_a, avail_b) = setup(&ws.view_a, &ws.view_b, i, j, s);
+    if avail_a < params.min_match_points || avail_b == 0 {
+        return None;
+    }
+    let mut result: Option<(f32, Alignment)> = None;
+    for reversed in [false, true] {
+        let score = run(&ws.view_a, s, reversed, margin, params.gap_penalty);
+        let n = s.n_path as usize;
+        if n == 0 || result.is_some_and(|(b, _)| b >= score) {
+            continue;
+        }
+        let span = usize::from(s.path_m[n - 1] - s.path_m[0]) + 1;
+        result = Some((
+            score,
+            Alignment {
+                matched: n,
+                cov_a: n as f32 / avail_a as f32,
+                cov_b: (span as f32 / avail_b as f32).min(1.0),
+                reversed,
+            },
+        ));
+        s.best_k[..n].copy_from_slice(&s.path_k[..n]);
+        s.best_m[..n].copy_from_slice(&s.path_m[..n]);
+        s.n_best = n as u32;
+    }
+    result.map(|(_, a)| a)
+}
+
+/// Position on path B (absolute indices `seg..=seg+1`) at fraction `t` of the segment, and its arc.
+fn on_segment(vb: &ViewData, seg: usize, t: f64) -> ([f32; 2], f32) {
+    let (p, q) = (vb.pts[seg], vb.pts[seg + 1]);
+    let t = t as f32;
+    let pos = [p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1])];
+    let arc = vb.arc[seg] + t * (vb.arc[seg + 1] - vb.arc[seg]);
+    (pos, arc)
+}
+
+/// The sub-pixel intersection of the epipolar coordinate `phi` with B's full-resolution segments
+/// `p0..p1` (absolute), taking the first crossing beyond `prev` in the pair's direction; the
+/// nearest vertex when no segment crosses. Returns (segment, fraction).
+fn intersect(
+    vb: &ViewData,
+    p0: usize,
+    p1: usize,
+    phi: f64,
+    reversed: bool,
+    prev: f32,
+) -> (usize, f64) {
+    let n = p1 - p0;
+    let mut fallback: Option<(usize, f64)> = None;
+    for step in 0..n {
+        let p = if reversed { p1 - 1 - step } else { p0 + step };
+        let (f0, f1) = (vb.phi[p], vb.phi[p + 1]);
+        if (f0 - phi) * (f1 - phi) <= 0.0 && f0 != f1 {
+            let t = ((phi - f0) / (f1 - f0)).clamp(0.0, 1.0);
+            let (_, arc) = on_segment(vb, p, t);
+            let beyond = if reversed { arc < prev } else { arc > prev };
+            if beyond {
+                return (p, t);
+            }
+            fallback.get_or_insert((p, t));
+        }
+    }
+    if let Some(f) = fallback {
+        return f;
+    }
+    // No crossing: the vertex with the closest φ (within the tolerance band by construction).
+    let mut best = (p0, 0.0, f64::INFINITY);
+    for p in p0..=p1 {
+        let d = (vb.phi[p] - phi).abs();
+        if d < best.2 {
+            best = if p < p1 { (p, 0.0, d) } else { (p - 1, 1.0, d) };
+        }
+    }
+    (best.0, best.1)
+}
+
+/// Refines the alignment kept by [`best_alignment`] for pair `(i, j)` into correspondences,
+/// filters them (order, re-projection, attachment) and appends the pair to `out`. Returns whether
+/// the pair was kept.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn commit_pair(
+    ctx: &Ctx<'_>,
+    i: usize,
+    j: usize,
+    cost: f32,
+    attach: bool,
+    ws: &mut MatchWorkspace,
+    out: &mut Matches,
+    stats: &mut MatchStats,
+) -> Result<bool, MatchError> {
+    let (epi, params, margin) = (ctx.epi, ctx.params, ctx.margin);
+    let Some(al) = best_alignment(i, j, params, margin, ws) else {
+        ws.pair_valid[i][j] = false;
+        return Ok(false);
+    };
+    let rev = al.reversed;
+    let n = refine(i, rev, margin, ws);
+    interpolate_ambiguous(i, n, params.ambiguity_sin, ws);
+    // Order, re-projection; survivors go straight to `out`.
+    let first = out.n_corr as usize;
+    let mut kept = 0usize;
+    let mut last_s = if rev {
+        f32::INFINITY
+    } else {
+        f32::NEG_INFINITY
+    };
+    let (mut seg_lo, mut seg_hi) = (usize::MAX, 0usize);
+    let (mut a_lo, mut a_hi) = (usize::MAX, 0usize);
+    let start_a = ws.view_a.range(i).start;
+    for q in 0..n {
+        let c = ws.tmp[q];
+        let ordered = if rev { c.s_b < last_s } else { c.s_b > last_s };
+        if !ordered || claimed(out, j, c.s_b) {
+            stats.rejected_order += 1;
+            continue;
+        }
+        let pa = Point2::new(f64::from(c.pa[0]), f64::from(c.pa[1]));
+        let pb = Point2::new(f64::from(c.pb[0]), f64::from(c.pb[1]));
+        let t = match triangulate_midpoint_with(
+            &params.triangulate,
+            &epi.cams[0],
+            &epi.cams[1],
+            &pa,
+            &pb,
+        ) {
+            Ok(t) if t.reproj_px[0].max(t.reproj_px[1]) <= f64::from(params.max_reproj_px) => t,
+            _ => {
+                stats.rejected_reproj += 1;
+                continue;
+            }
+        };
+        last_s = c.s_b;
+        let idx = first + kept;
+        out.corr[idx] = Correspondence {
+            epipolar_px: epi.distance_px(c.pa, c.pb) as f32,
+            reproj_px: t.reproj_px[0].max(t.reproj_px[1]) as f32,
+            ..c
+        };
+        ws.x3[idx] = [t.point.x as f32, t.point.y as f32, t.point.z as f32];
+        kept += 1;
+        let seg = ws.tmp_seg[q] as usize;
+        seg_lo = seg_lo.min(seg);
+        seg_hi = seg_hi.max(seg);
+        let ia = start_a + c.index_a as usize;
+        a_lo = a_lo.min(ia);
+        a_hi = a_hi.max(ia);
+    }
+    if kept < params.min_match_points {
+        ws.pair_valid[i][j] = false;
+        return Ok(false);
+    }
+    if attach && !attached(ws, out, first, kept, params) {
+        stats.rejected_unattached += 1;
+        ws.pair_valid[i][j] = false;
+        ws.pair_deferred[i][j] = true;
+        return Ok(false);
+    }
+    let np = out.n_pairs as usize;
+    if np >= MAX_MATCHED_BRANCHES {
+        return Err(MatchError::CapacityExceeded);
+    }
+    for q in 0..kept {
+        stats.interpolated += u32::from(out.corr[first + q].interpolated);
+    }
+    out.pairs[np] = MatchedPair {
+        path_a: i as u16,
+        path_b: j as u16,
+        reversed: rev,
+        round: ctx.round as u8,
+        cost,
+        first: first as u32,
+        len: kept as u32,
+    };
+    out.n_pairs += 1;
+    out.n_corr += kept as u32;
+    ws.view_a.used[a_lo..=a_hi].fill(true);
+    ws.view_b.used[seg_lo..=seg_hi].fill(true);
+    Ok(true)
+}
+
+/// Turns the kept alignment path into raw correspondences in `ws.tmp`; returns their number.
+fn refine(i: usize, rev: bool, margin: f64, ws: &mut MatchWorkspace) -> usize {
+    let (va, vb, s) = (&ws.view_a, &ws.view_b, &ws.align);
+    let sc = s.s_count as usize;
+    let start_a = va.range(i).start;
+    let mut prev = if rev {
+        f32::INFINITY
+    } else {
+        f32::NEG_INFINITY
+    };
+    let n = s.n_best as usize;
+    for q in 0..n {
+        let k = usize::from(s.best_k[q]);
+        let m = usize::from(s.best_m[q]);
+        let seg = if rev { sc - 1 - m } else { m };
+        let ia = s.a_idx[k] as usize;
+        let phi = va.phi[ia];
+        let (p0, p1) = (s.b_idx[seg] as usize, s.b_idx[seg + 1] as usize);
+        let (p, t) = intersect(vb, p0, p1, phi, rev, prev);
+        let (pb, arc) = on_segment(vb, p, t);
+        prev = arc;
+        let sin_b = vb.sin[p] + (t as f32) * (vb.sin[p + 1] - vb.sin[p]);
+        let w = weight(s, phi, k, seg, margin).unwrap_or(0.5);
+        ws.tmp[q] = Correspondence {
+            index_a: (ia - start_a) as u32,
+            pa: va.pts[ia],
+            pb,
+            s_b: arc,
+            epipolar_px: 0.0,
+            reproj_px: 0.0,
+            confidence: w,
+            interpolated: false,
+        };
+        ws.tmp_seg[q] = p as u32;
+        ws.tmp_cond[q] = va.sin[ia].min(sin_b);
+    }
+    n
+}
+
+/// Interpolates along B, by A's arc length, the correspondences whose intersection is
+/// ill-conditioned and that lie between two well-conditioned ones; lowers their confidence.
+fn interpolate_ambiguous(i: usize, n: usize, min_sin: f32, ws: &mut MatchWorkspace) {
+    let (va, vb) = (&ws.view_a, &ws.view_b);
+    let start_a = va.range(i).start;
+    let arc_a = |c: &Correspondence| va.arc[start_a + c.index_a as usize];
+    let mut q = 0;
+    while q < n {
+        if ws.tmp_cond[q] >= min_sin {
+            q += 1;
+            continue;
+        }
+        let r0 = q;
+        while q < n && ws.tmp_cond[q] < min_sin {
+            q += 1;
+        }
+        let r1 = q; // the first well-conditioned one after the run, or n
+        for r in r0..r1 {
+            let scale = (ws.tmp_cond[r] / min_sin).max(0.1);
+            ws.tmp[r].confidence *= scale;
+        }
+        if r0 == 0 || r1 == n {
+            continue;
+        }
+        let (c0, c1) = (ws.tmp[r0 - 1], ws.tmp[r1]);
+        let (a0, a1) = (arc_a(&c0), arc_a(&c1));
+        let (seg0, seg1) = (ws.tmp_seg[r0 - 1] as usize, ws.tmp_seg[r1] as usize);
+        let (sl, sh) = (seg0.min(seg1), seg0.max(seg1));
+        for r in r0..r1 {
+            let frac = if a1 > a0 {
+                ((arc_a(&ws.tmp[r]) - a0) / (a1 - a0)).clamp(0.0, 1.0)
+            } else {
+                0.5
+            };
+            let target = c0.s_b + frac * (c1.s_b - c0.s_b);
+            // The segment of B holding arc `target`, between the neighbours' segments.
+            let mut seg = sl;
+            while seg < sh && vb.arc[seg + 1] < target {
+                seg += 1;
+            }
+            let len = vb.arc[seg + 1] - vb.arc[seg];
+            let t = if len > 0.0 {
+                ((target - vb.arc[seg]) / len).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let (pb, arc) = on_segment(vb, seg, f64::from(t));
+            let c = &mut ws.tmp[r];
+            c.pb = pb;
+            c.s_b = arc;
+            c.interpolated = true;
+            ws.tmp_seg[r] = seg as u32;
+        }
+    }
+}
+
+/// `true` when arc `s` of B path `j` lies within (or at an end of) the B arc of a kept pair.
+fn claimed(out: &Matches, j: usize, s: f32) -> bool {
+    out.pairs().iter().any(|p| {
+        if usize::from(p.path_b) != j || p.len == 0 {
+            return false;
+        }
+        let (f, l) = (p.first as usize, (p.first + p.len - 1) as usize);
+        let (s0, s1) = (out.corr[f].s_b, out.corr[l].s_b);
+        s >= s0.min(s1) && s <= s0.max(s1)
+    })
+}
+
+/// `true` when the first or last new correspondence lies within `join_mm` (3D) and `join_px`
+/// (in both views) of an older one.
+fn attached(
+    ws: &MatchWorkspace,
+    out: &Matches,
+    first: usize,
+    kept: usize,
+    p: &MatchParams,
+) -> bool {
+    let j2 = p.join_mm * p.join_mm;
+    let px2 = p.join_px * p.join_px;
+    let d2 =
+        |x: [f32; 2], y: [f32; 2]| (x[0] - y[0]) * (x[0] - y[0]) + (x[1] - y[1]) * (x[1] - y[1]);
+    for end in [first, first + kept - 1] {
+        let x = ws.x3[end];
+        let c = &out.corr[end];
+        for (q, o) in ws.x3[..first].iter().zip(&out.corr[..first]) {
+            let d = [x[0] - q[0], x[1] - q[1], x[2] - q[2]];
+            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= j2
+                && d2(c.pa, o.pa) <= px2
+                && d2(c.pb, o.pb) <= px2
+            {
+                return true;
+            }
+        }
+    }
+    false
+}
