@@ -2,5 +2,9 @@
 //! and the integration tests.
 #![deny(missing_docs)]
 
+pub mod centerline;
 pub mod cmd;
 pub mod error;
+pub mod imageio;
+pub mod plot;
+pub mod xcat;
