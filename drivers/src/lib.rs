@@ -7,7 +7,8 @@
 //! - [`acquisition`]: [`acquisition::BiplaneAcquisition`], one trigger and two checked frames per
 //!   cycle, with typed faults (dropped, corrupt, duplicated, desynchronised, late).
 //! - [`protocol`]: the framed, versioned binary protocol to the X-ray controller (COBS + CRC-16)
-//!   over embedded-io; [`link`] (`std`): its adapter on a serial port.
+//!   over embedded-io, with its byte framing in [`framing`]; [`link`]: an endpoint over any
+//!   embedded-io stream and (`std`) on a serial port.
 //! - [`calib`] (`std`): the calibration file contract (JSON).
 //! - [`heap`]: which core workspaces are valid all-zero ([`heap::ZeroInit`]), and (`std`) allocating
 //!   them on the heap without building them on the stack.
@@ -17,6 +18,9 @@
 pub mod acquisition;
 #[cfg(feature = "std")]
 pub mod calib;
+pub mod framing;
 pub mod grabber;
 pub mod heap;
+pub mod link;
+pub mod protocol;
 pub mod trigger;

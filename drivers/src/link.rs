@@ -1,0 +1,185 @@
+//! The controller link endpoint: [`crate::protocol`] messages over an embedded-io byte stream,
+//! and (`std`) its adapter on a serial port.
+//!
+//! [`Link`] keeps its own sequence numbers, a receive buffer of [`RX_CHUNK`] bytes and a
+//! [`Decoder`]; it never allocates. [`Link::send_centerline`] splits a centerline into
+//! [`POINTS_PER_CHUNK`]-point [`Message::Result`] chunks.
+
+use crate::protocol::{
+    encode, CenterlinePoint, Decoder, Message, Packet, ProtocolError, ResultChunk, MAX_FRAME,
+    POINTS_PER_CHUNK,
+};
+use core::fmt;
+use embedded_io::{Read, Write};
+
+/// Bytes read from the stream at a time.
+pub const RX_CHUNK: usize = 64;
+
+/// Why a link operation failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum LinkError<E> {
+    /// The byte stream failed (a timeout included).
+    Io(E),
+    /// The stream ended.
+    Closed,
+    /// A bad frame arrived; the link is ready for the next one.
+    Protocol(ProtocolError),
+    /// A centerline needs more than `u16::MAX` chunks.
+    TooManyPoints,
+}
+
+impl<E: fmt::Debug> fmt::Display for LinkError<E> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Io(e) => write!(f, "serial I/O: {e:?}"),
+            Self::Closed => f.write_str("serial link closed"),
+            Self::Protocol(e) => write!(f, "controller link: {e}"),
+            Self::TooManyPoints => f.write_str("centerline too long for one result"),
+        }
+    }
+}
+
+impl<E: fmt::Debug> core::error::Error for LinkError<E> {}
+
+/// One end of the controller link.
+#[derive(Debug)]
+pub struct Link<IO> {
+    io: IO,
+    decoder: Decoder,
+    seq: u16,
+    rx: [u8; RX_CHUNK],
+    rx_at: usize,
+    rx_len: usize,
+}
+
+impl<IO: Read + Write> Link<IO> {
+    /// A link over `io`; its first packet carries sequence number 0.
+    pub fn new(io: IO) -> Self {
+        Self {
+            io,
+            decoder: Decoder::new(),
+            seq: 0,
+            rx: [0; RX_CHUNK],
+            rx_at: 0,
+            rx_len: 0,
+        }
+    }
+
+    /// The byte stream.
+    pub fn io_mut(&mut self) -> &mut IO {
+        &mut self.io
+    }
+
+    /// Gives the byte stream back.
+    pub fn into_inner(self) -> IO {
+        self.io
+    }
+
+    /// Sends one message and flushes; returns the sequence number it carried.
+    pub fn send(&mut self, message: &Message) -> Result<u16, LinkError<IO::Error>> {
+        let mut frame = [0u8; MAX_FRAME];
+        let seq = self.seq;
+        let n = encode(message, seq, &mut frame).map_err(LinkError::Protocol)?;
+        self.io.write_all(&frame[..n]).map_err(LinkError::Io)?;
+        self.io.flush().map_err(LinkError::Io)?;
+        self.seq = self.seq.wrapping_add(1);
+        Ok(seq)
+    }
+
+    /// Sends `points` as cycle `cycle`'s centerline in `ceil(len / POINTS_PER_CHUNK)` chunks (one
+    /// empty chunk for an empty centerline); returns the number of chunks.
+    pub fn send_centerline(
+        &mut self,
+        cycle: u32,
+        points: &[CenterlinePoint],
+    ) -> Result<u16, LinkError<IO::Error>> {
+        let chunks = points.len().div_ceil(POINTS_PER_CHUNK).max(1);
+        let chunks = u16::try_from(chunks).map_err(|_| LinkError::TooManyPoints)?;
+        for chunk in 0..chunks {
+            let start = usize::from(chunk) * POINTS_PER_CHUNK;
+            let end = (start + POINTS_PER_CHUNK).min(points.len());
+            let mut part = heapless::Vec::new();
+            // `end - start <= POINTS_PER_CHUNK`, so this never overflows.
+            let _ = part.extend_from_slice(&points[start..end]);
+            self.send(&Message::Result(ResultChunk {
+                cycle,
+                chunk,
+                chunks,
+                points: part,
+            }))?;
+        }
+        Ok(chunks)
+    }
+
+    /// Reads until one frame is complete. A bad frame is returned as [`LinkError::Protocol`]
+    /// after it ends; call again for the next.
+    pub fn recv(&mut self) -> Result<Packet, LinkError<IO::Error>> {
+        loop {
+            while self.rx_at < self.rx_len {
+                let b = self.rx[self.rx_at];
+                self.rx_at += 1;
+                match self.decoder.push(b) {
+                    Ok(Some(p)) => return Ok(p),
+                    Ok(None) => {}
+                    Err(e) => return Err(LinkError::Protocol(e)),
+                }
+            }
+            let n = self.io.read(&mut self.rx).map_err(LinkError::Io)?;
+            if n == 0 {
+                return Err(LinkError::Closed);
+            }
+            self.rx_at = 0;
+            self.rx_len = n;
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+pub use host::{open_serial, StdIo};
+
+#[cfg(feature = "std")]
+mod host {
+    use std::time::Duration;
+
+    /// An embedded-io stream over a `std::io` one (a serial port, a pipe, a socket).
+    #[derive(Debug)]
+    pub struct StdIo<T>(pub T);
+
+    impl<T> embedded_io::ErrorType for StdIo<T> {
+        type Error = std::io::Error;
+    }
+
+    impl<T: std::io::Read> embedded_io::Read for StdIo<T> {
+        fn read(&mut self, buf: &mut [u8]) -> Result<usize, std::io::Error> {
+            loop {
+                match self.0.read(buf) {
+                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                    r => return r,
+                }
+            }
+        }
+    }
+
+    impl<T: std::io::Write> embedded_io::Write for StdIo<T> {
+        fn write(&mut self, buf: &[u8]) -> Result<usize, std::io::Error> {
+            self.0.write(buf)
+        }
+        fn flush(&mut self) -> Result<(), std::io::Error> {
+            self.0.flush()
+        }
+    }
+
+    /// Opens serial port `path` at `baud` (8N1, no flow control) with a read timeout, as a link
+    /// stream. Uses the `serialport` crate without libudev.
+    pub fn open_serial(
+        path: &str,
+        baud: u32,
+        timeout: Duration,
+    ) -> Result<StdIo<serialport::TTYPort>, serialport::Error> {
+        serialport::new(path, baud)
+            .timeout(timeout)
+            .open_native()
+            .map(StdIo)
+    }
+}
