@@ -44,17 +44,26 @@ impl core::error::Error for VesselnessError {}
 pub struct FrangiParams {
     /// Narrowest expected vessel, pixels of the working image. Default 2.5.
     pub min_width_px: f32,
-    /// Widest expected vessel, pixels. Default 10.
+    /// Widest expected vessel, pixels. Default 12.
     pub max_width_px: f32,
     /// Number of scales, 1 to [`MAX_VESSELNESS_SCALES`]. Default 4.
     pub scales: usize,
     /// Frangi's `β` (sensitivity to blobs). Default 0.5.
     pub beta: f32,
     /// Frangi's `c` (sensitivity to structure); 0 takes half the largest `S` of each scale
-    /// (scikit-image's default). Default 0.
+    /// (scikit-image's default, which lifts noise to the level of vessels in a view without any).
+    /// Default 0.1, for enhanced views in `[0, 1]`.
     pub c: f32,
     /// Gaussian kernel truncation, in `σ`. Default 3.
     pub truncate: f32,
+    /// Sensitivity `κ` of the off-centre penalty `exp(−R_g² / 2κ²)`, `R_g = σ·|∇I| / |λ2|`, which
+    /// suppresses the answer beside step edges (the flanks of wide bright bars); 0 turns it off
+    /// (plain Frangi, as scikit-image). Default 0.
+    pub kappa: f32,
+    /// From this `σ` on, second derivatives are central differences of central differences
+    /// (5-point) instead of the 3-point stencil; both approximate the Gaussian derivatives of
+    /// scikit-image, each best in its range. Default 2.
+    pub wide_stencil_sigma: f32,
 }
 
 impl FrangiParams {
@@ -62,11 +71,13 @@ impl FrangiParams {
     pub const fn new() -> Self {
         Self {
             min_width_px: 2.5,
-            max_width_px: 10.0,
+            max_width_px: 12.0,
             scales: 4,
             beta: 0.5,
-            c: 0.0,
+            c: 0.1,
             truncate: 3.0,
+            kappa: 0.0,
+            wide_stencil_sigma: 2.0,
         }
     }
 
@@ -94,6 +105,8 @@ impl FrangiParams {
             && self.beta.is_finite()
             && self.c >= 0.0
             && self.c.is_finite()
+            && self.kappa >= 0.0
+            && self.kappa.is_finite()
             && self.truncate > 0.0
             && self.truncate <= 8.0)
         {
@@ -229,22 +242,39 @@ pub fn frangi<const W: usize, const H: usize>(
     }
     out.fill(0.0);
     let two_beta2 = 2.0 * params.beta * params.beta;
+    let two_kappa2 = 2.0 * params.kappa * params.kappa;
     for k in 0..params.scales {
         let sigma = params.sigma(k);
         let radius = params.radius(sigma);
         gaussian(input, sigma, radius, &mut ws.tmp, &mut ws.smooth);
         let norm = sigma * sigma;
+        let wide = sigma >= params.wide_stencil_sigma;
         let mut max_s2 = 0.0f32;
         for y in 0..H {
             let ym = y.saturating_sub(1);
             let yp = (y + 1).min(H - 1);
             let (rm, r0, rp) = (ws.smooth.row(ym), ws.smooth.row(y), ws.smooth.row(yp));
+            // Wide stencil (central difference of central differences) at coarse scales.
+            let (rmm, rpp) = (
+                ws.smooth.row(y.saturating_sub(2)),
+                ws.smooth.row((y + 2).min(H - 1)),
+            );
             let shape = ws.shape.row_mut(y);
             for x in 0..W {
                 let xm = x.saturating_sub(1);
                 let xp = (x + 1).min(W - 1);
-                let hxx = (r0[xp] - 2.0 * r0[x] + r0[xm]) * norm;
-                let hyy = (rp[x] - 2.0 * r0[x] + rm[x]) * norm;
+                let (hxx, hyy) = if wide {
+                    let (xmm, xpp) = (x.saturating_sub(2), (x + 2).min(W - 1));
+                    (
+                        0.25 * (r0[xpp] - 2.0 * r0[x] + r0[xmm]) * norm,
+                        0.25 * (rpp[x] - 2.0 * r0[x] + rmm[x]) * norm,
+                    )
+                } else {
+                    (
+                        (r0[xp] - 2.0 * r0[x] + r0[xm]) * norm,
+                        (rp[x] - 2.0 * r0[x] + rm[x]) * norm,
+                    )
+                };
                 let hxy = 0.25 * (rp[xp] - rp[xm] - rm[xp] + rm[xm]) * norm;
                 let m = 0.5 * (hxx + hyy);
                 let d = libm::sqrtf(0.25 * (hxx - hyy) * (hxx - hyy) + hxy * hxy);
@@ -258,7 +288,16 @@ pub fn frangi<const W: usize, const H: usize>(
                 max_s2 = max_s2.max(s2);
                 shape[x] = if l2 < 0.0 {
                     let rb = l1 / l2;
-                    libm::expf(-rb * rb / two_beta2)
+                    let mut f = libm::expf(-rb * rb / two_beta2);
+                    if two_kappa2 > 0.0 {
+                        // Off-centre penalty: σ·|∇| is small against |λ2| on a ridge's
+                        // centre line and large beside a step edge.
+                        let gx = 0.5 * (r0[xp] - r0[xm]);
+                        let gy = 0.5 * (rp[x] - rm[x]);
+                        let g2 = (gx * gx + gy * gy) * norm;
+                        f *= libm::expf(-g2 / (l2 * l2 * two_kappa2));
+                    }
+                    f
                 } else {
                     0.0
                 };
@@ -344,7 +383,7 @@ mod tests {
         let p = FrangiParams::new();
         let s0 = p.sigma(0);
         assert!((s0 - 2.5 / (2.0 * 3f32.sqrt())).abs() < 1e-6);
-        assert!((p.sigma(3) - 10.0 / (2.0 * 3f32.sqrt())).abs() < 1e-5);
+        assert!((p.sigma(3) - 12.0 / (2.0 * 3f32.sqrt())).abs() < 1e-5);
     }
 
     #[test]
