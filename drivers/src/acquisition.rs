@@ -39,8 +39,8 @@ use vesselnav_core::image::ImageU16;
 ///
 /// Defaults suit biplane cine at up to 15 frames per second (a 66.7 ms period): a frame must
 /// arrive within one period, is late after half of it, and the two planes' exposure timestamps
-/// may differ by at most 0.5 ms (both lines are fired by consecutive pin writes, so a larger skew
-/// means a detector latched a different trigger).
+/// may differ from their expected offset by at most 0.5 ms (both lines are fired by consecutive
+/// pin writes, so a larger error means a detector latched a different trigger).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct AcquisitionParams {
@@ -50,8 +50,12 @@ pub struct AcquisitionParams {
     pub timeout_us: u32,
     /// Frames arriving later than this after the trigger are reported late. Default 33 333 µs.
     pub late_after_us: u32,
-    /// Largest accepted difference between the two planes' exposure timestamps. Default 500 µs.
+    /// Largest accepted deviation of the planes' timestamp difference (B minus A) from
+    /// `expected_skew_us`. Default 500 µs.
     pub max_skew_us: u32,
+    /// Expected timestamp of B minus timestamp of A, µs: 0 when one pulse exposes both planes,
+    /// the plane-B delay on systems that expose the planes alternately. Default 0.
+    pub expected_skew_us: i32,
     /// Pause between two polls of the grabbers. Default 100 µs. Must be at least 1.
     pub poll_interval_us: u32,
 }
@@ -63,6 +67,7 @@ impl AcquisitionParams {
         timeout_us: 66_666,
         late_after_us: 33_333,
         max_skew_us: 500,
+        expected_skew_us: 0,
         poll_interval_us: 100,
     };
 
@@ -534,7 +539,8 @@ where
         let (a, arr_a, a_ahead) = received(slots[0]);
         let (b, arr_b, b_ahead) = received(slots[1]);
         let skew_us = b.timestamp_us as i64 - a.timestamp_us as i64;
-        if a_ahead || b_ahead || skew_us.unsigned_abs() > u64::from(self.params.max_skew_us) {
+        let skew_error = skew_us.saturating_sub(i64::from(self.params.expected_skew_us));
+        if a_ahead || b_ahead || skew_error.unsigned_abs() > u64::from(self.params.max_skew_us) {
             return Err(AcquireError::Desynchronised {
                 cycle,
                 sequence_a: a.sequence,

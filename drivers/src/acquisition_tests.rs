@@ -287,6 +287,42 @@ fn timestamp_skew_beyond_the_bound_is_desynchronised() {
 }
 
 #[test]
+fn the_skew_is_checked_against_the_expected_plane_offset() {
+    let time = Time::default();
+    let triggers = RefCell::new(Vec::new());
+    let shifted = |d: Delivery, us: u64| Delivery {
+        timestamp_us: d.timestamp_us + us,
+        ..d
+    };
+    // Plane B exposes 2 ms after A; frame 2 at 2.6 ms is 0.6 ms off.
+    let b: Vec<_> = goods(4)
+        .into_iter()
+        .map(|d| shifted(d, if d.cycle == 2 { 2_600 } else { 2_000 }))
+        .collect();
+    let mut p = AcquisitionParams::DEFAULT;
+    p.expected_skew_us = 2_000;
+    let mut acq = BiplaneAcquisition::new(
+        Scripted::new(&time, &triggers, goods(4)),
+        Scripted::new(&time, &triggers, b),
+        Trig {
+            time: &time,
+            triggers: &triggers,
+        },
+        Delay(&time),
+        &time,
+        p,
+    )
+    .unwrap();
+    let (mut fa, mut fb) = (Img::filled(0), Img::filled(0));
+    let out: Vec<_> = (0..4).map(|_| acq.acquire(&mut fa, &mut fb)).collect();
+    assert_ok_except(&out, &[2]);
+    assert!(matches!(
+        out[2],
+        Err(AcquireError::Desynchronised { skew_us: 2_600, .. })
+    ));
+}
+
+#[test]
 fn a_detector_that_counted_an_extra_trigger_is_desynchronised_once() {
     // From cycle 2 on, plane B numbers its frames one ahead.
     let b: Vec<_> = goods(6)

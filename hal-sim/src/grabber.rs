@@ -3,8 +3,10 @@
 //! A [`ReplayGrabber`] watches its plane's exposure line through a [`PinProbe`]. The `k`-th rising
 //! edge it sees (from 0) exposes recording frame `k`: the frame becomes ready
 //! [`ReplayParams::readout_us`] after the edge and carries the detector's metadata, sequence id `k`
-//! (the rule of `vesselnav_drivers::grabber`), the edge's time as its exposure timestamp and
-//! [`ReplayParams::exposure_us`]. Gaps in the recording's own sequence ids are not replayed: a
+//! (the rule of `vesselnav_drivers::grabber`), an exposure timestamp and
+//! [`ReplayParams::exposure_us`]. Plane A's timestamp is the edge's time; plane B's adds the
+//! recording's own B-minus-A offset of that frame (biplane systems often expose the planes
+//! alternately, see [`crate::phantom::sequence`]), and its frame is ready that much later too. Gaps in the recording's own sequence ids are not replayed: a
 //! recording is a list of good pairs, and faults are added by [`crate::faults`]. After the
 //! recording's last frame a trigger exposes nothing (the grabber stays silent).
 //!
@@ -73,6 +75,16 @@ impl ReplayDeck {
     /// Frame pairs decoded so far (each pair once when both planes ask for the same frame).
     pub fn decodes(&self) -> usize {
         self.cache.lock().unwrap_or_else(|e| e.into_inner()).decodes
+    }
+
+    /// The recording's timestamp of `plane` minus that of plane A in frame `index` (0 for A), or
+    /// `None` past the end.
+    pub fn plane_offset_us(&self, index: usize, plane: Plane) -> Option<i64> {
+        let m = self.recording.frame_meta(index)?;
+        Some(match plane {
+            Plane::A => 0,
+            Plane::B => m.b.timestamp_us as i64 - m.a.timestamp_us as i64,
+        })
     }
 
     /// Copies plane `plane` of frame `index` into `out`.
@@ -183,14 +195,17 @@ impl<C: Clock, const W: usize, const H: usize> FrameGrabber<W, H> for ReplayGrab
         let Some(exp) = self.pending else {
             return Ok(None);
         };
-        if self.clock.now_us() < exp.at_us.saturating_add(self.params.readout_us) {
+        let index = usize::try_from(exp.index).unwrap_or(usize::MAX);
+        let Some(offset_us) = self.deck.plane_offset_us(index, self.plane) else {
+            // Past the recording's end: nothing is exposed.
+            self.pending = None;
+            return Ok(None);
+        };
+        let exposed_us = exp.at_us.saturating_add_signed(offset_us);
+        if self.clock.now_us() < exposed_us.saturating_add(self.params.readout_us) {
             return Ok(None);
         }
         self.pending = None;
-        let index = usize::try_from(exp.index).unwrap_or(usize::MAX);
-        if index >= self.deck.recording().len() {
-            return Ok(None);
-        }
         self.deck
             .copy_plane(index, self.plane, buf.as_mut_slice())
             .map_err(|e| match e {
@@ -199,7 +214,7 @@ impl<C: Clock, const W: usize, const H: usize> FrameGrabber<W, H> for ReplayGrab
             })?;
         Ok(Some(FrameMeta {
             sequence: exp.index as u32,
-            timestamp_us: exp.at_us,
+            timestamp_us: exposed_us,
             exposure_us: self.params.exposure_us,
         }))
     }

@@ -8,6 +8,7 @@
 use crate::faults::{FaultParams, FaultSchedule, Faulty};
 use crate::grabber::{ReplayDeck, ReplayGrabber, ReplayParams};
 use crate::pins::{PinProbe, SimOutputPin};
+use crate::recording::Recording;
 use embedded_hal::delay::DelayNs;
 use std::sync::Arc;
 use vesselnav_core::clock::Clock;
@@ -36,6 +37,19 @@ pub struct RigParams {
     pub faults: FaultParams,
     /// Seed of the fault wrappers' own choices (which pixel a corruption hits).
     pub seed: u64,
+}
+
+impl RigParams {
+    /// Defaults, with the acquisition expecting the plane offset of `recording`'s first frame.
+    pub fn for_recording(recording: &Recording) -> Self {
+        let mut p = Self::default();
+        p.acquisition.expected_skew_us = recording
+            .frame_meta(0)
+            .map(|m| m.b.timestamp_us as i64 - m.a.timestamp_us as i64)
+            .and_then(|d| i32::try_from(d).ok())
+            .unwrap_or(0);
+        p
+    }
 }
 
 /// Why a rig could not be built.

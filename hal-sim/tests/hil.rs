@@ -19,9 +19,10 @@ const N: usize = 16;
 const PERIOD_US: u64 = 66_667;
 
 /// A recording of `frames` pairs whose plane A pixels all equal the frame index and plane B's the
-/// index plus 30 000, so every delivered frame says which frame it is.
+/// index plus 30 000, so every delivered frame says which frame it is; plane B is exposed 2 ms
+/// after plane A.
 fn tagged_recording(frames: usize) -> Recording {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("hil_rec_{frames}"));
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("hil_rec2_{frames}"));
     if let Ok(r) = Recording::open(&dir) {
         if r.len() == frames {
             return r;
@@ -41,7 +42,7 @@ fn tagged_recording(frames: usize) -> Recording {
             },
             PlaneMeta {
                 seq: i as u32,
-                timestamp_us: t + 100,
+                timestamp_us: t + 2_000,
             },
         );
         w.push_frame(m, (&a, &b), None).unwrap();
@@ -61,7 +62,7 @@ fn replay(rec: &Recording, schedule: FaultSchedule) -> (Outcomes, AcquisitionSta
         Arc::new(schedule),
         clock.clone(),
         clock.delay(),
-        &RigParams::default(),
+        &RigParams::for_recording(rec),
     )
     .unwrap();
     let mut fa = Box::new(ImageU16::<N, N>::filled(0));
