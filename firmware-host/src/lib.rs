@@ -7,4 +7,5 @@ pub mod cmd;
 pub mod error;
 pub mod imageio;
 pub mod plot;
+pub mod replay;
 pub mod xcat;

@@ -1,0 +1,233 @@
+//! The replay loop over the simulated HAL: faults at their frames, one centerline per good pair,
+//! each holding its own frame's result, and counts that add up.
+
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+use vesselnav_core::image::ImageU16;
+use vesselnav_firmware_host::centerline::{read_csv, Branch};
+use vesselnav_firmware_host::replay::{parse_faults, replay, Latency, Options, Reconstruct};
+use vesselnav_hal_sim::phantom::carm::CArmParams;
+use vesselnav_hal_sim::recording::{PlaneMeta, Recording, RecordingWriter};
+
+const N: usize = 16;
+
+fn tmp(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// Plane A pixels equal the frame index, plane B's the index plus 30 000.
+fn tagged_recording(name: &str, frames: usize) -> Recording {
+    let dir = tmp(name);
+    let calib = CArmParams::default().build(N).unwrap().calibration;
+    let mut w = RecordingWriter::create(&dir, calib).unwrap();
+    for i in 0..frames {
+        let t = i as u64 * 66_667;
+        w.push_frame(
+            (
+                PlaneMeta {
+                    seq: i as u32 + 1,
+                    timestamp_us: t,
+                },
+                PlaneMeta {
+                    seq: i as u32 + 1,
+                    timestamp_us: t + 2_000,
+                },
+            ),
+            (&vec![i as u16; N * N], &vec![i as u16 + 30_000; N * N]),
+            None,
+        )
+        .unwrap();
+    }
+    w.finish().unwrap()
+}
+
+/// Reads the frame tags back as a one-point centerline `[tag A, tag B, 0]`; fails on frames
+/// listed in `fail`.
+struct TagReader {
+    fail: Vec<u16>,
+}
+
+impl Reconstruct<N, N> for TagReader {
+    fn reconstruct(
+        &mut self,
+        a: &ImageU16<N, N>,
+        b: &ImageU16<N, N>,
+    ) -> Result<Vec<Branch>, String> {
+        let (ta, tb) = (a.as_slice()[0], b.as_slice()[0]);
+        if self.fail.contains(&ta) {
+            return Err(format!("no vessel found in frame {ta}"));
+        }
+        Ok(vec![Branch {
+            points: vec![[f64::from(ta), f64::from(tb) - 30_000.0, 0.0]],
+            radii: vec![],
+        }])
+    }
+}
+
+fn opts(spec: &str, seed: u64) -> Options {
+    Options {
+        realtime: false,
+        rates: parse_faults(spec).unwrap(),
+        seed,
+        progress: false,
+    }
+}
+
+#[test]
+fn every_frame_is_a_centerline_or_one_event_at_its_frame() {
+    let rec = tagged_recording("replay_rec_300", 300);
+    let out = tmp("replay_out_300");
+    let mut recon = TagReader {
+        fail: vec![17, 250],
+    };
+    let o = opts("drop=0.03,desync=0.03,corrupt=0.03,late=0.02,dup=0.02", 11);
+    let r = replay(&rec, &out, &o, &mut recon).unwrap();
+    assert_eq!(r.frames, 300);
+    assert_eq!(
+        r.ok + r.dropped + r.desync + r.corrupt + r.late + r.duplicated + r.errors,
+        r.frames
+    );
+    assert!(
+        r.injected.len() >= 10,
+        "{} faults injected",
+        r.injected.len()
+    );
+    // Each injected fault is the event of its frame; the failed reconstructions are the others.
+    let injected: Vec<(u32, &str)> = r
+        .injected
+        .iter()
+        .map(|f| {
+            let outcome = match f.fault {
+                "drop" => "dropped",
+                "duplicate" => "duplicated",
+                other => other,
+            };
+            (f.frame, outcome)
+        })
+        .collect();
+    let events: Vec<(u32, &str)> = r
+        .events
+        .iter()
+        .filter(|e| e.outcome != "recon_error")
+        .map(|e| (e.frame, e.outcome))
+        .collect();
+    assert_eq!(events, injected);
+    let recon_errors: Vec<u32> = r
+        .events
+        .iter()
+        .filter(|e| e.outcome == "recon_error")
+        .map(|e| e.frame)
+        .collect();
+    let expected: Vec<u32> = [17, 250]
+        .into_iter()
+        .filter(|f| !injected.iter().any(|i| i.0 == *f))
+        .collect();
+    assert_eq!(recon_errors, expected);
+    assert_eq!(r.errors as usize, expected.len());
+    // One file per good pair, holding that frame's own result.
+    let bad: BTreeSet<u32> = r.events.iter().map(|e| e.frame).collect();
+    let mut files = 0;
+    for k in 0..300u32 {
+        let path = out.join(format!("centerline_{k:04}.csv"));
+        if bad.contains(&k) {
+            assert!(!path.exists(), "frame {k} has an event and a centerline");
+            continue;
+        }
+        let c = read_csv(&path).unwrap();
+        assert_eq!(
+            c[0].points[0],
+            [f64::from(k), f64::from(k), 0.0],
+            "frame {k}"
+        );
+        files += 1;
+    }
+    assert_eq!(files, r.ok);
+    let l = r.latency_ms;
+    assert!(l.p50 >= 5.0 && l.p50 <= l.p99 && l.p99 <= l.max, "{l:?}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    for key in [
+        "frames",
+        "ok",
+        "dropped",
+        "desync",
+        "corrupt",
+        "errors",
+        "latency_ms",
+    ] {
+        assert!(json.get(key).is_some(), "report.json lacks {key}");
+    }
+    assert_eq!(json["frames"], 300);
+}
+
+#[test]
+fn the_same_seed_gives_the_same_outputs() {
+    let rec = tagged_recording("replay_rec_60", 60);
+    let o = opts("drop=0.1,desync=0.1,corrupt=0.1", 5);
+    let (o1, o2) = (tmp("replay_out_60a"), tmp("replay_out_60b"));
+    let r1 = replay(&rec, &o1, &o, &mut TagReader { fail: vec![] }).unwrap();
+    let r2 = replay(&rec, &o2, &o, &mut TagReader { fail: vec![] }).unwrap();
+    assert_eq!(r1.events, r2.events);
+    assert_eq!(
+        (r1.ok, r1.dropped, r1.desync, r1.corrupt),
+        (r2.ok, r2.dropped, r2.desync, r2.corrupt)
+    );
+    for k in 0..60 {
+        let name = format!("centerline_{k:04}.csv");
+        assert_eq!(
+            std::fs::read(o1.join(&name)).ok(),
+            std::fs::read(o2.join(&name)).ok(),
+            "{name}"
+        );
+    }
+    let r3 = replay(
+        &rec,
+        &tmp("replay_out_60c"),
+        &opts("drop=0.1,desync=0.1,corrupt=0.1", 6),
+        &mut TagReader { fail: vec![] },
+    )
+    .unwrap();
+    assert_ne!(r1.events, r3.events, "another seed, other faults");
+}
+
+#[test]
+fn fault_specs_are_checked() {
+    let r = parse_faults("drop=0.1, desync=0.05,corrupt=0,dup=0.01").unwrap();
+    assert_eq!(
+        (r.drop, r.desync, r.corrupt, r.duplicate),
+        (0.1, 0.05, 0.0, 0.01)
+    );
+    assert!(parse_faults("drop").is_err());
+    assert!(parse_faults("drop=x").is_err());
+    assert!(parse_faults("drop=1.5").is_err());
+    assert!(parse_faults("jitter=0.1").is_err());
+    assert!(parse_faults("drop=0.6,corrupt=0.6").is_err());
+    assert_eq!(parse_faults("").unwrap(), Default::default());
+}
+
+#[test]
+fn latency_percentiles_use_the_nearest_rank() {
+    let v: Vec<f64> = (1..=200).map(f64::from).collect();
+    let l = Latency::of(&v);
+    assert_eq!((l.p50, l.p99, l.max), (100.0, 198.0, 200.0));
+    assert_eq!(Latency::of(&[]), Latency::default());
+}
+
+#[test]
+fn a_recording_of_another_size_is_refused() {
+    let rec = tagged_recording("replay_rec_small", 2);
+    struct Big;
+    impl Reconstruct<32, 32> for Big {
+        fn reconstruct(
+            &mut self,
+            _: &ImageU16<32, 32>,
+            _: &ImageU16<32, 32>,
+        ) -> Result<Vec<Branch>, String> {
+            Ok(vec![])
+        }
+    }
+    let e = replay(&rec, &tmp("replay_out_small"), &opts("", 0), &mut Big).unwrap_err();
+    assert!(e.to_string().contains("16x16"), "{e}");
+}
