@@ -30,6 +30,8 @@
 //! - [`matching`]: path-to-path and point-to-point correspondences between the two views
 //!   (epipolar coordinates, tip anchors, order-preserving alignment, rounds of assignment).
 //! - [`reconstruct`]: triangulated, smoothed, resampled 3D centerline branches from the matches.
+//! - [`pipeline`]: the [`pipeline::BiplaneReconstructor`]: every stage above in order, timed, with
+//!   the two views' 2D chains separable for two cores.
 //!
 //! # Rules
 //! Sizes are compile-time, capacities are named constants, a full capacity is an `Err`, every
@@ -54,6 +56,7 @@ pub mod guided;
 pub mod image;
 pub mod matching;
 pub mod paths;
+pub mod pipeline;
 pub mod projection;
 pub mod reconstruct;
 pub mod refine;

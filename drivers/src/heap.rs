@@ -90,6 +90,19 @@ unsafe impl ZeroInit for vesselnav_core::matching::Matches {}
 // SAFETY: arrays of points and branches (floats, integers) and counters.
 unsafe impl ZeroInit for vesselnav_core::reconstruct::Reconstruction {}
 
+// SAFETY: the pipeline's view workspace is made of images, the graph, path sets and the stage
+// workspaces above, each valid when all-zero.
+unsafe impl<const W: usize, const H: usize> ZeroInit
+    for vesselnav_core::pipeline::ViewWorkspace<W, H>
+{
+}
+// SAFETY: two view workspaces, matches, statistics of integers and floats, the midway state
+// (all-zero is a fresh state; its parameters are set before each use) and the workspaces above.
+unsafe impl<const W: usize, const H: usize> ZeroInit
+    for vesselnav_core::pipeline::ReconstructorWorkspace<W, H>
+{
+}
+
 /// Allocates a zero-initialised `T` directly on the heap.
 #[cfg(feature = "std")]
 pub fn boxed_zeroed<T: ZeroInit>() -> Box<T> {

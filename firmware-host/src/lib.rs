@@ -7,5 +7,6 @@ pub mod cmd;
 pub mod error;
 pub mod imageio;
 pub mod plot;
+pub mod recon;
 pub mod replay;
 pub mod xcat;

@@ -22,6 +22,10 @@ enum Command {
     XcatCheck(cmd::xcat_check::Args),
     /// Simulate a biplane angiography case (and optionally a recording) with exact ground truth.
     Simulate(cmd::simulate::Args),
+    /// Reconstruct the 3D vessel centerline from a calibrated biplane pair.
+    Reconstruct(cmd::reconstruct::Args),
+    /// Evaluate the reconstruction on simulated case folders: accuracy per kind.
+    EvalRecon(cmd::eval_recon::Args),
     /// Segment the vessels of one view: an 8-bit mask (255 vessel) of the input's size.
     Segment(cmd::segment::Args),
     /// Evaluate the segmentation (Dice, ACC, JS) on real angiograms and simulated cases.
@@ -38,6 +42,8 @@ fn main() {
         Command::CheckCalib(args) => cmd::check_calib::run(&args),
         Command::XcatCheck(args) => cmd::xcat_check::run(&args),
         Command::Simulate(args) => cmd::simulate::run(&args),
+        Command::Reconstruct(args) => cmd::reconstruct::run(&args),
+        Command::EvalRecon(args) => cmd::eval_recon::run(&args),
         Command::Segment(args) => cmd::segment::run(&args),
         Command::EvalSeg(args) => cmd::eval_seg::run(&args),
         Command::SimRealism(args) => cmd::sim_realism::run(&args),

@@ -1,7 +1,9 @@
 //! One module per `vesselnav` subcommand: its `Args` (clap) and its `run`.
 
 pub mod check_calib;
+pub mod eval_recon;
 pub mod eval_seg;
+pub mod reconstruct;
 pub mod segment;
 pub mod sim_realism;
 pub mod simulate;

@@ -1,0 +1,432 @@
+//! The biplane reconstruction pipeline: two synchronised frames and a calibration in, a 3D
+//! centerline out, with all scratch in a caller-owned [`ReconstructorWorkspace`].
+//!
+//! The stages, in order:
+//! 1. [`crate::equalize`]: midway equalisation of the pair (both views, one call);
+//! 2. per view, independent of the other view ([`BiplaneReconstructor::run_view`], so a host
+//!    can run the two views on two cores): [`crate::enhance`] (inversion and de-haze),
+//!    segmentation through a [`Segmenter`], [`crate::skeleton`] (thinning and pruning),
+//!    [`crate::graph`] (the skeleton graph and its paths), [`crate::refine`] (sub-pixel paths);
+//! 3. [`crate::matching`]: correspondences between the two views' paths;
+//! 4. [`crate::reconstruct`]: triangulation into ordered, resampled 3D branches.
+//!
+//! Every stage is timed with the caller's [`Clock`]; [`StageTimings`] holds the figures.
+
+use crate::clock::Clock;
+use crate::enhance::{enhance, EnhanceError, EnhanceParams, EnhanceWorkspace};
+use crate::equalize::{EqualizeError, EqualizeWorkspace, MidwayParams, MidwayState};
+use crate::geometry::BiplaneGeometry;
+use crate::graph::{build, GraphError, GraphWorkspace, SkeletonGraph};
+use crate::image::{Image, ImageF32, Mask};
+use crate::matching::{match_views, MatchError, MatchParams, MatchStats, MatchWorkspace, Matches};
+use crate::paths::{PathError, PathSet};
+use crate::reconstruct::{
+    reconstruct, ReconStats, ReconstructError, ReconstructParams, Reconstruction,
+};
+use crate::refine::{refine_paths, RefineParams, RefineWorkspace};
+use crate::segment::{
+    SegmentError, Segmenter, VesselnessParams, VesselnessSegmenter, VesselnessWorkspace,
+};
+use crate::skeleton::{skeletonize, SkeletonError, SkeletonParams, SkeletonWorkspace};
+use core::fmt;
+
+/// Which plane of the biplane system.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum View {
+    /// Plane A (first view of the calibration file).
+    A,
+    /// Plane B (second view).
+    B,
+}
+
+impl fmt::Display for View {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Self::A => "A",
+            Self::B => "B",
+        })
+    }
+}
+
+/// Why a reconstruction failed, and in which stage (and view).
+#[non_exhaustive]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum PipelineError {
+    /// Midway equalisation of the pair failed (for example an empty or constant frame).
+    Equalize(EqualizeError),
+    /// Enhancement of one view failed.
+    Enhance(View, EnhanceError),
+    /// Segmentation of one view failed.
+    Segment(View, SegmentError),
+    /// Thinning or pruning of one view failed.
+    Skeleton(View, SkeletonError),
+    /// The skeleton graph of one view could not be built.
+    Graph(View, GraphError),
+    /// The paths of one view exceeded their capacity.
+    Paths(View, PathError),
+    /// Matching between the views failed.
+    Matching(MatchError),
+    /// Triangulation of the matches failed.
+    Reconstruct(ReconstructError),
+}
+
+impl fmt::Display for PipelineError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Equalize(e) => write!(f, "equalisation: {e}"),
+            Self::Enhance(v, e) => write!(f, "view {v}: enhancement: {e}"),
+            Self::Segment(v, e) => write!(f, "view {v}: segmentation: {e}"),
+            Self::Skeleton(v, e) => write!(f, "view {v}: skeleton: {e}"),
+            Self::Graph(v, e) => write!(f, "view {v}: skeleton graph: {e}"),
+            Self::Paths(v, e) => write!(f, "view {v}: paths: {e}"),
+            Self::Matching(e) => write!(f, "matching: {e}"),
+            Self::Reconstruct(e) => write!(f, "triangulation: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for PipelineError {}
+
+/// All parameters of the pipeline, each stage's with its documented defaults.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ReconstructorParams {
+    /// Midway equalisation (its `window` applies across the frames of a sequence).
+    pub midway: MidwayParams,
+    /// Inversion and de-haze.
+    pub enhance: EnhanceParams,
+    /// Model-free vesselness segmentation.
+    pub vesselness: VesselnessParams,
+    /// Thinning, pruning and small-component removal.
+    pub skeleton: SkeletonParams,
+    /// Sub-pixel refinement of the paths.
+    pub refine: RefineParams,
+    /// Matching between the views.
+    pub matching: MatchParams,
+    /// Triangulation, smoothing and resampling.
+    pub reconstruct: ReconstructParams,
+}
+
+/// Microseconds spent in each stage of one view.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct ViewTimings {
+    /// Inversion and de-haze.
+    pub enhance_us: u64,
+    /// Segmentation.
+    pub segment_us: u64,
+    /// Thinning and pruning.
+    pub skeleton_us: u64,
+    /// Skeleton graph and paths.
+    pub graph_us: u64,
+    /// Sub-pixel refinement.
+    pub refine_us: u64,
+}
+
+impl ViewTimings {
+    /// Sum of the view's stages.
+    pub fn total_us(&self) -> u64 {
+        self.enhance_us + self.segment_us + self.skeleton_us + self.graph_us + self.refine_us
+    }
+}
+
+/// Microseconds spent in each stage of one reconstruction, read from the caller's clock.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct StageTimings {
+    /// Midway equalisation of the pair.
+    pub equalize_us: u64,
+    /// The per-view stages of views A and B.
+    pub views: [ViewTimings; 2],
+    /// Matching.
+    pub matching_us: u64,
+    /// Triangulation, smoothing and resampling.
+    pub reconstruct_us: u64,
+    /// From the first stage's start to the last stage's end.
+    pub total_us: u64,
+}
+
+/// What one view's chain produced, for overlays and diagnostics.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct ViewSummary {
+    /// Vessel pixels of the mask.
+    pub mask_pixels: usize,
+    /// Skeleton pixels after pruning.
+    pub skeleton_pixels: usize,
+    /// Paths (skeleton graph edges).
+    pub paths: usize,
+    /// Points on the paths.
+    pub path_points: usize,
+}
+
+/// Scratch and intermediate results of one view. All-zero is a valid state; a host allocates it
+/// once with `vesselnav_drivers::heap::boxed_zeroed`, a controller places it in a `static`.
+pub struct ViewWorkspace<const W: usize, const H: usize> {
+    /// The equalised frame in `[0, 1]`, vessels dark.
+    pub equalized: ImageF32<W, H>,
+    /// The enhanced frame, vessels bright.
+    pub enhanced: ImageF32<W, H>,
+    /// The vessel mask.
+    pub mask: Mask<W, H>,
+    /// The pruned skeleton.
+    pub skeleton: Mask<W, H>,
+    /// The skeleton graph.
+    pub graph: SkeletonGraph,
+    /// The graph's paths, on integer pixels.
+    pub raw_paths: PathSet,
+    /// The refined paths that matching consumes.
+    pub paths: PathSet,
+    enhance_ws: EnhanceWorkspace<W, H>,
+    vesselness_ws: VesselnessWorkspace<W, H>,
+    skeleton_ws: SkeletonWorkspace<W, H>,
+    graph_ws: GraphWorkspace<W, H>,
+    refine_ws: RefineWorkspace,
+}
+
+/// Scratch of the whole pipeline: the two views' workspaces, the equaliser's and the matcher's.
+pub struct ReconstructorWorkspace<const W: usize, const H: usize> {
+    /// Views A and B.
+    pub views: [ViewWorkspace<W, H>; 2],
+    /// The correspondences of the last run.
+    pub matches: Matches,
+    /// What matching did in the last run.
+    pub match_stats: MatchStats,
+    /// What triangulation did in the last run.
+    pub recon_stats: ReconStats,
+    midway: MidwayState,
+    equalize_ws: EqualizeWorkspace,
+    match_ws: MatchWorkspace,
+}
+
+/// The biplane reconstructor: holds the parameters; all memory is in the workspace.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct BiplaneReconstructor {
+    /// The parameters of every stage.
+    pub params: ReconstructorParams,
+}
+
+impl BiplaneReconstructor {
+    /// A reconstructor with the given parameters.
+    pub const fn new(params: ReconstructorParams) -> Self {
+        Self { params }
+    }
+
+    /// Stage 1: midway equalisation of the pair into the views' `equalized` images, onto the
+    /// running target of the sequence kept in the workspace (a fresh workspace, or one after
+    /// [`Self::reset_sequence`], equalises the pair alone).
+    pub fn equalize<const W: usize, const H: usize>(
+        &self,
+        a: &Image<u16, W, H>,
+        b: &Image<u16, W, H>,
+        ws: &mut ReconstructorWorkspace<W, H>,
+    ) -> Result<(), PipelineError> {
+        let [va, vb] = &mut ws.views;
+        ws.midway.params = self.params.midway;
+        ws.midway
+            .equalize_pair(
+                a,
+                b,
+                &mut va.equalized,
+                &mut vb.equalized,
+                &mut ws.equalize_ws,
+            )
+            .map_err(PipelineError::Equalize)
+    }
+
+    /// Starts a new sequence: the next pair is equalised on its own.
+    pub fn reset_sequence<const W: usize, const H: usize>(
+        &self,
+        ws: &mut ReconstructorWorkspace<W, H>,
+    ) {
+        ws.midway.reset();
+    }
+
+    /// Stage 2 for one view, on its `equalized` image, with the model-free segmenter. Views are
+    /// independent: a host may run A and B on two threads.
+    pub fn run_view<const W: usize, const H: usize, C: Clock>(
+        &self,
+        view: View,
+        vw: &mut ViewWorkspace<W, H>,
+        clock: &C,
+    ) -> Result<(ViewTimings, ViewSummary), PipelineError> {
+        let (mut parts, vesselness_ws) = split(vw);
+        let mut seg = VesselnessSegmenter {
+            params: self.params.vesselness,
+            ws: vesselness_ws,
+        };
+        Self::run_view_with(&self.params, view, &mut parts, &mut seg, clock)
+    }
+
+    /// Stage 2 for one view with any [`Segmenter`] (for example a network).
+    pub fn run_view_with_segmenter<const W: usize, const H: usize, C: Clock, S: Segmenter<W, H>>(
+        &self,
+        view: View,
+        vw: &mut ViewWorkspace<W, H>,
+        segmenter: &mut S,
+        clock: &C,
+    ) -> Result<(ViewTimings, ViewSummary), PipelineError> {
+        let (mut parts, _) = split(vw);
+        Self::run_view_with(&self.params, view, &mut parts, segmenter, clock)
+    }
+
+    fn run_view_with<const W: usize, const H: usize, C: Clock, S: Segmenter<W, H>>(
+        params: &ReconstructorParams,
+        view: View,
+        vw: &mut ViewParts<'_, W, H>,
+        segmenter: &mut S,
+        clock: &C,
+    ) -> Result<(ViewTimings, ViewSummary), PipelineError> {
+        let mut t = ViewTimings::default();
+        let t0 = clock.now_us();
+        enhance(vw.equalized, vw.enhanced, &params.enhance, vw.enhance_ws)
+            .map_err(|e| PipelineError::Enhance(view, e))?;
+        let t1 = clock.now_us();
+        segmenter
+            .segment(vw.enhanced, vw.mask)
+            .map_err(|e| PipelineError::Segment(view, e))?;
+        let t2 = clock.now_us();
+        skeletonize(vw.mask, vw.skeleton, &params.skeleton, vw.skeleton_ws)
+            .map_err(|e| PipelineError::Skeleton(view, e))?;
+        let t3 = clock.now_us();
+        build(vw.skeleton, vw.graph, vw.graph_ws).map_err(|e| PipelineError::Graph(view, e))?;
+        vw.graph
+            .to_paths(vw.raw_paths)
+            .map_err(|e| PipelineError::Paths(view, e))?;
+        let t4 = clock.now_us();
+        refine_paths(
+            vw.raw_paths,
+            vw.enhanced,
+            &params.refine,
+            vw.refine_ws,
+            vw.paths,
+        )
+        .map_err(|e| PipelineError::Paths(view, e))?;
+        let t5 = clock.now_us();
+        t.enhance_us = t1.saturating_sub(t0);
+        t.segment_us = t2.saturating_sub(t1);
+        t.skeleton_us = t3.saturating_sub(t2);
+        t.graph_us = t4.saturating_sub(t3);
+        t.refine_us = t5.saturating_sub(t4);
+        let summary = ViewSummary {
+            mask_pixels: vw.mask.count(),
+            skeleton_pixels: vw.skeleton.count(),
+            paths: vw.paths.num_paths(),
+            path_points: vw.paths.num_points(),
+        };
+        Ok((t, summary))
+    }
+
+    /// Stages 3 and 4: matching of the two views' paths and triangulation into `out`.
+    pub fn match_and_triangulate<const W: usize, const H: usize, C: Clock>(
+        &self,
+        geometry: &BiplaneGeometry,
+        ws: &mut ReconstructorWorkspace<W, H>,
+        clock: &C,
+        out: &mut Reconstruction,
+        timings: &mut StageTimings,
+    ) -> Result<(), PipelineError> {
+        let t0 = clock.now_us();
+        let [va, vb] = &ws.views;
+        ws.match_stats = MatchStats::default();
+        ws.recon_stats = ReconStats::default();
+        ws.match_stats = match_views(
+            &va.paths,
+            &vb.paths,
+            geometry,
+            &self.params.matching,
+            &mut ws.match_ws,
+            &mut ws.matches,
+        )
+        .map_err(PipelineError::Matching)?;
+        let t1 = clock.now_us();
+        ws.recon_stats = reconstruct(
+            &va.paths,
+            &vb.paths,
+            &ws.matches,
+            geometry,
+            &self.params.reconstruct,
+            out,
+        )
+        .map_err(PipelineError::Reconstruct)?;
+        let t2 = clock.now_us();
+        timings.matching_us = t1.saturating_sub(t0);
+        timings.reconstruct_us = t2.saturating_sub(t1);
+        Ok(())
+    }
+
+    /// The whole pipeline on one core: frames `a` and `b` (16-bit, vessels dark, already at the
+    /// pipeline size) and their calibration in, the 3D centerline in `out`.
+    pub fn reconstruct<const W: usize, const H: usize, C: Clock>(
+        &self,
+        a: &Image<u16, W, H>,
+        b: &Image<u16, W, H>,
+        geometry: &BiplaneGeometry,
+        ws: &mut ReconstructorWorkspace<W, H>,
+        clock: &C,
+        out: &mut Reconstruction,
+    ) -> Result<StageTimings, PipelineError> {
+        let mut timings = StageTimings::default();
+        let start = clock.now_us();
+        self.equalize(a, b, ws)?;
+        timings.equalize_us = clock.now_us().saturating_sub(start);
+        let [va, vb] = &mut ws.views;
+        timings.views[0] = self.run_view(View::A, va, clock)?.0;
+        timings.views[1] = self.run_view(View::B, vb, clock)?.0;
+        self.match_and_triangulate(geometry, ws, clock, out, &mut timings)?;
+        timings.total_us = clock.now_us().saturating_sub(start);
+        Ok(timings)
+    }
+}
+
+/// Disjoint borrows of a view's fields, so the segmenter can borrow its own workspace.
+struct ViewParts<'a, const W: usize, const H: usize> {
+    equalized: &'a ImageF32<W, H>,
+    enhanced: &'a mut ImageF32<W, H>,
+    mask: &'a mut Mask<W, H>,
+    skeleton: &'a mut Mask<W, H>,
+    graph: &'a mut SkeletonGraph,
+    raw_paths: &'a mut PathSet,
+    paths: &'a mut PathSet,
+    enhance_ws: &'a mut EnhanceWorkspace<W, H>,
+    skeleton_ws: &'a mut SkeletonWorkspace<W, H>,
+    graph_ws: &'a mut GraphWorkspace<W, H>,
+    refine_ws: &'a mut RefineWorkspace,
+}
+
+/// Splits a view workspace into the pipeline's parts and the vesselness segmenter's scratch.
+fn split<const W: usize, const H: usize>(
+    vw: &mut ViewWorkspace<W, H>,
+) -> (ViewParts<'_, W, H>, &mut VesselnessWorkspace<W, H>) {
+    let ViewWorkspace {
+        equalized,
+        enhanced,
+        mask,
+        skeleton,
+        graph,
+        raw_paths,
+        paths,
+        enhance_ws,
+        vesselness_ws,
+        skeleton_ws,
+        graph_ws,
+        refine_ws,
+    } = vw;
+    (
+        ViewParts {
+            equalized,
+            enhanced,
+            mask,
+            skeleton,
+            graph,
+            raw_paths,
+            paths,
+            enhance_ws,
+            skeleton_ws,
+            graph_ws,
+            refine_ws,
+        },
+        vesselness_ws,
+    )
+}

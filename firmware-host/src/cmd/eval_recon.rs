@@ -1,0 +1,276 @@
+//! `vesselnav eval-recon CASES_DIR`: accuracy of the reconstruction on simulator case folders.
+
+use crate::centerline::{self, Branch};
+use crate::cmd::reconstruct::{self, branches, load_inputs, params_for, to_centerline, Method};
+use crate::error::{cli_err, CliResult};
+use crate::recon::HostReconstructor;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Arguments of `eval-recon`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Folder of case folders (each with `calib.json`, `view_a.png`, `view_b.png`,
+    /// `gt_centerline.csv`, `gt_proj_a.csv`, `gt_proj_b.csv`, `case.json`), or one case folder.
+    pub cases: PathBuf,
+    /// Triangulation method.
+    #[arg(long, value_enum, default_value_t = Method::Dlt)]
+    pub method: Method,
+    /// Threads for the two views' 2D chains (1 or 2).
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(1..=2))]
+    pub threads: u8,
+    /// Write overlays and reconstructed CSVs of each case into DIR/<case>/.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Write the per-case figures as JSON.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+}
+
+/// Figures of one case.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct CaseResult {
+    /// Case folder name.
+    pub case: String,
+    /// Simulator kind from `case.json`.
+    pub kind: String,
+    /// Why the case failed (reconstruction error or empty result), if it did.
+    pub error: Option<String>,
+    /// Distances of reconstructed points to the true centerline, mm.
+    #[serde(skip)]
+    pub distances: Vec<f64>,
+    /// Mean distance, mm.
+    pub mean_mm: f64,
+    /// 95th percentile distance, mm.
+    pub p95_mm: f64,
+    /// Share of the true centerline visible in both views within 1 mm of the reconstruction.
+    pub coverage: f64,
+    /// Mean re-projection error, px (pipeline pixels).
+    pub reproj_px: f64,
+    /// Wall-clock latency of the reconstruction, ms.
+    pub latency_ms: f64,
+    /// Reconstructed points.
+    pub points: usize,
+}
+
+/// Reads the `visible` column of a `gt_proj_*.csv` (`branch,index,u_px,v_px,visible`) into
+/// per-branch flags shaped like the true centerline.
+pub fn read_visibility(path: &Path, truth: &[Branch]) -> CliResult<Vec<Vec<bool>>> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| cli_err(format!("cannot read {}: {e}", path.display())))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines
+        .next()
+        .unwrap_or("")
+        .split(',')
+        .map(str::trim)
+        .collect();
+    let col = |n: &str| {
+        header
+            .iter()
+            .position(|c| *c == n)
+            .ok_or_else(|| cli_err(format!("{}: no `{n}` column", path.display())))
+    };
+    let (cb, ci, cv) = (col("branch")?, col("index")?, col("visible")?);
+    // Branch ids in order of first appearance, as centerline::parse_csv groups them.
+    let mut order: Vec<String> = Vec::new();
+    let mut vis: Vec<Vec<bool>> = truth.iter().map(|b| vec![false; b.points.len()]).collect();
+    for (n, line) in lines.enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        let bad = || cli_err(format!("{}: line {}: malformed", path.display(), n + 2));
+        let (b, i, v) = (
+            f.get(cb).ok_or_else(bad)?,
+            f.get(ci).ok_or_else(bad)?,
+            f.get(cv).ok_or_else(bad)?,
+        );
+        let bi = match order.iter().position(|o| o == b) {
+            Some(p) => p,
+            None => {
+                order.push(b.to_string());
+                order.len() - 1
+            }
+        };
+        let i: usize = i.parse().map_err(|_| bad())?;
+        let on = matches!(*v, "1" | "true" | "True");
+        if let Some(slot) = vis.get_mut(bi).and_then(|r| r.get_mut(i)) {
+            *slot = on;
+        }
+    }
+    Ok(vis)
+}
+
+fn kind_of(dir: &Path) -> String {
+    std::fs::read_to_string(dir.join("case.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v.get("kind").and_then(|k| k.as_str()).map(str::to_owned))
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// Evaluates one case folder.
+pub fn eval_case(
+    dir: &Path,
+    rec: &mut HostReconstructor,
+    out: Option<&Path>,
+) -> CliResult<CaseResult> {
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let truth = centerline::read_csv(&dir.join("gt_centerline.csv"))?;
+    let va = read_visibility(&dir.join("gt_proj_a.csv"), &truth)?;
+    let vb = read_visibility(&dir.join("gt_proj_b.csv"), &truth)?;
+    let both: Vec<Vec<bool>> = va
+        .iter()
+        .zip(&vb)
+        .map(|(a, b)| a.iter().zip(b).map(|(x, y)| *x && *y).collect())
+        .collect();
+    let (inputs, images) = load_inputs(
+        &dir.join("calib.json"),
+        &dir.join("view_a.png"),
+        &dir.join("view_b.png"),
+    )?;
+    let mut result = CaseResult {
+        case: name.clone(),
+        kind: kind_of(dir),
+        error: None,
+        distances: Vec::new(),
+        mean_mm: f64::NAN,
+        p95_mm: f64::NAN,
+        coverage: 0.0,
+        reproj_px: f64::NAN,
+        latency_ms: f64::NAN,
+        points: 0,
+    };
+    let report = match rec.run(&inputs.a, &inputs.b, &inputs.geometry) {
+        Ok(r) => r,
+        Err(e) => {
+            result.error = Some(e.to_string());
+            return Ok(result);
+        }
+    };
+    result.latency_ms = report.latency_us as f64 / 1000.0;
+    let recon = branches(&rec.output);
+    let cl = to_centerline(&recon);
+    if let Some(o) = out {
+        let d = o.join(&name);
+        reconstruct::write_overlays(&d, rec, &inputs, &images, &recon, &truth)?;
+        std::fs::write(d.join("centerline.csv"), centerline::to_csv(&cl))
+            .map_err(|e| cli_err(format!("cannot write: {e}")))?;
+    }
+    if cl.iter().all(|b| b.points.is_empty()) {
+        result.error = Some("empty reconstruction".into());
+        return Ok(result);
+    }
+    let acc = centerline::accuracy(&cl, &truth, &both, 1.0);
+    result.distances = cl
+        .iter()
+        .flat_map(|b| b.points.iter())
+        .map(|p| centerline::distance_to_branches(p, &truth))
+        .collect();
+    result.mean_mm = acc.mean_mm;
+    result.p95_mm = acc.p95_mm;
+    result.coverage = acc.coverage;
+    result.points = acc.points;
+    let rp: Vec<f64> = recon
+        .iter()
+        .flat_map(|b| b.reproj_px.iter().copied())
+        .collect();
+    result.reproj_px = rp.iter().sum::<f64>() / rp.len().max(1) as f64;
+    Ok(result)
+}
+
+/// Case folders under `dir` (or `dir` itself when it is one), sorted by name.
+pub fn case_dirs(dir: &Path) -> CliResult<Vec<PathBuf>> {
+    if dir.join("calib.json").is_file() {
+        return Ok(vec![dir.to_path_buf()]);
+    }
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| cli_err(format!("cannot read {}: {e}", dir.display())))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join("calib.json").is_file())
+        .collect();
+    v.sort();
+    if v.is_empty() {
+        return Err(cli_err(format!("no case folders in {}", dir.display())));
+    }
+    Ok(v)
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let i = ((sorted.len() - 1) as f64 * q).round() as usize;
+    sorted[i]
+}
+
+/// Prints the per-kind table and returns it as text.
+pub fn summarise(results: &[CaseResult]) -> String {
+    let mut by_kind: BTreeMap<&str, Vec<&CaseResult>> = BTreeMap::new();
+    for r in results {
+        by_kind.entry(&r.kind).or_default().push(r);
+    }
+    let mut s = String::from(
+        "kind        cases failed  mean_mm   p95_mm  coverage  reproj_px  latency_ms(median)\n",
+    );
+    for (kind, rs) in by_kind {
+        let ok: Vec<&&CaseResult> = rs.iter().filter(|r| r.error.is_none()).collect();
+        let mut d: Vec<f64> = ok
+            .iter()
+            .flat_map(|r| r.distances.iter().copied())
+            .collect();
+        d.sort_by(f64::total_cmp);
+        let mean = d.iter().sum::<f64>() / d.len().max(1) as f64;
+        // Coverage counts failed cases as zero: a missing centerline covers nothing.
+        let cov = rs.iter().map(|r| r.coverage).sum::<f64>() / rs.len() as f64;
+        let rp = ok.iter().map(|r| r.reproj_px).sum::<f64>() / ok.len().max(1) as f64;
+        let mut lat: Vec<f64> = ok.iter().map(|r| r.latency_ms).collect();
+        lat.sort_by(f64::total_cmp);
+        s.push_str(&format!(
+            "{kind:<10} {:>6} {:>6} {:>8.3} {:>8.3} {:>8.1}% {:>10.2} {:>10.2}\n",
+            rs.len(),
+            rs.len() - ok.len(),
+            mean,
+            percentile(&d, 0.95),
+            100.0 * cov,
+            rp,
+            percentile(&lat, 0.5)
+        ));
+    }
+    s
+}
+
+/// Runs `eval-recon`.
+pub fn run(args: &Args) -> CliResult {
+    let dirs = case_dirs(&args.cases)?;
+    let mut rec = HostReconstructor::new(params_for(args.method), args.threads == 2);
+    let mut results = Vec::new();
+    for d in &dirs {
+        let r = eval_case(d, &mut rec, args.out.as_deref())?;
+        match &r.error {
+            Some(e) => eprintln!("{}: {} FAILED: {e}", r.case, r.kind),
+            None => eprintln!(
+                "{}: {} mean {:.3} mm, p95 {:.3} mm, coverage {:.1}%, reproj {:.2} px, {:.2} ms",
+                r.case,
+                r.kind,
+                r.mean_mm,
+                r.p95_mm,
+                100.0 * r.coverage,
+                r.reproj_px,
+                r.latency_ms
+            ),
+        }
+        results.push(r);
+    }
+    print!("{}", summarise(&results));
+    if let Some(j) = &args.json {
+        let text = serde_json::to_string_pretty(&results).map_err(cli_err)?;
+        std::fs::write(j, text)
+            .map_err(|e| cli_err(format!("cannot write {}: {e}", j.display())))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,238 @@
+//! `vesselnav reconstruct`: the 3D centerline from a calibrated biplane pair (the contract).
+
+use crate::centerline::{self, Branch};
+use crate::error::{cli_err, CliResult};
+use crate::imageio::{self, GrayImage};
+use crate::plot;
+use crate::recon::{HostReconstructor, Inputs, RunReport};
+use image::RgbImage;
+use nalgebra::Point3;
+use std::path::{Path, PathBuf};
+use vesselnav_core::config::{PIPELINE_HEIGHT, PIPELINE_WIDTH};
+use vesselnav_core::pipeline::ReconstructorParams;
+use vesselnav_core::reconstruct::Reconstruction;
+use vesselnav_core::triangulate::TriangulationMethod;
+use vesselnav_drivers::calib::CalibrationFile;
+
+/// Triangulation method on the command line.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// Linear triangulation (DLT), with re-projection error per point.
+    Dlt,
+    /// Paper A's similar-triangles formula (eq. 12-13), for comparison.
+    SimilarTriangles,
+}
+
+/// Arguments of `reconstruct`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Calibration file (JSON contract).
+    #[arg(long)]
+    pub calib: PathBuf,
+    /// Plane A image (8/16-bit PNG or TIFF, vessels dark).
+    #[arg(long)]
+    pub view_a: PathBuf,
+    /// Plane B image.
+    #[arg(long)]
+    pub view_b: PathBuf,
+    /// Output centerline CSV (`branch,index,x_mm,y_mm,z_mm`).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Write per-stage timings as JSON (`{"total_ms": .., "stages": {..}}`).
+    #[arg(long)]
+    pub timings: Option<PathBuf>,
+    /// Write overlays of the re-projected centerline on both views and a 3D plot into DIR.
+    #[arg(long, value_name = "DIR")]
+    pub overlay: Option<PathBuf>,
+    /// Triangulation method.
+    #[arg(long, value_enum, default_value_t = Method::Dlt)]
+    pub method: Method,
+    /// Threads for the two views' 2D chains (1 or 2).
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(1..=2))]
+    pub threads: u8,
+}
+
+/// Pipeline parameters for a method choice.
+pub fn params_for(method: Method) -> ReconstructorParams {
+    let mut p = ReconstructorParams::default();
+    p.reconstruct.method = match method {
+        Method::Dlt => TriangulationMethod::Dlt,
+        Method::SimilarTriangles => TriangulationMethod::SimilarTriangles,
+    };
+    p
+}
+
+/// Reads the calibration and both views and maps them to the pipeline size.
+pub fn load_inputs(
+    calib: &Path,
+    view_a: &Path,
+    view_b: &Path,
+) -> CliResult<(Inputs, [GrayImage; 2])> {
+    let file = CalibrationFile::load(calib).map_err(cli_err)?;
+    let geometry = file.to_geometry().map_err(cli_err)?;
+    let a = GrayImage::read(view_a)?;
+    let b = GrayImage::read(view_b)?;
+    let inputs = Inputs::new(
+        geometry,
+        (file.image_width as usize, file.image_height as usize),
+        &a,
+        &b,
+    )?;
+    Ok((inputs, [a, b]))
+}
+
+/// One reconstructed 3D branch with its per-point quality.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ReconBranch {
+    /// Points in millimetres, ordered along the branch.
+    pub points: Vec<[f64; 3]>,
+    /// Re-projection error per point (the larger of the two views), in pipeline pixels.
+    pub reproj_px: Vec<f64>,
+}
+
+/// The core reconstruction as host-side branches.
+pub fn branches(r: &Reconstruction) -> Vec<ReconBranch> {
+    (0..r.num_branches())
+        .map(|i| {
+            let pts = r.branch_points(i);
+            ReconBranch {
+                points: pts.iter().map(|p| p.x_mm.map(f64::from)).collect(),
+                reproj_px: pts.iter().map(|p| f64::from(p.reproj_px)).collect(),
+            }
+        })
+        .collect()
+}
+
+/// Converts to plain centerline branches (for CSV and accuracy).
+pub fn to_centerline(b: &[ReconBranch]) -> Vec<Branch> {
+    b.iter()
+        .map(|r| Branch {
+            points: r.points.clone(),
+            radii: Vec::new(),
+        })
+        .collect()
+}
+
+/// The `--timings` JSON: total and per-stage milliseconds.
+pub fn timings_json(report: &RunReport) -> serde_json::Value {
+    let t = &report.timings;
+    let ms = |us: u64| us as f64 / 1000.0;
+    let mut stages = serde_json::Map::new();
+    stages.insert("equalize".into(), ms(t.equalize_us).into());
+    for (name, v) in [("a", &t.views[0]), ("b", &t.views[1])] {
+        stages.insert(format!("enhance_{name}"), ms(v.enhance_us).into());
+        stages.insert(format!("segment_{name}"), ms(v.segment_us).into());
+        stages.insert(format!("skeleton_{name}"), ms(v.skeleton_us).into());
+        stages.insert(format!("graph_{name}"), ms(v.graph_us).into());
+        stages.insert(format!("refine_{name}"), ms(v.refine_us).into());
+    }
+    stages.insert("matching".into(), ms(t.matching_us).into());
+    stages.insert("triangulate".into(), ms(t.reconstruct_us).into());
+    serde_json::json!({
+        "total_ms": ms(report.latency_us),
+        "sequential_ms": ms(t.equalize_us + t.views[0].total_us() + t.views[1].total_us()
+            + t.matching_us + t.reconstruct_us),
+        "stages": stages,
+    })
+}
+
+/// Draws one view's overlay at the input size: the image, the skeleton (gray-blue) and the
+/// re-projected 3D centerline coloured by branch.
+pub fn overlay(
+    img: &GrayImage,
+    cam: &vesselnav_core::geometry::Camera,
+    skeleton: &vesselnav_core::image::Mask<PIPELINE_WIDTH, PIPELINE_HEIGHT>,
+    recon: &[ReconBranch],
+) -> RgbImage {
+    let unit = img.to_unit_f32();
+    let mut canvas = plot::gray_canvas(&unit, img.width as u32, img.height as u32);
+    let sx = img.width as f64 / PIPELINE_WIDTH as f64;
+    let sy = img.height as f64 / PIPELINE_HEIGHT as f64;
+    for (y, row) in skeleton.rows().iter().enumerate() {
+        for (x, &on) in row.iter().enumerate() {
+            if on {
+                let (u, v) = ((x as f64 + 0.5) * sx - 0.5, (y as f64 + 0.5) * sy - 0.5);
+                plot::put(
+                    &mut canvas,
+                    u.round() as i64,
+                    v.round() as i64,
+                    image::Rgb([90, 140, 255]),
+                );
+            }
+        }
+    }
+    for (i, br) in recon.iter().enumerate() {
+        let pts: Vec<[f64; 2]> = br
+            .points
+            .iter()
+            .filter_map(|p| cam.project(&Point3::new(p[0], p[1], p[2])).ok())
+            .map(|q| [q.x, q.y])
+            .collect();
+        plot::polyline(&mut canvas, &pts, plot::branch_colour(i));
+    }
+    canvas
+}
+
+/// Writes `overlay_a.png`, `overlay_b.png` and `centerline_3d.png` into `dir`.
+pub fn write_overlays(
+    dir: &Path,
+    rec: &HostReconstructor,
+    inputs: &Inputs,
+    images: &[GrayImage; 2],
+    recon: &[ReconBranch],
+    truth: &[Branch],
+) -> CliResult {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| cli_err(format!("cannot create {}: {e}", dir.display())))?;
+    let cams = [&inputs.input_geometry.a, &inputs.input_geometry.b];
+    for (k, name) in ["a", "b"].iter().enumerate() {
+        let img = overlay(&images[k], cams[k], &rec.workspace.views[k].skeleton, recon);
+        let path = dir.join(format!("overlay_{name}.png"));
+        imageio::write_png_rgb(
+            &path,
+            img.width() as usize,
+            img.height() as usize,
+            img.as_raw(),
+        )?;
+    }
+    let pts: Vec<Vec<[f64; 3]>> = recon.iter().map(|b| b.points.clone()).collect();
+    let gt: Vec<Vec<[f64; 3]>> = truth.iter().map(|b| b.points.clone()).collect();
+    let img = plot::plot_3d(&pts, &gt, 320);
+    imageio::write_png_rgb(
+        &dir.join("centerline_3d.png"),
+        img.width() as usize,
+        img.height() as usize,
+        img.as_raw(),
+    )?;
+    Ok(())
+}
+
+/// Runs `reconstruct`.
+pub fn run(args: &Args) -> CliResult {
+    let (inputs, images) = load_inputs(&args.calib, &args.view_a, &args.view_b)?;
+    let mut rec = HostReconstructor::new(params_for(args.method), args.threads == 2);
+    let report = rec
+        .run(&inputs.a, &inputs.b, &inputs.geometry)
+        .map_err(|e| cli_err(format!("no centerline: {e}")))?;
+    let recon = branches(&rec.output);
+    if recon.is_empty() {
+        return Err(cli_err("no centerline: nothing matched between the views"));
+    }
+    std::fs::write(&args.out, centerline::to_csv(&to_centerline(&recon)))
+        .map_err(|e| cli_err(format!("cannot write {}: {e}", args.out.display())))?;
+    if let Some(t) = &args.timings {
+        let text = serde_json::to_string_pretty(&timings_json(&report)).map_err(cli_err)?;
+        std::fs::write(t, text)
+            .map_err(|e| cli_err(format!("cannot write {}: {e}", t.display())))?;
+    }
+    if let Some(dir) = &args.overlay {
+        write_overlays(dir, &rec, &inputs, &images, &recon, &[])?;
+    }
+    let n: usize = recon.iter().map(|b| b.points.len()).sum();
+    eprintln!(
+        "{} branches, {n} points, {:.2} ms",
+        recon.len(),
+        report.latency_us as f64 / 1000.0
+    );
+    Ok(())
+}

@@ -1,0 +1,228 @@
+//! The host's biplane reconstructor: the core pipeline with its workspace on the heap, the two
+//! views' 2D chains on two threads, a monotonic clock, and inputs of any size mapped to the
+//! pipeline size (images resampled, intrinsics scaled to match).
+
+use crate::error::{cli_err, CliResult};
+use crate::imageio::GrayImage;
+use nalgebra::Matrix3;
+use std::time::Instant;
+use vesselnav_core::clock::Clock;
+use vesselnav_core::config::{PIPELINE_HEIGHT, PIPELINE_WIDTH};
+use vesselnav_core::geometry::{BiplaneGeometry, Camera};
+use vesselnav_core::image::Image;
+use vesselnav_core::pipeline::{
+    BiplaneReconstructor, PipelineError, ReconstructorParams, ReconstructorWorkspace, StageTimings,
+    View, ViewSummary,
+};
+use vesselnav_core::reconstruct::Reconstruction;
+use vesselnav_drivers::heap::boxed_zeroed;
+
+/// The pipeline's frame type.
+pub type Frame = Image<u16, PIPELINE_WIDTH, PIPELINE_HEIGHT>;
+/// The pipeline's workspace type.
+pub type Workspace = ReconstructorWorkspace<PIPELINE_WIDTH, PIPELINE_HEIGHT>;
+
+/// Microseconds since the clock was made, from [`Instant`] (monotonic).
+#[derive(Debug, Clone, Copy)]
+pub struct HostClock {
+    origin: Instant,
+}
+
+impl HostClock {
+    /// A clock reading zero now.
+    pub fn new() -> Self {
+        Self {
+            origin: Instant::now(),
+        }
+    }
+}
+
+impl Default for HostClock {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Clock for HostClock {
+    fn now_us(&self) -> u64 {
+        self.origin.elapsed().as_micros() as u64
+    }
+}
+
+/// Maps a camera for `from` pixel size images to the same camera seen through images resampled to
+/// `to` (pixel centres aligned: `u' = (u + 0.5)·s − 0.5`).
+pub fn scale_camera(cam: &Camera, from: (usize, usize), to: (usize, usize)) -> CliResult<Camera> {
+    let sx = to.0 as f64 / from.0 as f64;
+    let sy = to.1 as f64 / from.1 as f64;
+    let s = Matrix3::new(
+        sx,
+        0.0,
+        0.5 * sx - 0.5,
+        0.0,
+        sy,
+        0.5 * sy - 0.5,
+        0.0,
+        0.0,
+        1.0,
+    );
+    let k = s * cam.k();
+    Camera::from_matrices(k, *cam.r(), *cam.t()).map_err(|e| cli_err(format!("scaled camera: {e}")))
+}
+
+/// Both cameras of a geometry mapped from `from`-sized images to `to`-sized ones.
+pub fn scale_geometry(
+    g: &BiplaneGeometry,
+    from: (usize, usize),
+    to: (usize, usize),
+) -> CliResult<BiplaneGeometry> {
+    Ok(BiplaneGeometry {
+        a: scale_camera(&g.a, from, to)?,
+        b: scale_camera(&g.b, from, to)?,
+    })
+}
+
+/// A reconstruction with its timings and per-view summaries.
+#[derive(Debug, Clone, Copy)]
+pub struct RunReport {
+    /// Per-stage microseconds; with two threads `views` are measured on each thread.
+    pub timings: StageTimings,
+    /// Wall-clock microseconds of the whole call (what a controller waits for).
+    pub latency_us: u64,
+    /// What each view's chain found.
+    pub summaries: [ViewSummary; 2],
+}
+
+/// The core pipeline with its memory on the heap, allocated once.
+pub struct HostReconstructor {
+    /// The core reconstructor (parameters).
+    pub reconstructor: BiplaneReconstructor,
+    /// Scratch and intermediate results (masks, skeletons, paths) of the last run.
+    pub workspace: Box<Workspace>,
+    /// The last reconstruction.
+    pub output: Box<Reconstruction>,
+    /// Run the two views' 2D chains on two threads.
+    pub parallel: bool,
+    clock: HostClock,
+}
+
+impl HostReconstructor {
+    /// Allocates the workspace (once) for the given parameters.
+    pub fn new(params: ReconstructorParams, parallel: bool) -> Self {
+        Self {
+            reconstructor: BiplaneReconstructor::new(params),
+            workspace: boxed_zeroed(),
+            output: boxed_zeroed(),
+            parallel,
+            clock: HostClock::new(),
+        }
+    }
+
+    /// Reconstructs from two pipeline-size frames and a geometry for pipeline-size images.
+    pub fn run(
+        &mut self,
+        a: &Frame,
+        b: &Frame,
+        geometry: &BiplaneGeometry,
+    ) -> Result<RunReport, PipelineError> {
+        let clock = self.clock;
+        let rec = self.reconstructor;
+        let start = clock.now_us();
+        let mut timings = StageTimings::default();
+        rec.equalize(a, b, &mut self.workspace)?;
+        let t_eq = clock.now_us();
+        timings.equalize_us = t_eq - start;
+        let [va, vb] = &mut self.workspace.views;
+        let (ra, rb) = if self.parallel {
+            std::thread::scope(|s| {
+                let hb = s.spawn(|| rec.run_view(View::B, vb, &clock));
+                let ra = rec.run_view(View::A, va, &clock);
+                // The core does not panic; should it, the panic goes on in this thread.
+                let rb = hb.join().unwrap_or_else(|p| std::panic::resume_unwind(p));
+                (ra, rb)
+            })
+        } else {
+            let ra = rec.run_view(View::A, va, &clock);
+            (ra, rec.run_view(View::B, vb, &clock))
+        };
+        let (ta, sa) = ra?;
+        let (tb, sb) = rb?;
+        timings.views = [ta, tb];
+        rec.match_and_triangulate(
+            geometry,
+            &mut self.workspace,
+            &clock,
+            &mut self.output,
+            &mut timings,
+        )?;
+        let end = clock.now_us();
+        timings.total_us = end - start;
+        Ok(RunReport {
+            timings,
+            latency_us: end - start,
+            summaries: [sa, sb],
+        })
+    }
+}
+
+/// Inputs of one reconstruction read from files and mapped to the pipeline size.
+pub struct Inputs {
+    /// View A at the pipeline size.
+    pub a: Box<Frame>,
+    /// View B at the pipeline size.
+    pub b: Box<Frame>,
+    /// The geometry for pipeline-size images.
+    pub geometry: BiplaneGeometry,
+    /// The geometry of the input images (for overlays at the input size).
+    pub input_geometry: BiplaneGeometry,
+    /// Size of the input images (width, height).
+    pub input_size: (usize, usize),
+}
+
+impl Inputs {
+    /// Checks the two images against the calibration and maps them to the pipeline size.
+    pub fn new(
+        geometry: BiplaneGeometry,
+        calib_size: (usize, usize),
+        a: &GrayImage,
+        b: &GrayImage,
+    ) -> CliResult<Self> {
+        for (name, img) in [("A", a), ("B", b)] {
+            if (img.width, img.height) != calib_size {
+                return Err(cli_err(format!(
+                    "view {name} is {}x{} but the calibration is for {}x{} images",
+                    img.width, img.height, calib_size.0, calib_size.1
+                )));
+            }
+        }
+        let pipe = (PIPELINE_WIDTH, PIPELINE_HEIGHT);
+        Ok(Self {
+            a: a.to_pipeline_u16(),
+            b: b.to_pipeline_u16(),
+            geometry: scale_geometry(&geometry, calib_size, pipe)?,
+            input_geometry: geometry,
+            input_size: calib_size,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Point3, Vector3};
+
+    #[test]
+    fn scaled_camera_projects_to_resampled_pixels() {
+        let k = Matrix3::new(1000.0, 0.0, 255.5, 0.0, 1000.0, 255.5, 0.0, 0.0, 1.0);
+        let cam =
+            Camera::from_matrices(k, Matrix3::identity(), Vector3::new(0.0, 0.0, 500.0)).unwrap();
+        let half = scale_camera(&cam, (512, 512), (256, 256)).unwrap();
+        let x = Point3::new(12.0, -7.0, 30.0);
+        let p = cam.project(&x).unwrap();
+        let q = half.project(&x).unwrap();
+        // Pixel centres aligned: source pixels 2i and 2i+1 average into pixel i.
+        assert!((q.x - ((p.x + 0.5) * 0.5 - 0.5)).abs() < 1e-9);
+        assert!((q.y - ((p.y + 0.5) * 0.5 - 0.5)).abs() < 1e-9);
+        // The principal point of a centred 512 image maps to the centre of the 256 image.
+        assert!((half.k()[(0, 2)] - 127.5).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,108 @@
+//! The biplane pipeline end to end on simulated cases: accuracy floors against the exact ground
+//! truth, determinism, two threads equal to one, and bad input answered with an error.
+//!
+//! The floors are regression guards set below what the pipeline measures today (see
+//! `vesselnav eval-recon` for the figures); they fail when a change breaks a stage.
+
+use vesselnav_core::clock::NoClock;
+use vesselnav_core::config::{PIPELINE_HEIGHT as H, PIPELINE_WIDTH as W};
+use vesselnav_core::geometry::BiplaneGeometry;
+use vesselnav_core::image::Image;
+use vesselnav_core::pipeline::{BiplaneReconstructor, PipelineError, ReconstructorWorkspace};
+use vesselnav_core::reconstruct::Reconstruction;
+use vesselnav_drivers::heap::boxed_zeroed;
+use vesselnav_firmware_host::centerline::{accuracy, Branch};
+use vesselnav_firmware_host::cmd::reconstruct::{branches, to_centerline};
+use vesselnav_firmware_host::recon::HostReconstructor;
+use vesselnav_hal_sim::phantom::case::{generate, Case, CaseParams};
+use vesselnav_hal_sim::phantom::tree::Kind;
+use vesselnav_tests::alloc_count::{assert_no_alloc, CountingAllocator};
+
+#[global_allocator]
+static ALLOC: CountingAllocator = CountingAllocator;
+
+fn case(kind: Kind, seed: u64) -> Case {
+    generate(&CaseParams::new(kind, seed, W)).expect("simulated case")
+}
+
+fn frames(c: &Case) -> [Box<Image<u16, W, H>>; 2] {
+    c.frame.views.clone().map(|v| {
+        let mut img = boxed_zeroed::<Image<u16, W, H>>();
+        img.copy_from_slice(&v).expect("pipeline-size frame");
+        img
+    })
+}
+
+fn geometry(c: &Case) -> BiplaneGeometry {
+    let [a, b] = c.cameras().clone();
+    BiplaneGeometry { a, b }
+}
+
+fn truth(c: &Case) -> Vec<Branch> {
+    c.tree
+        .branches
+        .iter()
+        .map(|b| Branch {
+            points: b.points.iter().map(|p| [p.x, p.y, p.z]).collect(),
+            radii: Vec::new(),
+        })
+        .collect()
+}
+
+#[test]
+fn phantom_is_reconstructed_close_to_the_truth() {
+    let c = case(Kind::Phantom, 1);
+    let [a, b] = frames(&c);
+    let mut rec = HostReconstructor::new(Default::default(), false);
+    rec.run(&a, &b, &geometry(&c)).expect("reconstruction");
+    let recon = to_centerline(&branches(&rec.output));
+    let acc = accuracy(&recon, &truth(&c), &[], 1.0);
+    assert!(acc.points > 50, "{acc:?}");
+    assert!(acc.mean_mm < 0.5, "{acc:?}");
+    assert!(acc.coverage > 0.35, "{acc:?}");
+}
+
+#[test]
+fn two_threads_give_the_same_bits_as_one() {
+    let c = case(Kind::Coronary, 2);
+    let [a, b] = frames(&c);
+    let g = geometry(&c);
+    let mut one = HostReconstructor::new(Default::default(), false);
+    let mut two = HostReconstructor::new(Default::default(), true);
+    let r1 = one.run(&a, &b, &g).map(|_| branches(&one.output));
+    let r2 = two.run(&a, &b, &g).map(|_| branches(&two.output));
+    let r3 = two.run(&a, &b, &g).map(|_| branches(&two.output));
+    assert_eq!(r1, r2);
+    assert_eq!(r2, r3, "a second run on a used workspace differs");
+}
+
+#[test]
+fn zero_alloc_pipeline_reconstruct() {
+    let c = case(Kind::Phantom, 3);
+    let [a, b] = frames(&c);
+    let g = geometry(&c);
+    let rec = BiplaneReconstructor::default();
+    let mut ws = boxed_zeroed::<ReconstructorWorkspace<W, H>>();
+    let mut out = boxed_zeroed::<Reconstruction>();
+    let t = assert_no_alloc("BiplaneReconstructor::reconstruct", || {
+        rec.reconstruct(&a, &b, &g, &mut ws, &NoClock, &mut out)
+    });
+    assert!(t.is_ok(), "{t:?}");
+    assert!(out.num_branches() > 0);
+}
+
+#[test]
+fn blank_frames_are_errors_not_centerlines() {
+    let c = case(Kind::Phantom, 4);
+    let g = geometry(&c);
+    let rec = BiplaneReconstructor::default();
+    let mut ws = boxed_zeroed::<ReconstructorWorkspace<W, H>>();
+    let mut out = boxed_zeroed::<Reconstruction>();
+    // All zero and saturated: constant frames.
+    for v in [0u16, u16::MAX] {
+        let f = Box::new(Image::<u16, W, H>::filled(v));
+        let r = rec.reconstruct(&f, &f, &g, &mut ws, &NoClock, &mut out);
+        assert!(matches!(r, Err(PipelineError::Equalize(_))), "{r:?}");
+        assert!(out.is_empty());
+    }
+}
