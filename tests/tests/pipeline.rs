@@ -34,7 +34,7 @@ fn frames(c: &Case) -> [Box<Image<u16, W, H>>; 2] {
 }
 
 fn geometry(c: &Case) -> BiplaneGeometry {
-    let [a, b] = c.cameras().clone();
+    let [a, b] = *c.cameras();
     BiplaneGeometry { a, b }
 }
 
