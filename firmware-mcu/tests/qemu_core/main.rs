@@ -16,6 +16,7 @@ mod image;
 mod matching;
 #[path = "../../../tests/src/scenes.rs"]
 mod scenes;
+mod skeleton;
 mod threshold;
 
 use cortex_m_rt::entry;
@@ -29,5 +30,6 @@ fn main() -> ! {
         components::CHECKS,
         matching::CHECKS,
         geometry::CHECKS,
+        skeleton::CHECKS,
     ])
 }
