@@ -6,13 +6,16 @@
 //! 1. **Hole filling** (optional): background regions (4-connected) that do not reach the image
 //!    border and have at most [`SkeletonParams::max_hole_area`] pixels are filled, because tiny
 //!    segmentation holes would otherwise become loops of the skeleton.
-//! 2. **Thinning**: Zhang–Suen's two sub-iterations (the deletion conditions of scikit-image's
-//!    `skeletonize`). Candidates of a sub-iteration are found in parallel, as Zhang–Suen prescribe,
-//!    but each one is deleted only if it is still a *simple point* (8-connectivity of the vessels,
-//!    4-connectivity of the background: Yokoi's connectivity number is 1) and not an end point at
-//!    the moment it is deleted. Every deletion therefore keeps the topology, which plain parallel
-//!    Zhang–Suen does not (it erases 2×2 squares). A final clean-up deletes the remaining simple
-//!    points with at least two neighbours (staircase corners), so the result is one pixel thick.
+//! 2. **Thinning**: Zhang–Suen's two sub-iterations. Candidates of a sub-iteration are found in
+//!    parallel, as Zhang–Suen prescribe (bit-parallel, 32 pixels per word), but each one is deleted
+//!    only if it is still a *simple point* (8-connectivity of the vessels, 4-connectivity of the
+//!    background: Yokoi's connectivity number is 1) at the moment it is deleted, and a candidate
+//!    that had two neighbours only if it still has two (so the tips of 2-pixel-thick ends are not
+//!    eroded). Every deletion therefore keeps the topology, which plain parallel Zhang–Suen does
+//!    not (it erases 2×2 squares). A clean-up then deletes the remaining simple points with at
+//!    least two neighbours (staircase corners), so the result is one pixel thick. On vessel masks
+//!    the result agrees with scikit-image's `skeletonize` within one pixel (F1 ≥ 0.95, checked by
+//!    `core/tests/skeleton_reference.rs`).
 //! 3. **Pruning**: spurs (paths from an end point to a junction) shorter than
 //!    [`SkeletonParams::spur_len`] pixels are removed, shortest first, and the search is repeated
 //!    until a round removes nothing (one pass is known not to suffice: removing a spur can turn a
@@ -22,9 +25,10 @@
 //! 4. **Short pieces**: skeleton components with fewer than
 //!    [`SkeletonParams::min_component_len`] pixels are removed.
 //!
-//! Work is bounded: thinning visits only the pixels next to a deletion after its first pass and
-//! stops after [`SkeletonParams::max_thin_iterations`] iterations; pruning stops after
-//! [`SkeletonParams::max_prune_rounds`] rounds. Both caps are reported in [`SkeletonStats`].
+//! Work is bounded: thinning re-evaluates only rows next to a change and stops after
+//! [`SkeletonParams::max_thin_iterations`] iterations; the later steps visit only the skeleton's
+//! pixels; pruning stops after [`SkeletonParams::max_prune_rounds`] rounds. Both caps are
+//! reported in [`SkeletonStats`].
 
 use crate::image::{Image, Mask};
 use core::fmt;
@@ -122,7 +126,8 @@ impl fmt::Display for SkeletonError {
 
 impl core::error::Error for SkeletonError {}
 
-/// Scratch memory of [`skeletonize`] for `W × H` masks (all-zero is a valid value).
+/// Scratch memory of [`skeletonize`] for `W × H` masks (all-zero is a valid value; 13 bytes per
+/// pixel, 832 KiB for 256×256).
 pub struct SkeletonWorkspace<const W: usize, const H: usize> {
     list: Image<u32, W, H>,
     aux: Image<u32, W, H>,
@@ -276,10 +281,10 @@ pub(crate) fn step<const W: usize>(i: usize, k: usize) -> usize {
 /// Skeleton of `mask` into `skel`: optional hole filling, topology-preserving thinning, iterated
 /// spur pruning and removal of short components (see the module documentation).
 ///
-/// `skel` may not alias `mask`. An empty mask gives an empty skeleton. Runs in at most about
-/// `W·H·(12 + 2·max_thin_iterations·8)` pixel visits for thinning (far fewer in practice: after the
-/// first pass only pixels next to a deletion are visited) plus `W·H·(spur_len + 1)` per pruning
-/// round.
+/// An empty mask gives an empty skeleton, a full one an empty skeleton too (its single centre
+/// piece is shorter than `min_component_len`). Thinning costs at most
+/// `2·max_thin_iterations·H·⌈W/32⌉` word evaluations plus one simple-point test per candidate;
+/// each pruning round costs at most `spur_len` steps per skeleton pixel.
 pub fn skeletonize<const W: usize, const H: usize>(
     mask: &Mask<W, H>,
     skel: &mut Mask<W, H>,
@@ -316,6 +321,15 @@ pub fn skeletonize<const W: usize, const H: usize>(
         ws.mark.as_mut_slice(),
         params.max_thin_iterations,
     );
+    #[cfg(test)]
+    {
+        let mut nb = 0;
+        thin::for_each_set::<W, H>(bits, |i| {
+            assert!(s[i], "bit without pixel at {i}");
+            nb += 1;
+        });
+        assert_eq!(nb, s.iter().filter(|&&p| p).count(), "bit rows out of step");
+    }
     // From here on only the skeleton's pixels are visited.
     let mut n = 0usize;
     let pixels = ws.cand.as_mut_slice();

@@ -80,7 +80,8 @@ pub(super) fn fill_holes<const W: usize, const H: usize>(
             for &q in &queue[..tail] {
                 let q = q as usize;
                 s[q] = true;
-                bits[(q / W) * wr + (q % W) / 32] |= 1 << (q % 32);
+                let (x, y) = (q % W, q / W);
+                bits[y * wr + x / 32] |= 1 << (x % 32);
             }
         }
     }

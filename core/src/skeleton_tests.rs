@@ -459,7 +459,7 @@ fn blob_mask(strokes: &[(u8, u8, u8, u8, u8)]) -> Box<Mask<32, 32>> {
     m
 }
 
-fn check_invariants(m: &Mask<32, 32>) {
+fn check_invariants<const W: usize, const H: usize>(m: &Mask<W, H>) {
     for fill in [0, 8] {
         let p = SkeletonParams {
             max_hole_area: fill,
@@ -468,9 +468,9 @@ fn check_invariants(m: &Mask<32, 32>) {
         };
         let (s, st) = run(m, &p);
         assert!(!st.thin_capped && !st.prune_capped, "{st:?}");
-        let mut filled = Box::new(Mask::<32, 32>::filled(false));
+        let mut filled = Box::new(Mask::<W, H>::filled(false));
         filled.copy_from(m);
-        let mut ws = Box::new(SkeletonWorkspace::<32, 32>::new());
+        let mut ws = Box::new(SkeletonWorkspace::<W, H>::new());
         if fill > 0 {
             fill_only(filled.as_mut_slice(), fill, &mut ws);
         }
@@ -494,6 +494,21 @@ proptest! {
     #[test]
     fn noise_keeps_topology(bits in proptest::collection::vec(any::<u8>(), 32 * 32), density in 40u8..220) {
         check_invariants(&noise_mask(&bits, density));
+    }
+
+    #[test]
+    fn odd_sizes_keep_topology(bits in proptest::collection::vec(any::<u8>(), 45 * 21), density in 60u8..200) {
+        // Widths that are not a multiple of the 32-pixel words.
+        let mut m = Box::new(Mask::<45, 21>::filled(false));
+        for (p, &b) in m.as_mut_slice().iter_mut().zip(&bits) {
+            *p = b < density;
+        }
+        check_invariants(&m);
+        let mut wide = Box::new(Mask::<70, 9>::filled(false));
+        for (p, &b) in wide.as_mut_slice().iter_mut().zip(&bits) {
+            *p = b < density;
+        }
+        check_invariants(&wide);
     }
 
     #[test]
