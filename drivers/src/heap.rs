@@ -82,6 +82,14 @@ unsafe impl ZeroInit for SkeletonGraph {}
 // SAFETY: arrays of integers, floats and `(f32, u32)` pairs; all-zero is the empty path.
 unsafe impl ZeroInit for GraphPath {}
 
+// SAFETY: plain arrays of floats, integers and `bool`s (path points, shape-context counts,
+// assignment matrices, alignment tables) and structs of them; all-zero is the empty workspace.
+unsafe impl ZeroInit for vesselnav_core::matching::MatchWorkspace {}
+// SAFETY: arrays of correspondences and pairs (floats, integers, `bool`s) and counters.
+unsafe impl ZeroInit for vesselnav_core::matching::Matches {}
+// SAFETY: arrays of points and branches (floats, integers) and counters.
+unsafe impl ZeroInit for vesselnav_core::reconstruct::Reconstruction {}
+
 /// Allocates a zero-initialised `T` directly on the heap.
 #[cfg(feature = "std")]
 pub fn boxed_zeroed<T: ZeroInit>() -> Box<T> {
@@ -93,6 +101,15 @@ pub fn boxed_zeroed<T: ZeroInit>() -> Box<T> {
 #[cfg(all(test, feature = "std"))]
 mod tests {
     use super::*;
+
+    #[test]
+    fn zeroed_matching_buffers_are_empty() {
+        let m = boxed_zeroed::<vesselnav_core::matching::Matches>();
+        assert!(m.is_empty() && m.all().is_empty());
+        let r = boxed_zeroed::<vesselnav_core::reconstruct::Reconstruction>();
+        assert!(r.is_empty() && r.all_points().is_empty());
+        let _ws = boxed_zeroed::<vesselnav_core::matching::MatchWorkspace>();
+    }
 
     #[test]
     fn zeroed_image_on_heap() {

@@ -8,6 +8,9 @@
 pub mod anatomy;
 pub mod carm;
 pub mod case;
+pub mod realism;
 pub mod rng;
+pub mod sequence;
 pub mod tree;
+pub mod vtk;
 pub mod xray;
