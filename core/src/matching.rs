@@ -84,11 +84,11 @@ pub struct MatchParams {
     /// Highest pair cost accepted in later rounds, where a pair must also attach in 3D (default 0.75).
     pub max_cost: f32,
     /// A pair that is no seed must attach: an end whose triangulated point lies within this
-    /// distance of an already matched one (default 2.5 mm: branches start on their parent, split
-    /// pieces continue their vessel)...
+    /// distance, plus 1.5 times the pixel gap between them in millimetres, of an already matched
+    /// one (default 1 mm: branches start on their parent, split pieces continue their vessel)...
     pub join_mm: f32,
     /// ...and whose pixels lie within this distance of that match's pixels in both views (default
-    /// 5 px), so that it continues the same junction rather than a vessel that passes nearby.
+    /// 20 px), so that it continues the same junction rather than a vessel that passes nearby.
     pub join_px: f32,
     /// Most rounds of pair assignment (default 32; at most 64).
     pub max_rounds: usize,
@@ -98,7 +98,8 @@ pub struct MatchParams {
     pub ambiguity_sin: f32,
     /// Largest epipolar distance of two tips paired as anchors (default 4 px).
     pub anchor_tol_px: f32,
-    /// Cost bonus of a pair of paths per consistent anchor (default 0.1).
+    /// Cost bonus of a pair of paths per consistent anchor (default 0.5: a pair whose tips are
+    /// anchored to each other is preferred over any pair that merely covers the same epipolar band).
     pub anchor_bonus: f32,
     /// Shape context of the tips (default: 5 radial × 12 angular bins, paper A).
     pub shape_context: ShapeContextParams,
@@ -120,12 +121,12 @@ impl Default for MatchParams {
             seed_min_coverage: 0.75,
             seed_margin: 0.0,
             max_cost: 0.75,
-            join_mm: 5.0,
+            join_mm: 1.0,
             join_px: 20.0,
             max_rounds: 32,
             ambiguity_sin: 0.2,
             anchor_tol_px: 4.0,
-            anchor_bonus: 0.1,
+            anchor_bonus: 0.5,
             shape_context: ShapeContextParams::default(),
             triangulate: TriangulateParams::DEFAULT,
         }
@@ -506,7 +507,15 @@ pub fn match_views(
             margin,
             round,
         };
-        let (accepted, rejected) = accept_round(&ctx, ws, out, &mut stats)?;
+        // Grow from what is matched; seeds only start the tree or a part that does not attach.
+        let (mut accepted, rejected) = accept_round(&ctx, out.is_empty(), ws, out, &mut stats)?;
+        if accepted == 0 && rejected == 0 && !out.is_empty() {
+            accepted = accept_round(&ctx, true, ws, out, &mut stats)?.0;
+        }
+        if accepted == 0 && out.is_empty() {
+            // No seed at all: start from the single cheapest pair rather than from nothing.
+            accepted = accept_cheapest(&ctx, ws, out, &mut stats)?;
+        }
         if accepted > 0 {
             // New matches may let deferred pairs attach now.
             for i in 0..na {
@@ -516,11 +525,6 @@ pub fn match_views(
                         ws.pair_valid[i][j] = true;
                     }
                 }
-            }
-        } else if out.is_empty() {
-            // No seed at all: start from the single cheapest pair rather than from nothing.
-            if accept_cheapest(&ctx, ws, out, &mut stats)? == 0 {
-                break;
             }
         } else if rejected == 0 {
             break;
@@ -612,11 +616,12 @@ fn is_seed(ctx: &Ctx<'_>, ws: &MatchWorkspace, i: usize, j: usize) -> bool {
             .all(|ii| ii == i || !ws.pair_valid[ii][j] || clear(ws.pair_cost[ii][j]))
 }
 
-/// Commits the assigned pairs of one round, cheapest first: seeds as they are, other pairs up to
-/// [`MatchParams::max_cost`] if they attach to earlier matches. Returns how many were accepted
+/// Commits the assigned pairs of one round, cheapest first: seeds as they are (when
+/// `allow_seeds`), other pairs up to [`MatchParams::max_cost`] if they attach to earlier matches. Returns how many were accepted
 /// and how many were set aside (rejected or deferred).
 fn accept_round(
     ctx: &Ctx<'_>,
+    allow_seeds: bool,
     ws: &mut MatchWorkspace,
     out: &mut Matches,
     stats: &mut MatchStats,
@@ -645,7 +650,7 @@ fn accept_round(
         }
         let Some((i, j, cost)) = best else { break };
         taken[i] = true;
-        let seed = is_seed(ctx, ws, i, j);
+        let seed = allow_seeds && is_seed(ctx, ws, i, j);
         if !seed && out.is_empty() {
             continue;
         }

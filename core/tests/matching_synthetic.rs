@@ -131,12 +131,12 @@ fn run_cases(angle: f64, degrade: Degrade, seeds: std::ops::Range<u64>, label: &
     s
 }
 
-/// Accuracy bars these tests hold the matcher to. The target for clean trees is a mean
-/// below 0.3 mm and coverage of at least 95%; trees whose pieces are all matched correctly reach
-/// 0.04–0.07 mm, and the gap comes from pieces matched to the wrong vessel, so the bars sit just
-/// above what the current matcher reaches over these seeds and are to be lowered as it improves.
-const CLEAN_MAX_MEAN_MM: f64 = 0.5;
-const CLEAN_MIN_COVERAGE: f64 = 0.8;
+/// Accuracy bars for clean trees. The target is a mean below 0.3 mm (held here) and
+/// coverage of at least 95%: trees whose pieces are all matched correctly reach 0.04–0.07 mm and
+/// 98–100%, but pieces matched to a sibling vessel in the same epipolar band cost coverage, so the
+/// coverage bar sits just below what the matcher reaches over these seeds (90–93%).
+const CLEAN_MAX_MEAN_MM: f64 = 0.3;
+const CLEAN_MIN_COVERAGE: f64 = 0.88;
 
 #[test]
 fn clean_trees_perpendicular_biplane() {
@@ -166,8 +166,8 @@ fn noisy_truncated_trees() {
     };
     big_stack(move || {
         let s = run_cases(90.0, noisy, 201..211, "90deg noisy+truncated");
-        assert!(s.mean < 0.6, "{s:?}");
-        assert!(s.coverage >= 0.7, "{s:?}");
+        assert!(s.mean < 0.45, "{s:?}");
+        assert!(s.coverage >= 0.75, "{s:?}");
     });
 }
 

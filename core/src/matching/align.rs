@@ -10,7 +10,7 @@
 //! partial overlap is allowed). Claimed points of A and segments of B are barriers. Work: `K·S`
 //! cells per direction, `K, S ≤ MAX_ALIGN_SAMPLES`.
 
-use super::prepare::ViewData;
+use super::prepare::{Epipolar, ViewData};
 use super::{
     Correspondence, Ctx, MatchError, MatchParams, MatchStats, MatchWorkspace, MatchedPair, Matches,
 };
@@ -406,7 +406,7 @@ pub(crate) fn commit_pair(
         ws.pair_valid[i][j] = false;
         return Ok(false);
     }
-    if attach && !attached(ws, out, first, kept, params) {
+    if attach && !attached(ws, out, epi, first, kept, params) {
         stats.rejected_unattached += 1;
         ws.pair_valid[i][j] = false;
         ws.pair_deferred[i][j] = true;
@@ -542,28 +542,37 @@ fn claimed(out: &Matches, j: usize, s: f32) -> bool {
     })
 }
 
-/// `true` when the first or last new correspondence lies within `join_mm` (3D) and `join_px`
-/// (in both views) of an older one.
+/// `true` when the first or last new correspondence continues an older one: within `join_px`
+/// of it in both views, and within `join_mm` plus 1.5 times the larger pixel gap (in millimetres
+/// at the point's depth) of it in 3D. A pair that images the wrong vessel triangulates at the
+/// wrong depth along A's rays, so it misses its neighbours in 3D even where it touches them in 2D.
 fn attached(
     ws: &MatchWorkspace,
     out: &Matches,
+    epi: &Epipolar,
     first: usize,
     kept: usize,
     p: &MatchParams,
 ) -> bool {
-    let j2 = p.join_mm * p.join_mm;
     let px2 = p.join_px * p.join_px;
     let d2 =
         |x: [f32; 2], y: [f32; 2]| (x[0] - y[0]) * (x[0] - y[0]) + (x[1] - y[1]) * (x[1] - y[1]);
     for end in [first, first + kept - 1] {
         let x = ws.x3[end];
         let c = &out.corr[end];
+        let xp = nalgebra::Point3::new(f64::from(x[0]), f64::from(x[1]), f64::from(x[2]));
+        let mm_per_px =
+            |cam: &crate::geometry::Camera| (cam.to_camera(&xp).z / cam.k()[(0, 0)]) as f32;
+        let (sa, sb) = (mm_per_px(&epi.cams[0]), mm_per_px(&epi.cams[1]));
         for (q, o) in ws.x3[..first].iter().zip(&out.corr[..first]) {
+            let (da2, db2) = (d2(c.pa, o.pa), d2(c.pb, o.pb));
+            if da2 > px2 || db2 > px2 {
+                continue;
+            }
+            let gap = (libm::sqrtf(da2) * sa).max(libm::sqrtf(db2) * sb);
+            let allowed = p.join_mm + 1.5 * gap;
             let d = [x[0] - q[0], x[1] - q[1], x[2] - q[2]];
-            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= j2
-                && d2(c.pa, o.pa) <= px2
-                && d2(c.pb, o.pb) <= px2
-            {
+            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= allowed * allowed {
                 return true;
             }
         }
