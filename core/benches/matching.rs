@@ -27,6 +27,23 @@ fn bench(c: &mut Criterion) {
     let mut rec = Box::new(Reconstruction::new());
     let mp = MatchParams::default();
     let rp = ReconstructParams::default();
+    // The fastest of many single calls: on a shared, loaded machine the minimum is the figure
+    // least disturbed by other processes (criterion's mean follows below).
+    let mut best = [f64::INFINITY; 2];
+    for _ in 0..300 {
+        let t0 = std::time::Instant::now();
+        match_views(black_box(&a), black_box(&b), &geom, &mp, &mut ws, &mut m).unwrap();
+        let t1 = std::time::Instant::now();
+        reconstruct(black_box(&a), black_box(&b), &m, &geom, &rp, &mut rec).unwrap();
+        let t2 = std::time::Instant::now();
+        best[0] = best[0].min((t1 - t0).as_secs_f64());
+        best[1] = best[1].min((t2 - t1).as_secs_f64());
+    }
+    println!(
+        "fastest of 300: match_views {:.3} ms, reconstruct {:.3} ms",
+        best[0] * 1e3,
+        best[1] * 1e3
+    );
     c.bench_function("match_views", |bch| {
         bch.iter(|| match_views(black_box(&a), black_box(&b), &geom, &mp, &mut ws, &mut m).unwrap())
     });

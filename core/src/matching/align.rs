@@ -35,8 +35,11 @@ pub(crate) struct AlignScratch {
     seg_lo: [f64; N],
     seg_hi: [f64; N],
     seg_ok: [bool; N],
-    h_prev: [f32; N],
     h_cur: [f32; N],
+    a_phi: [f32; N],
+    dlo: [f32; N],
+    dhi: [f32; N],
+    dok: [bool; N],
     trace: [u8; N * N],
     path_k: [u16; N],
     path_m: [u16; N],
@@ -57,8 +60,11 @@ impl AlignScratch {
             seg_lo: [0.0; N],
             seg_hi: [0.0; N],
             seg_ok: [false; N],
-            h_prev: [0.0; N],
             h_cur: [0.0; N],
+            a_phi: [0.0; N],
+            dlo: [0.0; N],
+            dhi: [0.0; N],
+            dok: [false; N],
             trace: [0; N * N],
             path_k: [0; N],
             path_m: [0; N],
@@ -88,7 +94,14 @@ fn stride(n: usize) -> usize {
 
 /// Samples path `i` of A and path `j` of B into the scratch; returns (available samples of A,
 /// available segments of B).
-fn setup(va: &ViewData, vb: &ViewData, i: usize, j: usize, s: &mut AlignScratch) -> (usize, usize) {
+fn setup(
+    va: &ViewData,
+    vb: &ViewData,
+    i: usize,
+    j: usize,
+    margin: f64,
+    s: &mut AlignScratch,
+) -> (usize, usize) {
     let ra = va.range(i);
     let sa = stride(ra.len());
     let mut k = 0;
@@ -116,12 +129,20 @@ fn setup(va: &ViewData, vb: &ViewData, i: usize, j: usize, s: &mut AlignScratch)
     }
     s.s_count = m.saturating_sub(1) as u32;
     let mut avail_a = 0;
+    let (mut a_lo, mut a_hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for k in 0..s.k_count as usize {
-        let ok = !va.used[s.a_idx[k] as usize];
+        let idx = s.a_idx[k] as usize;
+        let ok = !va.used[idx];
         s.a_ok[k] = ok;
+        s.a_phi[k] = va.phi[idx] as f32;
         avail_a += usize::from(ok);
+        if ok {
+            a_lo = a_lo.min(va.phi[idx]);
+            a_hi = a_hi.max(va.phi[idx]);
+        }
     }
     let mut avail_b = 0;
+    let (mut b_lo, mut b_hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for m in 0..s.s_count as usize {
         let (p0, p1) = (s.b_idx[m] as usize, s.b_idx[m + 1] as usize);
         let mut lo = f64::INFINITY;
@@ -138,6 +159,14 @@ fn setup(va: &ViewData, vb: &ViewData, i: usize, j: usize, s: &mut AlignScratch)
         s.seg_hi[m] = hi;
         s.seg_ok[m] = ok;
         avail_b += usize::from(ok);
+        if ok {
+            b_lo = b_lo.min(lo);
+            b_hi = b_hi.max(hi);
+        }
+    }
+    // Free parts whose epipolar bands do not meet cannot align: skip the dynamic program.
+    if a_lo > b_hi + margin || b_lo > a_hi + margin {
+        return (0, 0);
     }
     (avail_a, avail_b)
 }
@@ -165,51 +194,71 @@ fn weight(s: &AlignScratch, phi: f64, k: usize, m: usize, margin: f64) -> Option
 
 /// Runs the dynamic program in one direction and traces the best alignment back into
 /// `path_k`/`path_m` (increasing `k`; `m` in DP order). Returns the best score.
-fn run(va: &ViewData, s: &mut AlignScratch, reversed: bool, margin: f64, gap: f32) -> f32 {
+fn run(s: &mut AlignScratch, reversed: bool, margin: f64, gap: f32) -> f32 {
     let (kc, sc) = (s.k_count as usize, s.s_count as usize);
     s.n_path = 0;
     if kc == 0 || sc == 0 {
         return 0.0;
     }
-    s.h_prev[..sc].fill(0.0);
+    // Segment brackets in DP order, in f32 (φ is centred on the field of view, so f32 keeps far
+    // below a thousandth of a pixel).
+    for m in 0..sc {
+        let seg = if reversed { sc - 1 - m } else { m };
+        s.dlo[m] = s.seg_lo[seg] as f32;
+        s.dhi[m] = s.seg_hi[seg] as f32;
+        s.dok[m] = s.seg_ok[seg];
+    }
+    let margin = margin as f32;
+    let half_inv_margin = 0.5 / margin;
+    s.h_cur[..sc].fill(0.0);
     let mut best = 0.0f32;
     let mut end = (0usize, 0usize);
     for k in 0..kc {
-        let phi = va.phi[s.a_idx[k] as usize];
-        let row_ok = s.a_ok[k];
+        let row = &mut s.trace[k * N..k * N + sc];
+        let h = &mut s.h_cur[..sc];
+        if !s.a_ok[k] {
+            // A claimed point is a barrier: nothing continues across it.
+            h.fill(0.0);
+            row.fill(CODE_ZERO);
+            continue;
+        }
+        let phi = s.a_phi[k];
         let mut left = 0.0f32;
         for m in 0..sc {
-            let seg = if reversed { sc - 1 - m } else { m };
-            let up = if k > 0 { s.h_prev[m] } else { 0.0 };
-            let (mut h, mut code) = (0.0f32, CODE_ZERO);
-            let mut pred = 0u8;
-            if row_ok && s.seg_ok[seg] {
-                if let Some(w) = weight(s, phi, k, seg, margin) {
-                    let sv = w + up.max(0.0);
-                    if up > 0.0 {
-                        pred = PRED_UP;
-                    }
-                    if sv > best {
-                        best = sv;
-                        end = (k, m);
-                    }
-                    h = sv;
-                    code = CODE_MATCH;
-                }
-                if up - gap > h {
-                    h = up - gap;
-                    code = CODE_SKIP_A;
-                }
-                if left > h {
-                    h = left;
-                    code = CODE_SKIP_B;
-                }
+            let up = h[m];
+            if !s.dok[m] {
+                h[m] = 0.0;
+                row[m] = CODE_ZERO;
+                left = 0.0;
+                continue;
             }
-            s.trace[k * N + m] = code | pred;
-            s.h_cur[m] = h;
-            left = h;
+            let d = (s.dlo[m] - phi).max(phi - s.dhi[m]).max(0.0);
+            let (mut hv, mut code) = (0.0f32, CODE_ZERO);
+            let mut pred = 0u8;
+            if d <= margin {
+                let sv = 1.0 - d * half_inv_margin + up.max(0.0);
+                if up > 0.0 {
+                    pred = PRED_UP;
+                }
+                if sv > best {
+                    best = sv;
+                    end = (k, m);
+                }
+                hv = sv;
+                code = CODE_MATCH;
+            }
+            if up - gap > hv {
+                hv = up - gap;
+                code = CODE_SKIP_A;
+            }
+            if left > hv {
+                hv = left;
+                code = CODE_SKIP_B;
+            }
+            row[m] = code | pred;
+            h[m] = hv;
+            left = hv;
         }
-        s.h_prev[..sc].copy_from_slice(&s.h_cur[..sc]);
     }
     if best <= 0.0 {
         return 0.0;
@@ -254,13 +303,20 @@ pub(crate) fn best_alignment(
     ws: &mut MatchWorkspace,
 ) -> Option<Alignment> {
     let s = &mut ws.align;
-    let (avail_a, avail_b) = setup(&ws.view_a, &ws.view_b, i, j, s);
+    let (avail_a, avail_b) = setup(&ws.view_a, &ws.view_b, i, j, margin, s);
     if avail_a < params.min_match_points || avail_b == 0 {
         return None;
     }
     let mut result: Option<(f32, Alignment)> = None;
-    for reversed in [false, true] {
-        let score = run(&ws.view_a, s, reversed, margin, params.gap_penalty);
+    // Two paths whose epipolar coordinate runs monotonically can only align in the direction
+    // that pairs their trends; otherwise both directions are tried.
+    let dirs: &[bool] = match (trend(&ws.view_a, i, margin), trend(&ws.view_b, j, margin)) {
+        (Some(ta), Some(tb)) if ta == tb => &[false],
+        (Some(_), Some(_)) => &[true],
+        _ => &[false, true],
+    };
+    for &reversed in dirs {
+        let score = run(s, reversed, margin, params.gap_penalty);
         let n = s.n_path as usize;
         if n == 0 || result.is_some_and(|(b, _)| b >= score) {
             continue;
@@ -280,6 +336,21 @@ pub(crate) fn best_alignment(
         s.n_best = n as u32;
     }
     result.map(|(_, a)| a)
+}
+
+/// The direction of path `i`'s epipolar coordinate (`true` increasing) when it is monotone within
+/// `margin`, `None` otherwise.
+fn trend(v: &ViewData, i: usize, margin: f64) -> Option<bool> {
+    let r = v.range(i);
+    let (first, last) = (v.phi[r.start], v.phi[r.end - 1]);
+    let [lo, hi] = v.phi_range[i];
+    let net = last - first;
+    // Monotone: the whole range is spanned by the net change, up to the tolerance at each end.
+    if net.abs() > 2.0 * margin && hi - lo <= net.abs() + margin {
+        Some(net > 0.0)
+    } else {
+        None
+    }
 }
 
 /// Position on path B (absolute indices `seg..=seg+1`) at fraction `t` of the segment, and its arc.
