@@ -378,6 +378,8 @@ pub struct MatchWorkspace {
     pub(crate) pair_valid: [[bool; MAX_PATHS]; MAX_PATHS],
     /// Pairs set aside because they did not attach yet (re-allowed after new matches).
     pub(crate) pair_deferred: [[bool; MAX_PATHS]; MAX_PATHS],
+    /// The last alignment of each pair (re-used while nothing it uses is claimed).
+    pub(crate) pair_cache: [[PairCache; MAX_PATHS]; MAX_PATHS],
     /// Cached smaller coverage and aligned point count of each pair (seed test).
     pub(crate) pair_cov_min: [[f32; MAX_PATHS]; MAX_PATHS],
     pub(crate) pair_matched: [[u16; MAX_PATHS]; MAX_PATHS],
@@ -422,6 +424,7 @@ impl MatchWorkspace {
             pair_cost: [[0.0; MAX_PATHS]; MAX_PATHS],
             pair_valid: [[false; MAX_PATHS]; MAX_PATHS],
             pair_deferred: [[false; MAX_PATHS]; MAX_PATHS],
+            pair_cache: [[PairCache::EMPTY; MAX_PATHS]; MAX_PATHS],
             pair_cov_min: [[0.0; MAX_PATHS]; MAX_PATHS],
             pair_matched: [[0; MAX_PATHS]; MAX_PATHS],
             pair_candidate: [[false; MAX_PATHS]; MAX_PATHS],
@@ -479,6 +482,7 @@ pub fn match_views(
             ws.pair_candidate[i][j] = c;
             ws.pair_valid[i][j] = false;
             ws.pair_deferred[i][j] = false;
+            ws.pair_cache[i][j] = PairCache::EMPTY;
             stats.candidate_pairs += u32::from(c);
         }
     }
@@ -548,8 +552,35 @@ fn evaluate_dirty(
             if !ws.pair_candidate[i][j] || !(ws.dirty_a[i] || ws.dirty_b[j]) {
                 continue;
             }
-            stats.pair_evaluations += 1;
-            let best = align::best_alignment(i, j, params, margin, ws);
+            // An alignment that no new claim touches is still optimal (claims only remove
+            // options); only the coverage denominators change.
+            let c = ws.pair_cache[i][j];
+            let best = if c.present && untouched(ws, &c) {
+                let (avail_a, avail_b) = align::recount(i, j, margin, ws);
+                (avail_a >= params.min_match_points && avail_b > 0).then(|| align::Alignment {
+                    matched: usize::from(c.matched),
+                    cov_a: f32::from(c.matched) / avail_a as f32,
+                    cov_b: (f32::from(c.span) / avail_b as f32).min(1.0),
+                    reversed: c.reversed,
+                    span: usize::from(c.span),
+                    a_range: [u32::from(c.a[0]), u32::from(c.a[1])],
+                    b_range: [u32::from(c.b[0]), u32::from(c.b[1])],
+                })
+            } else {
+                stats.pair_evaluations += 1;
+                align::best_alignment(i, j, params, margin, ws)
+            };
+            ws.pair_cache[i][j] = match best {
+                Some(r) => PairCache {
+                    a: [r.a_range[0] as u16, r.a_range[1] as u16],
+                    b: [r.b_range[0] as u16, r.b_range[1] as u16],
+                    matched: r.matched as u16,
+                    span: r.span as u16,
+                    reversed: r.reversed,
+                    present: true,
+                },
+                None => PairCache::EMPTY,
+            };
             ws.pair_valid[i][j] = false;
             ws.pair_deferred[i][j] = false;
             if let Some(r) = best {
@@ -568,6 +599,35 @@ fn evaluate_dirty(
     }
     ws.dirty_a.fill(false);
     ws.dirty_b.fill(false);
+}
+
+/// `true` when no point of A or segment of B that the cached alignment uses has been claimed.
+fn untouched(ws: &MatchWorkspace, c: &PairCache) -> bool {
+    let (a0, a1) = (usize::from(c.a[0]), usize::from(c.a[1]));
+    let (b0, b1) = (usize::from(c.b[0]), usize::from(c.b[1]));
+    !ws.view_a.used[a0..=a1].iter().any(|u| *u) && !ws.view_b.used[b0..b1].iter().any(|u| *u)
+}
+
+/// The last alignment of a pair of paths, kept between rounds.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PairCache {
+    a: [u16; 2],
+    b: [u16; 2],
+    matched: u16,
+    span: u16,
+    reversed: bool,
+    present: bool,
+}
+
+impl PairCache {
+    const EMPTY: Self = Self {
+        a: [0; 2],
+        b: [0; 2],
+        matched: 0,
+        span: 0,
+        reversed: false,
+        present: false,
+    };
 }
 
 /// Number of ends of A path `i` whose anchor partner is the matching end of B path `j`.

@@ -85,6 +85,18 @@ pub(crate) struct Alignment {
     pub cov_a: f32,
     pub cov_b: f32,
     pub reversed: bool,
+    /// Segments of B spanned, in samples.
+    pub span: usize,
+    /// First and last point of A used (absolute indices).
+    pub a_range: [u32; 2],
+    /// First and last vertex of B spanned (absolute indices).
+    pub b_range: [u32; 2],
+}
+
+/// Samples pair `(i, j)` without aligning it; returns (available samples of A, available
+/// segments of B), `(0, 0)` when their free parts' epipolar bands do not meet.
+pub(crate) fn recount(i: usize, j: usize, margin: f64, ws: &mut MatchWorkspace) -> (usize, usize) {
+    setup(&ws.view_a, &ws.view_b, i, j, margin, &mut ws.align)
 }
 
 /// Sampling stride that keeps at most `N` samples of an `n`-point path (first and last included).
@@ -322,6 +334,16 @@ pub(crate) fn best_alignment(
             continue;
         }
         let span = usize::from(s.path_m[n - 1] - s.path_m[0]) + 1;
+        let sc = s.s_count as usize;
+        let seg = |m: u16| {
+            if reversed {
+                sc - 1 - usize::from(m)
+            } else {
+                usize::from(m)
+            }
+        };
+        let (s0, s1) = (seg(s.path_m[0]), seg(s.path_m[n - 1]));
+        let (lo, hi) = (s0.min(s1), s0.max(s1));
         result = Some((
             score,
             Alignment {
@@ -329,6 +351,12 @@ pub(crate) fn best_alignment(
                 cov_a: n as f32 / avail_a as f32,
                 cov_b: (span as f32 / avail_b as f32).min(1.0),
                 reversed,
+                span,
+                a_range: [
+                    s.a_idx[usize::from(s.path_k[0])],
+                    s.a_idx[usize::from(s.path_k[n - 1])],
+                ],
+                b_range: [s.b_idx[lo], s.b_idx[hi + 1]],
             },
         ));
         s.best_k[..n].copy_from_slice(&s.path_k[..n]);
