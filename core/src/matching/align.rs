@@ -656,6 +656,7 @@ fn attached(
     let px2 = p.join_px * p.join_px;
     let d2 =
         |x: [f32; 2], y: [f32; 2]| (x[0] - y[0]) * (x[0] - y[0]) + (x[1] - y[1]) * (x[1] - y[1]);
+    let mut attached = false;
     for end in [first, first + kept - 1] {
         let x = ws.x3[end];
         let c = &out.corr[end];
@@ -663,18 +664,26 @@ fn attached(
         let mm_per_px =
             |cam: &crate::geometry::Camera| (cam.to_camera(&xp).z / cam.k()[(0, 0)]) as f32;
         let (sa, sb) = (mm_per_px(&epi.cams[0]), mm_per_px(&epi.cams[1]));
+        let (mut near, mut joined) = (false, false);
         for (q, o) in ws.x3[..first].iter().zip(&out.corr[..first]) {
             let (da2, db2) = (d2(c.pa, o.pa), d2(c.pb, o.pb));
             if da2 > px2 || db2 > px2 {
                 continue;
             }
+            near = true;
             let gap = (libm::sqrtf(da2) * sa).max(libm::sqrtf(db2) * sb);
             let allowed = p.join_mm + 1.5 * gap;
             let d = [x[0] - q[0], x[1] - q[1], x[2] - q[2]];
             if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= allowed * allowed {
-                return true;
+                joined = true;
+                break;
             }
         }
+        // An end that meets matched vessels in both views but not in 3D contradicts them.
+        if near && !joined {
+            return false;
+        }
+        attached |= joined;
     }
-    false
+    attached
 }

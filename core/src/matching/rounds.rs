@@ -1,0 +1,222 @@
+//! The rounds of path-pair assignment: cached pair costs, seeds, attachment.
+
+use super::{align, prepare, MatchError, MatchParams, MatchStats, MatchWorkspace, Matches};
+use crate::config::MAX_PATHS;
+use crate::paths::PathSet;
+
+/// Re-evaluates the cached cost of every candidate pair whose paths changed.
+pub(super) fn evaluate_dirty(
+    a: &PathSet,
+    b: &PathSet,
+    params: &MatchParams,
+    margin: f64,
+    ws: &mut MatchWorkspace,
+    stats: &mut MatchStats,
+) {
+    for i in 0..a.num_paths() {
+        for j in 0..b.num_paths() {
+            if !ws.pair_candidate[i][j] || !(ws.dirty_a[i] || ws.dirty_b[j]) {
+                continue;
+            }
+            // An alignment that no new claim touches is still optimal (claims only remove
+            // options); only the coverage denominators change.
+            let c = ws.pair_cache[i][j];
+            let best = if c.present && untouched(ws, &c) {
+                let (avail_a, avail_b) = align::recount(i, j, margin, ws);
+                (avail_a >= params.min_match_points && avail_b > 0).then(|| align::Alignment {
+                    matched: usize::from(c.matched),
+                    cov_a: f32::from(c.matched) / avail_a as f32,
+                    cov_b: (f32::from(c.span) / avail_b as f32).min(1.0),
+                    reversed: c.reversed,
+                    span: usize::from(c.span),
+                    a_range: [u32::from(c.a[0]), u32::from(c.a[1])],
+                    b_range: [u32::from(c.b[0]), u32::from(c.b[1])],
+                })
+            } else {
+                stats.pair_evaluations += 1;
+                align::best_alignment(i, j, params, margin, ws)
+            };
+            ws.pair_cache[i][j] = match best {
+                Some(r) => PairCache {
+                    a: [r.a_range[0] as u16, r.a_range[1] as u16],
+                    b: [r.b_range[0] as u16, r.b_range[1] as u16],
+                    matched: r.matched as u16,
+                    span: r.span as u16,
+                    reversed: r.reversed,
+                    present: true,
+                },
+                None => PairCache::EMPTY,
+            };
+            ws.pair_valid[i][j] = false;
+            ws.pair_deferred[i][j] = false;
+            if let Some(r) = best {
+                let anchors = consistent_anchors(ws, i, j, r.reversed);
+                let cost = 1.0 - 0.5 * (r.cov_a + r.cov_b) - params.anchor_bonus * anchors as f32;
+                if r.matched >= params.min_match_points
+                    && r.cov_a.max(r.cov_b) >= params.min_coverage
+                {
+                    ws.pair_cost[i][j] = cost;
+                    ws.pair_cov_min[i][j] = r.cov_a.min(r.cov_b);
+                    ws.pair_matched[i][j] = r.matched as u16;
+                    ws.pair_valid[i][j] = true;
+                }
+            }
+        }
+    }
+    ws.dirty_a.fill(false);
+    ws.dirty_b.fill(false);
+}
+
+/// `true` when no point of A or segment of B that the cached alignment uses has been claimed.
+fn untouched(ws: &MatchWorkspace, c: &PairCache) -> bool {
+    let (a0, a1) = (usize::from(c.a[0]), usize::from(c.a[1]));
+    let (b0, b1) = (usize::from(c.b[0]), usize::from(c.b[1]));
+    !ws.view_a.used[a0..=a1].iter().any(|u| *u) && !ws.view_b.used[b0..b1].iter().any(|u| *u)
+}
+
+/// The last alignment of a pair of paths, kept between rounds.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PairCache {
+    a: [u16; 2],
+    b: [u16; 2],
+    matched: u16,
+    span: u16,
+    reversed: bool,
+    present: bool,
+}
+
+impl PairCache {
+    pub(super) const EMPTY: Self = Self {
+        a: [0; 2],
+        b: [0; 2],
+        matched: 0,
+        span: 0,
+        reversed: false,
+        present: false,
+    };
+}
+
+/// Number of ends of A path `i` whose anchor partner is the matching end of B path `j`.
+fn consistent_anchors(ws: &MatchWorkspace, i: usize, j: usize, reversed: bool) -> u32 {
+    let mut n = 0;
+    for end in 0..2 {
+        let code = ws.anchor_of_a[i][end];
+        if code == 0 {
+            continue;
+        }
+        let (pb, eb) = (usize::from((code - 1) / 2), usize::from((code - 1) % 2));
+        let want = if reversed { 1 - end } else { end };
+        if pb == j && eb == want {
+            n += 1;
+        }
+    }
+    n
+}
+
+/// What one round of acceptance works on.
+pub(crate) struct Ctx<'a> {
+    pub a: &'a PathSet,
+    pub nb: usize,
+    pub epi: &'a prepare::Epipolar,
+    pub params: &'a MatchParams,
+    /// Epipolar tolerance in φ units (radians).
+    pub margin: f64,
+    pub round: usize,
+}
+
+/// `true` when pair `(i, j)` is a seed: long, covering both paths, and clearly cheaper than every
+/// other candidate of path `i` of A and path `j` of B.
+fn is_seed(ctx: &Ctx<'_>, ws: &MatchWorkspace, i: usize, j: usize) -> bool {
+    let p = ctx.params;
+    let c = ws.pair_cost[i][j];
+    if !ws.pair_valid[i][j]
+        || c > p.seed_max_cost
+        || usize::from(ws.pair_matched[i][j]) < p.seed_min_points
+        || ws.pair_cov_min[i][j] < p.seed_min_coverage
+    {
+        return false;
+    }
+    let clear = |other: f32| other >= c + p.seed_margin;
+    (0..ctx.nb).all(|jj| jj == j || !ws.pair_valid[i][jj] || clear(ws.pair_cost[i][jj]))
+        && (0..ctx.a.num_paths())
+            .all(|ii| ii == i || !ws.pair_valid[ii][j] || clear(ws.pair_cost[ii][j]))
+}
+
+/// Commits the assigned pairs of one round, cheapest first: seeds as they are (when
+/// `allow_seeds`), other pairs up to [`MatchParams::max_cost`] if they attach to earlier matches. Returns how many were accepted
+/// and how many were set aside (rejected or deferred).
+pub(super) fn accept_round(
+    ctx: &Ctx<'_>,
+    allow_seeds: bool,
+    ws: &mut MatchWorkspace,
+    out: &mut Matches,
+    stats: &mut MatchStats,
+) -> Result<(usize, usize), MatchError> {
+    let na = ctx.a.num_paths();
+    let mut accepted = 0;
+    let mut rejected = 0;
+    let mut taken = [false; MAX_PATHS];
+    // Each pass takes the cheapest remaining assigned pair (at most `na` passes).
+    for _ in 0..na {
+        let mut best: Option<(usize, usize, f32)> = None;
+        for (i, t) in taken.iter().enumerate().take(na) {
+            if *t {
+                continue;
+            }
+            let Some(j) = ws.assign.col_of_row(i) else {
+                continue;
+            };
+            if !ws.pair_valid[i][j] || ws.pair_cost[i][j] > ctx.params.max_cost {
+                continue;
+            }
+            let c = ws.pair_cost[i][j];
+            if best.is_none_or(|(_, _, bc)| c < bc) {
+                best = Some((i, j, c));
+            }
+        }
+        let Some((i, j, cost)) = best else { break };
+        taken[i] = true;
+        let seed = allow_seeds && is_seed(ctx, ws, i, j);
+        if !seed && out.is_empty() {
+            continue;
+        }
+        if align::commit_pair(ctx, i, j, cost, !seed, ws, out, stats)? {
+            accepted += 1;
+            ws.dirty_a[i] = true;
+            ws.dirty_b[j] = true;
+        } else {
+            rejected += 1;
+        }
+    }
+    Ok((accepted, rejected))
+}
+
+/// Commits the cheapest valid pair (up to [`MatchParams::max_cost`]) as a seed.
+pub(super) fn accept_cheapest(
+    ctx: &Ctx<'_>,
+    ws: &mut MatchWorkspace,
+    out: &mut Matches,
+    stats: &mut MatchStats,
+) -> Result<usize, MatchError> {
+    let mut best: Option<(usize, usize, f32)> = None;
+    for i in 0..ctx.a.num_paths() {
+        for j in 0..ctx.nb {
+            let c = ws.pair_cost[i][j];
+            if ws.pair_valid[i][j]
+                && c <= ctx.params.max_cost
+                && best.is_none_or(|(_, _, bc)| c < bc)
+            {
+                best = Some((i, j, c));
+            }
+        }
+    }
+    let Some((i, j, cost)) = best else {
+        return Ok(0);
+    };
+    let ok = align::commit_pair(ctx, i, j, cost, false, ws, out, stats)?;
+    if ok {
+        ws.dirty_a[i] = true;
+        ws.dirty_b[j] = true;
+    }
+    Ok(usize::from(ok))
+}
