@@ -61,7 +61,8 @@ pub struct MatchParams {
     /// a 5-point window that removes the staircase of pixel skeletons; at most 16, 0 disables).
     pub smooth_radius: usize,
     /// Epipolar tolerance: a point of A is a candidate for a segment of B that its epipolar line
-    /// misses by at most this (default 1.5 px, skeleton jitter after smoothing).
+    /// misses by at most this (default 1 px: skeleton jitter after smoothing; 0.7–2.5 px give
+    /// the same coverage on the synthetic trees, 0.7–1 px the lowest error).
     pub epipolar_tol_px: f32,
     /// Correspondences whose midpoint triangulation re-projects worse than this in either view are
     /// rejected (default 2 px).
@@ -114,7 +115,7 @@ impl Default for MatchParams {
     fn default() -> Self {
         Self {
             smooth_radius: 2,
-            epipolar_tol_px: 1.5,
+            epipolar_tol_px: 1.0,
             max_reproj_px: 2.0,
             gap_penalty: 0.25,
             min_match_points: 5,
