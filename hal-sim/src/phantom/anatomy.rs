@@ -12,7 +12,7 @@ pub struct AnatomyParams {
     /// Mean line integral of the body (soft tissue), dimensionless (default 2.6: about 13 cm of
     /// water-equivalent tissue at 70 keV).
     pub body_attenuation: f64,
-    /// Peak amplitude of the low-frequency tissue blobs, line-integral units (default 0.5).
+    /// Peak amplitude of the low-frequency tissue blobs, line-integral units (default 0.65).
     pub blob_amplitude: f64,
     /// Number of tissue blobs per view (default 7).
     pub blob_count: usize,
@@ -53,7 +53,7 @@ impl Default for AnatomyParams {
     fn default() -> Self {
         Self {
             body_attenuation: 2.6,
-            blob_amplitude: 0.5,
+            blob_amplitude: 0.65,
             blob_count: 7,
             texture: [0.08, 0.05, 0.03],
             heart_mu: 0.004,
@@ -278,7 +278,9 @@ pub fn distractors(
         let pts: Vec<Vector3<f64>> = (0..=40)
             .map(|i| Vector3::new(cx, -250.0 + 12.5 * i as f64, z))
             .collect();
-        polyline(&pts, p.spine_radius_mm, p.spine_mu, &mut segs);
+        // Two nested columns: vertebral bodies are denser at the centre than at the edges.
+        polyline(&pts, p.spine_radius_mm, p.spine_mu / 2.0, &mut segs);
+        polyline(&pts, 0.7 * p.spine_radius_mm, p.spine_mu / 2.0, &mut segs);
     }
     let mut catheter = Vec::new();
     if p.catheter_radius_mm > 0.0 {

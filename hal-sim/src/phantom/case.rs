@@ -86,11 +86,15 @@ pub struct CaseParams {
     pub anatomy: AnatomyParams,
     /// The detector chain.
     pub detector: DetectorParams,
-    /// Excess attenuation of contrast-filled blood, per millimetre (defaults: 0.17 for phantom
+    /// Excess attenuation of contrast-filled blood, per millimetre (defaults: 0.2 for phantom
     /// and coronary, 0.07 for thin).
     pub contrast_mu_per_mm: f64,
     /// Rays per pixel side for anti-aliasing vessels and catheter (default 4: 16 rays a pixel).
     pub supersample: usize,
+    /// Per-case spread of contrast attenuation, dose and background amplitude, as patients and
+    /// injections differ: each is scaled by a seeded factor in `1 ± variation` (default 0.3; 0
+    /// uses the parameters exactly). See [`CaseParams::varied`].
+    pub variation: f64,
     /// A tree to draw instead of a random one (kind [`Kind::File`]); the isocentre is moved to
     /// its bounding-box centre, so its coordinates are kept.
     pub custom_tree: Option<VesselTree>,
@@ -100,9 +104,9 @@ impl CaseParams {
     /// Defaults for `kind`, `seed` and a `size × size` detector.
     pub fn new(kind: Kind, seed: u64, size: usize) -> Self {
         let (anatomy, mu) = match kind {
-            Kind::Phantom => (AnatomyParams::tank(), 0.17),
+            Kind::Phantom => (AnatomyParams::tank(), 0.2),
             Kind::Thin => (AnatomyParams::small_animal(), 0.07),
-            Kind::Coronary | Kind::File => (AnatomyParams::default(), 0.17),
+            Kind::Coronary | Kind::File => (AnatomyParams::default(), 0.2),
         };
         Self {
             kind,
@@ -114,8 +118,28 @@ impl CaseParams {
             detector: DetectorParams::default(),
             contrast_mu_per_mm: mu,
             supersample: 4,
+            variation: 0.3,
             custom_tree: None,
         }
+    }
+
+    /// These parameters with the per-case variation applied: contrast attenuation, dose and
+    /// background amplitude each scaled by a seeded factor in `1 ± variation`.
+    pub fn varied(&self) -> Self {
+        let mut p = self.clone();
+        let v = self.variation.clamp(0.0, 0.9);
+        if v > 0.0 {
+            let mut r = Rng::stream(self.seed, STREAM_VARIATION);
+            p.contrast_mu_per_mm *= 1.0 + v * r.range(-1.0, 1.0);
+            p.detector.photons_per_px *= 1.0 + v * r.range(-1.0, 1.0);
+            p.anatomy.blob_amplitude *= 1.0 + v * r.range(-1.0, 1.0);
+            p.anatomy.texture = p
+                .anatomy
+                .texture
+                .map(|t| t * (1.0 + v * r.range(-1.0, 1.0)));
+        }
+        p.variation = 0.0;
+        p
     }
 }
 
@@ -146,7 +170,7 @@ pub struct Frame {
 /// The static part of a case: geometry, anatomy and per-view settings, reused by every frame.
 #[derive(Debug, Clone)]
 pub struct Scene {
-    /// The parameters it was built from.
+    /// The parameters it was built from, with the per-case variation applied.
     pub params: CaseParams,
     /// The calibrated C-arm.
     pub carm: CArm,
@@ -162,10 +186,13 @@ pub struct Scene {
 
 /// Stream ids of the seeded generators, so each random choice has its own stream.
 const STREAM_TREE: u64 = 1;
+/// Relative sizes of the nested ellipsoids that draw the heart shadow.
+const HEART_SHELLS: [f64; 3] = [0.85, 1.0, 1.15];
 const STREAM_ANATOMY: u64 = 2;
 const STREAM_FIELD: u64 = 10;
 const STREAM_GAIN: u64 = 20;
 const STREAM_NOISE: u64 = 1000;
+const STREAM_VARIATION: u64 = 30;
 
 /// The tree of a case: the custom one, or a random one of its kind, centred on the origin; and
 /// the centre of the heart it lies on.
@@ -196,6 +223,8 @@ pub fn make_tree(p: &CaseParams) -> Result<(VesselTree, Vector3<f64>), CaseError
 impl Scene {
     /// Builds the static scene for `p` around `tree`, whose heart is centred at `heart`.
     pub fn new(p: &CaseParams, tree: &VesselTree, heart: Vector3<f64>) -> Result<Self, CaseError> {
+        let varied = p.varied();
+        let p = &varied;
         if p.size < 16 || p.size > 4096 {
             return Err(CaseError::BadParams(format!(
                 "size {} outside 16..=4096",
@@ -228,8 +257,12 @@ impl Scene {
             let mut f = body_field(&mut rng, p.size, p.size, &p.anatomy);
             if p.anatomy.heart_mu > 0.0 {
                 let rc = RayCaster::new(&carm.cameras[v], p.size, p.size);
-                let mu = p.anatomy.heart_mu;
-                add_ellipsoid(&rc, (p.size, p.size), heart, semi, mu, &mut f);
+                // Nested shells soften the shadow's edge: the heart's outline blends into
+                // pericardial fat rather than ending at a sharp surface.
+                let mu = p.anatomy.heart_mu / HEART_SHELLS.len() as f64;
+                for s in HEART_SHELLS {
+                    add_ellipsoid(&rc, (p.size, p.size), heart, semi * s, mu, &mut f);
+                }
             }
             f
         });
