@@ -48,6 +48,9 @@ pub struct Args {
     /// Source-to-image distance, millimetres (400 as paper A's system; clinical 1000-1200).
     #[arg(long, default_value_t = 400.0)]
     pub sid_mm: f64,
+    /// Detector side, millimetres (the pixel pitch is this over --size).
+    #[arg(long, default_value_t = 140.0)]
+    pub detector_mm: f64,
     /// Plane A primary angle (LAO +, RAO -), degrees.
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub primary_a: f64,
@@ -77,6 +80,13 @@ pub fn params(args: &Args) -> CliResult<CaseParams> {
     }
     let mut p = CaseParams::new(kind, args.seed, args.size);
     p.carm.sid_mm = args.sid_mm;
+    if !(args.detector_mm > 0.0 && args.detector_mm.is_finite()) {
+        return Err(cli_err(format!(
+            "--detector-mm must be positive, got {}",
+            args.detector_mm
+        )));
+    }
+    p.carm.detector_mm = args.detector_mm;
     p.carm.a.primary_deg = args.primary_a;
     p.carm.a.secondary_deg = args.secondary_a;
     p.carm.b.primary_deg = args.primary_b;
