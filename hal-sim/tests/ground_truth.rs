@@ -206,3 +206,28 @@ fn thin_vessels_are_one_to_three_pixels_wide_and_fainter_than_coronaries() {
         "contrast thin {c_thin} coronary {c_cor}"
     );
 }
+
+#[test]
+fn clinical_geometry_with_oblique_angles_keeps_the_truth_on_the_masks() {
+    let mut p = CaseParams::new(Kind::Coronary, 8, 256);
+    p.carm.sid_mm = 1100.0;
+    p.carm.a.primary_deg = -30.0;
+    p.carm.a.secondary_deg = -20.0;
+    p.carm.b.primary_deg = 60.0;
+    p.carm.b.secondary_deg = 25.0;
+    p.carm.iso_offset_mm = [4.0, -6.0, 3.0];
+    let case = generate(&p).unwrap();
+    assert_eq!(case.calibration().views[0].sid_mm, Some(1100.0));
+    for (v, proj) in case.projections().iter().enumerate() {
+        let pts: Vec<(f64, f64)> = proj
+            .iter()
+            .filter(|q| q.visible)
+            .map(|q| (q.u, q.v))
+            .collect();
+        assert!(pts.len() > 100, "view {v}: {} visible", pts.len());
+        assert!(
+            on_mask_fraction(&case.frame.masks[v], 256, &pts) >= 0.95,
+            "view {v}"
+        );
+    }
+}
