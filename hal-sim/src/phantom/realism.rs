@@ -174,8 +174,8 @@ pub fn measure(img: &[f64], mask: &[bool], w: usize, h: usize) -> ImageStats {
     let noise = 1.4826 * median(&mut dev) / b;
     let dist = distance_map(mask, w, h);
     let mut widths = Vec::new();
-    for y in 1..h - 1 {
-        for x in 1..w - 1 {
+    for y in 1..h.saturating_sub(1) {
+        for x in 1..w.saturating_sub(1) {
             let c = dist[y * w + x];
             if c <= 0.0 || !fov[y * w + x] {
                 continue;
