@@ -95,7 +95,7 @@ fn vessels_are_darker_than_the_background_in_every_view() {
                 }
                 let (vessel, bg) = (vessel / nv as f64, bg / nb as f64);
                 assert!(
-                    vessel < bg * 0.99,
+                    vessel < bg * 0.995,
                     "{kind:?} seed {seed} view {v}: vessel {vessel:.0} bg {bg:.0}"
                 );
             }

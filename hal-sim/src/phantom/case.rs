@@ -87,7 +87,7 @@ pub struct CaseParams {
     /// The detector chain.
     pub detector: DetectorParams,
     /// Excess attenuation of contrast-filled blood, per millimetre (defaults: 0.2 for phantom
-    /// and coronary, 0.07 for thin).
+    /// and coronary, 0.08 for thin).
     pub contrast_mu_per_mm: f64,
     /// Rays per pixel side for anti-aliasing vessels and catheter (default 4: 16 rays a pixel).
     pub supersample: usize,
@@ -105,7 +105,7 @@ impl CaseParams {
     pub fn new(kind: Kind, seed: u64, size: usize) -> Self {
         let (anatomy, mu) = match kind {
             Kind::Phantom => (AnatomyParams::tank(), 0.2),
-            Kind::Thin => (AnatomyParams::small_animal(), 0.07),
+            Kind::Thin => (AnatomyParams::small_animal(), 0.08),
             Kind::Coronary | Kind::File => (AnatomyParams::default(), 0.2),
         };
         Self {
