@@ -10,8 +10,11 @@
 //! - [`recording`]: the biplane recording format (manifest + per-frame PNGs), its writer and its
 //!   validating reader, which replay grabbers build on.
 //! - [`phantom`]: the biplane angiography simulator with exact ground truth: vessel trees
-//!   ([`phantom::tree`]), C-arm geometry ([`phantom::carm`]), image formation ([`phantom::xray`]) and
-//!   case folders and sequences ([`phantom::case`]).
+//!   ([`phantom::tree`], or centerline files through [`phantom::vtk`]), the anatomy around them
+//!   ([`phantom::anatomy`]), C-arm geometry ([`phantom::carm`]), image formation
+//!   ([`phantom::xray`]), case folders ([`phantom::case`]), sequences written as recordings
+//!   ([`phantom::sequence`]) and the statistics that compare it with real angiograms
+//!   ([`phantom::realism`]).
 #![deny(missing_docs)]
 // `!(x > 0.0)` is how the simulators reject NaN together with non-positive values.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]

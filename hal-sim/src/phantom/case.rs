@@ -311,8 +311,9 @@ impl Scene {
         (filled, faint)
     }
 
-    /// Renders both views of `tree` with contrast `conc` (see [`Scene::vessel_segments`]), noise
-    /// from stream `frame`, and every view's gain multiplied by `gain_factor`.
+    /// Renders both views of `tree` with contrast concentration `conc` per point (0 to 1; `None`
+    /// = all filled; points below one half attenuate but are not in the masks), noise from stream
+    /// `frame`, and every view's gain multiplied by `gain_factor`.
     pub fn render(
         &self,
         tree: &VesselTree,
