@@ -22,6 +22,9 @@ enum Command {
     XcatCheck(cmd::xcat_check::Args),
     /// Simulate a biplane angiography case (and optionally a recording) with exact ground truth.
     Simulate(cmd::simulate::Args),
+    /// The main job: simulate a biplane recording, replay it through the simulated HAL,
+    /// reconstruct every pair, write results and pictures, print the timing.
+    Demo(cmd::demo::Args),
     /// Reconstruct the 3D vessel centerline from a calibrated biplane pair.
     Reconstruct(cmd::reconstruct::Args),
     /// Evaluate the reconstruction on simulated case folders: accuracy per kind.
@@ -42,6 +45,7 @@ fn main() {
         Command::CheckCalib(args) => cmd::check_calib::run(&args),
         Command::XcatCheck(args) => cmd::xcat_check::run(&args),
         Command::Simulate(args) => cmd::simulate::run(&args),
+        Command::Demo(args) => cmd::demo::run(&args),
         Command::Reconstruct(args) => cmd::reconstruct::run(&args),
         Command::EvalRecon(args) => cmd::eval_recon::run(&args),
         Command::Segment(args) => cmd::segment::run(&args),

@@ -1,6 +1,7 @@
 //! One module per `vesselnav` subcommand: its `Args` (clap) and its `run`.
 
 pub mod check_calib;
+pub mod demo;
 pub mod eval_recon;
 pub mod eval_seg;
 pub mod reconstruct;
