@@ -47,3 +47,17 @@ pub const MAX_GRAPH_EDGES: usize = 1024;
 /// repeated at the ends of each edge that meets them). A 256×256 vessel skeleton has well under
 /// 2000 pixels.
 pub const MAX_GRAPH_POINTS: usize = 8192;
+
+/// Width of the endoscope's working frames, in pixels (paper B resizes every frame to 480×270).
+pub const ENDO_WIDTH: usize = 480;
+/// Height of the endoscope's working frames, in pixels.
+pub const ENDO_HEIGHT: usize = 270;
+/// Frames in the pulsation window of the default endoscope state: paper B's 2 s at 30 fps.
+pub const ENDO_PULSE_WINDOW_FRAMES: usize = 60;
+/// Most pyramid scales the pulsation cue may combine (the finest is the frame itself).
+pub const MAX_PULSE_LEVELS: usize = 5;
+/// Largest radius, in level pixels, of the amplitude-weighted Gaussian that denoises the phase.
+pub const MAX_PULSE_DENOISE_RADIUS: usize = 8;
+/// Largest radius of the spatial median applied to the window-averaged pulsation, in pixels
+/// (a `(2r+1)²` window, at most 81 values).
+pub const MAX_PULSE_MEDIAN_RADIUS: usize = 4;

@@ -30,6 +30,8 @@
 //! - [`matching`]: path-to-path and point-to-point correspondences between the two views
 //!   (epipolar coordinates, tip anchors, order-preserving alignment, rounds of assignment).
 //! - [`reconstruct`]: triangulated, smoothed, resampled 3D centerline branches from the matches.
+//! - [`endo`]: endoscopic cues (paper B): `P_v` from sub-pixel vessel pulsation at the heart
+//!   rate (Riesz pyramid phase, recursive band-pass, 2 s window), streaming with fixed memory.
 //! - [`pipeline`]: the [`pipeline::BiplaneReconstructor`]: every stage above in order, timed, with
 //!   the two views' 2D chains separable for two cores.
 //!
@@ -47,6 +49,7 @@ pub mod assignment;
 pub mod clock;
 pub mod components;
 pub mod config;
+pub mod endo;
 pub mod enhance;
 pub mod epipolar;
 pub mod equalize;

@@ -103,6 +103,18 @@ unsafe impl<const W: usize, const H: usize> ZeroInit
 {
 }
 
+// SAFETY: pyramids of `f32` arrays, float and integer images, integer counters; all-zero is
+// the empty state `new()` builds.
+unsafe impl<const W: usize, const H: usize, const N: usize> ZeroInit
+    for vesselnav_core::endo::pulsation::PulsationState<W, H, N>
+{
+}
+// SAFETY: float images and float pyramids.
+unsafe impl<const W: usize, const H: usize> ZeroInit
+    for vesselnav_core::endo::pulsation::PulsationWorkspace<W, H>
+{
+}
+
 /// Allocates a zero-initialised `T` directly on the heap.
 #[cfg(feature = "std")]
 pub fn boxed_zeroed<T: ZeroInit>() -> Box<T> {

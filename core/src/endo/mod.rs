@@ -1,0 +1,20 @@
+//! Endoscopic cues (paper B, part 1): per-pixel evidence for hidden vessels and for kidney and
+//! tumour, from an RGB endoscope feed of fixed size `W × H` (480×270 in paper B).
+//!
+//! - [`pyramid`]: fixed-size pyramids and separable filters shared by the cues.
+//! - [`filters`]: the pulsation cue's temporal band-pass, spatial median and percentile.
+//! - [`pulsation`]: `P_v`, vessels found by their sub-pixel pulsation at the heart rate
+//!   (local phase, temporal band-pass, 2 s window), streaming with fixed memory.
+
+pub mod filters;
+pub mod pulsation;
+pub mod pyramid;
+
+/// One RGB pixel, 8 bits per channel, in the order red, green, blue.
+pub type Rgb8 = [u8; 3];
+
+/// Luma `Y = 0.299 R + 0.587 G + 0.114 B` (ITU-R BT.601), in 8-bit units `[0, 255]`.
+#[inline]
+pub fn luma_of(c: Rgb8) -> f32 {
+    0.299 * c[0] as f32 + 0.587 * c[1] as f32 + 0.114 * c[2] as f32
+}
