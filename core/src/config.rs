@@ -61,3 +61,20 @@ pub const MAX_PULSE_DENOISE_RADIUS: usize = 8;
 /// Largest radius of the spatial median applied to the window-averaged pulsation, in pixels
 /// (a `(2r+1)²` window, at most 81 values).
 pub const MAX_PULSE_MEDIAN_RADIUS: usize = 4;
+/// Tissue classes of the appearance forest: 0 background, 1 kidney, 2 tumour.
+pub const TISSUE_CLASSES: usize = 3;
+/// Bins per colour channel in the appearance features' local histograms.
+pub const APPEARANCE_BINS: usize = 8;
+/// Colour channels histogrammed by the appearance features: normalised r, g, b and Y, Cb, Cr.
+pub const APPEARANCE_CHANNELS: usize = 6;
+/// Texture measures appended to the histograms (local standard deviation of Y and mean gradient
+/// magnitude of Y).
+pub const APPEARANCE_TEXTURE_FEATURES: usize = 2;
+/// Features per pixel of the appearance cue.
+pub const APPEARANCE_FEATURES: usize =
+    APPEARANCE_CHANNELS * APPEARANCE_BINS + APPEARANCE_TEXTURE_FEATURES;
+/// Largest radius of the appearance features' local window, in pixels.
+pub const MAX_APPEARANCE_RADIUS: usize = 15;
+/// Deepest decision tree the appearance forest accepts (root at depth 0); inference visits at
+/// most this many nodes per tree.
+pub const MAX_TREE_DEPTH: usize = 24;

@@ -115,6 +115,12 @@ unsafe impl<const W: usize, const H: usize> ZeroInit
 {
 }
 
+// SAFETY: two float images.
+unsafe impl<const W: usize, const H: usize> ZeroInit
+    for vesselnav_core::endo::appearance::AppearanceWorkspace<W, H>
+{
+}
+
 /// Allocates a zero-initialised `T` directly on the heap.
 #[cfg(feature = "std")]
 pub fn boxed_zeroed<T: ZeroInit>() -> Box<T> {

@@ -2,10 +2,13 @@
 //! tumour, from an RGB endoscope feed of fixed size `W × H` (480×270 in paper B).
 //!
 //! - [`pyramid`]: fixed-size pyramids and separable filters shared by the cues.
+//! - [`appearance`]: `P_k`, `P_t`, kidney and tumour from local colour histograms and texture,
+//!   through a random forest given as flat arrays (trained on the host).
 //! - [`filters`]: the pulsation cue's temporal band-pass, spatial median and percentile.
 //! - [`pulsation`]: `P_v`, vessels found by their sub-pixel pulsation at the heart rate
 //!   (local phase, temporal band-pass, 2 s window), streaming with fixed memory.
 
+pub mod appearance;
 pub mod filters;
 pub mod pulsation;
 pub mod pyramid;
