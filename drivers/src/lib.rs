@@ -10,6 +10,8 @@
 //!   over embedded-io, with its byte framing in [`framing`]; [`link`]: an endpoint over any
 //!   embedded-io stream and (`std`) on a serial port.
 //! - [`calib`] (`std`): the calibration file contract (JSON).
+//! - [`forest_train`] (`std`): training the endoscope appearance cue's random forest, exported
+//!   to the flat arrays the core reads.
 //! - [`heap`]: which core workspaces are valid all-zero ([`heap::ZeroInit`]), and (`std`) allocating
 //!   them on the heap without building them on the stack.
 #![cfg_attr(not(feature = "std"), no_std)]
@@ -18,6 +20,8 @@
 pub mod acquisition;
 #[cfg(feature = "std")]
 pub mod calib;
+#[cfg(feature = "std")]
+pub mod forest_train;
 pub mod framing;
 pub mod grabber;
 pub mod heap;
