@@ -280,3 +280,26 @@ fn bad_input_gets_clear_errors() {
         std::println!("{}", PulsationError::WindowNotFull { have: 10, need: N });
     });
 }
+
+#[test]
+fn faint_pulsation_is_found_across_the_heart_rate_band() {
+    // 0.1 px, the faintest motion of the target range, at 60 and 100 bpm.
+    for hz in [1.0f32, 100.0 / 60.0] {
+        with_big_stack(move || {
+            let p = params();
+            let (mut st, mut ws) = (Box::new(State::new()), Box::new(Ws::new()));
+            let mut img = Box::new(Image::<Rgb8, W, H>::filled([0; 3]));
+            let mut rng = Lcg(5);
+            for t in 0..150 {
+                frame(t, hz, 0.1, 6.0, &mut rng, &mut img);
+                st.push_frame(&img, &p, &mut ws).expect("frame accepted");
+            }
+            let mut pv = Box::new(ImageF32::<W, H>::filled(0.0));
+            st.probability(&p, &mut ws, &mut pv).expect("window full");
+            let [pp, ps, pn] =
+                [Region::Pulsating, Region::Static, Region::Noisy].map(|r| region_mean(&pv, r, 3));
+            std::println!("{hz:.2} Hz, 0.1 px: P_v pulsating {pp:.3} static {ps:.3} noise {pn:.3}");
+            assert!(pp > 0.7 && ps < 0.15 && pn < 0.3, "{pp} {ps} {pn}");
+        });
+    }
+}
