@@ -30,6 +30,8 @@ unsafe impl<const W: usize, const H: usize> ZeroInit for Image<u8, W, H> {}
 unsafe impl<const W: usize, const H: usize> ZeroInit for Image<u16, W, H> {}
 // SAFETY: as above.
 unsafe impl<const W: usize, const H: usize> ZeroInit for Image<u32, W, H> {}
+// SAFETY: as above (RGB pixels of three bytes).
+unsafe impl<const W: usize, const H: usize> ZeroInit for Image<[u8; 3], W, H> {}
 // SAFETY: as above (all-zero bits are 0.0).
 unsafe impl<const W: usize, const H: usize> ZeroInit for Image<f32, W, H> {}
 // SAFETY: as above (all-zero bits are `false`).

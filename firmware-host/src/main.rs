@@ -37,6 +37,8 @@ enum Command {
     SimRealism(cmd::sim_realism::Args),
     /// Skeleton and skeleton graph of one view (or mask): mask, skeleton, overlay and paths.
     Skeleton(cmd::skeleton::Args),
+    /// Vessel pulsation P_v of an endoscope clip (PNG frames): P_v, L and an overlay.
+    EndoPulse(cmd::endo_pulse::Args),
 }
 
 fn main() {
@@ -52,6 +54,7 @@ fn main() {
         Command::EvalSeg(args) => cmd::eval_seg::run(&args),
         Command::SimRealism(args) => cmd::sim_realism::run(&args),
         Command::Skeleton(args) => cmd::skeleton::run(&args),
+        Command::EndoPulse(args) => cmd::endo_pulse::run(&args),
     };
     if let Err(e) = result {
         eprintln!("vesselnav: {e}");

@@ -2,6 +2,7 @@
 
 pub mod check_calib;
 pub mod demo;
+pub mod endo_pulse;
 pub mod eval_recon;
 pub mod eval_seg;
 pub mod reconstruct;
