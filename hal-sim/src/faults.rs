@@ -212,17 +212,11 @@ impl FaultSchedule {
     }
 }
 
-#[derive(Debug)]
-struct Held {
-    meta: FrameMeta,
-    pixels: Vec<u16>,
-    release_polls_at_us: u64,
-}
-
 /// A grabber wrapper applying `schedule`'s faults for `plane`; see the module documentation.
 ///
 /// Timing of late frames uses the clock `C`; the wrapper keeps a copy of the last good frame (for
-/// duplicates) and of a held late frame, two frame-sized buffers allocated once.
+/// duplicates) and of a held late frame, two frame-sized buffers allocated at their first use and
+/// reused after (no allocation per frame).
 #[derive(Debug)]
 pub struct Faulty<G, C> {
     inner: G,
@@ -232,7 +226,9 @@ pub struct Faulty<G, C> {
     clock: C,
     seed: u64,
     arms: u32,
-    held: Option<Held>,
+    /// A late frame's metadata and release time; its pixels are in `held_px`.
+    held: Option<(FrameMeta, u64)>,
+    held_px: Vec<u16>,
     last: Option<(FrameMeta, Vec<u16>)>,
 }
 
@@ -255,6 +251,7 @@ impl<G, C: vesselnav_core::clock::Clock> Faulty<G, C> {
             seed,
             arms: 0,
             held: None,
+            held_px: Vec::new(),
             last: None,
         }
     }
@@ -294,15 +291,17 @@ where
     }
 
     fn try_grab(&mut self, buf: &mut ImageU16<W, H>) -> Result<Option<FrameMeta>, GrabError> {
-        if let Some(h) = &self.held {
-            if self.clock.now_us() < h.release_polls_at_us {
+        if let Some((meta, release_us)) = self.held {
+            if self.clock.now_us() < release_us {
                 return Ok(None);
             }
-            let h = self.held.take().expect("checked above");
-            buf.copy_from_slice(&h.pixels)
+            self.held = None;
+            let px = std::mem::take(&mut self.held_px);
+            buf.copy_from_slice(&px)
                 .map_err(|_| GrabError::SizeMismatch)?;
-            self.remember(h.meta, &h.pixels);
-            return Ok(Some(h.meta));
+            self.remember(meta, &px);
+            self.held_px = px;
+            return Ok(Some(meta));
         }
         let Some(mut meta) = self.inner.try_grab(buf)? else {
             return Ok(None);
@@ -311,11 +310,12 @@ where
             None => {}
             Some(Fault::Drop) => return Ok(None),
             Some(Fault::Late) => {
-                self.held = Some(Held {
+                self.held_px.clear();
+                self.held_px.extend_from_slice(buf.as_slice());
+                self.held = Some((
                     meta,
-                    pixels: buf.as_slice().to_vec(),
-                    release_polls_at_us: self.clock.now_us().saturating_add(self.params.late_us),
-                });
+                    self.clock.now_us().saturating_add(self.params.late_us),
+                ));
                 return Ok(None);
             }
             Some(Fault::Duplicate) => {

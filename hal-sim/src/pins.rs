@@ -12,8 +12,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use vesselnav_core::clock::Clock;
 
-/// Edges kept in a pin's log; the rest are only counted.
-pub const EDGE_LOG_CAPACITY: usize = 1 << 16;
+/// Edges kept in a pin's log (allocated when the pin is made, so driving a pin never allocates);
+/// the rest are only counted.
+pub const EDGE_LOG_CAPACITY: usize = 4096;
 
 /// One level change of a pin.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -61,7 +62,10 @@ impl<C: Clock> SimOutputPin<C> {
     pub fn new(clock: C) -> Self {
         Self {
             clock,
-            wire: Arc::new(Mutex::new(Wire::default())),
+            wire: Arc::new(Mutex::new(Wire {
+                edges: Vec::with_capacity(EDGE_LOG_CAPACITY),
+                ..Wire::default()
+            })),
         }
     }
 
@@ -142,9 +146,12 @@ impl PinProbe {
         lock(&self.wire).edges.clone()
     }
 
-    /// Empties the edge log and returns what it held.
+    /// Empties the edge log and returns what it held (the log keeps its capacity).
     pub fn take_edges(&self) -> Vec<Edge> {
-        std::mem::take(&mut lock(&self.wire).edges)
+        let mut w = lock(&self.wire);
+        let out = w.edges.clone();
+        w.edges.clear();
+        out
     }
 
     /// Edges that happened while the log was full.
