@@ -28,6 +28,8 @@ enum Command {
     EvalSeg(cmd::eval_seg::Args),
     /// Compare simulated coronary angiograms with real ones (side-by-side PNG and statistics).
     SimRealism(cmd::sim_realism::Args),
+    /// Skeleton and skeleton graph of one view (or mask): mask, skeleton, overlay and paths.
+    Skeleton(cmd::skeleton::Args),
 }
 
 fn main() {
@@ -39,6 +41,7 @@ fn main() {
         Command::Segment(args) => cmd::segment::run(&args),
         Command::EvalSeg(args) => cmd::eval_seg::run(&args),
         Command::SimRealism(args) => cmd::sim_realism::run(&args),
+        Command::Skeleton(args) => cmd::skeleton::run(&args),
     };
     if let Err(e) = result {
         eprintln!("vesselnav: {e}");

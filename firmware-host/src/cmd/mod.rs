@@ -5,4 +5,6 @@ pub mod eval_seg;
 pub mod segment;
 pub mod sim_realism;
 pub mod simulate;
+pub mod simulate;
+pub mod skeleton;
 pub mod xcat_check;
