@@ -5,6 +5,5 @@ pub mod eval_seg;
 pub mod segment;
 pub mod sim_realism;
 pub mod simulate;
-pub mod simulate;
 pub mod skeleton;
 pub mod xcat_check;
