@@ -231,3 +231,45 @@ fn a_recording_of_another_size_is_refused() {
     let e = replay(&rec, &tmp("replay_out_small"), &opts("", 0), &mut Big).unwrap_err();
     assert!(e.to_string().contains("16x16"), "{e}");
 }
+
+#[test]
+fn a_realtime_replay_takes_the_recording_time_and_sees_the_same_faults() {
+    let rec = tagged_recording("replay_rec_rt", 12);
+    let mut o = opts("drop=0.15,desync=0.15,corrupt=0.15,late=0.1", 2);
+    let sim = replay(
+        &rec,
+        &tmp("replay_out_rt_sim"),
+        &o,
+        &mut TagReader { fail: vec![] },
+    )
+    .unwrap();
+    o.realtime = true;
+    let t0 = std::time::Instant::now();
+    let rt = replay(
+        &rec,
+        &tmp("replay_out_rt"),
+        &o,
+        &mut TagReader { fail: vec![] },
+    )
+    .unwrap();
+    let took = t0.elapsed().as_secs_f64();
+    // 11 frame periods of 66.667 ms pass before the last trigger.
+    assert!(took >= 11.0 * 0.066_667, "{took} s");
+    assert!(rt.realtime);
+    let outcomes = |r: &vesselnav_firmware_host::replay::Report| {
+        r.events
+            .iter()
+            .map(|e| (e.frame, e.outcome))
+            .collect::<Vec<_>>()
+    };
+    // Every fault of the simulated run shows at its frame; on a busy host a poll that wakes up
+    // very late can only add a late pair, nothing else.
+    let (rt_events, sim_events) = (outcomes(&rt), outcomes(&sim));
+    for e in &sim_events {
+        assert!(rt_events.contains(e), "{e:?} missing from {rt_events:?}");
+    }
+    for e in &rt_events {
+        assert!(sim_events.contains(e) || e.1 == "late", "{e:?}");
+    }
+    assert!(rt.latency_ms.p50 >= 5.0, "{:?}", rt.latency_ms);
+}
