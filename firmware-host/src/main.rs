@@ -26,6 +26,8 @@ enum Command {
     Reconstruct(cmd::reconstruct::Args),
     /// Evaluate the reconstruction on simulated case folders: accuracy per kind.
     EvalRecon(cmd::eval_recon::Args),
+    /// Replay a recording through the simulated HAL (faults optional): centerlines and a report.
+    Replay(cmd::replay::Args),
     /// Segment the vessels of one view: an 8-bit mask (255 vessel) of the input's size.
     Segment(cmd::segment::Args),
     /// Evaluate the segmentation (Dice, ACC, JS) on real angiograms and simulated cases.
@@ -44,6 +46,7 @@ fn main() {
         Command::Simulate(args) => cmd::simulate::run(&args),
         Command::Reconstruct(args) => cmd::reconstruct::run(&args),
         Command::EvalRecon(args) => cmd::eval_recon::run(&args),
+        Command::Replay(args) => cmd::replay::run(&args),
         Command::Segment(args) => cmd::segment::run(&args),
         Command::EvalSeg(args) => cmd::eval_seg::run(&args),
         Command::SimRealism(args) => cmd::sim_realism::run(&args),

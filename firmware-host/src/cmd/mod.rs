@@ -4,6 +4,7 @@ pub mod check_calib;
 pub mod eval_recon;
 pub mod eval_seg;
 pub mod reconstruct;
+pub mod replay;
 pub mod segment;
 pub mod sim_realism;
 pub mod simulate;

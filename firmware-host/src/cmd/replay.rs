@@ -1,0 +1,98 @@
+//! `vesselnav replay RECORDING --out DIR`: a recording through the simulated HAL and the real
+//! acquisition, each good pair reconstructed (`centerline_NNNN.csv`), and `report.json` with the
+//! outcome counts and latencies (see [`crate::replay`]).
+
+use crate::centerline::Branch;
+use crate::cmd::reconstruct::{branches, params_for, to_centerline, Method};
+use crate::error::{cli_err, CliResult};
+use crate::recon::{Frame, HostReconstructor};
+use crate::replay::{parse_faults, replay, Options, Reconstruct};
+use std::path::PathBuf;
+use vesselnav_core::config::{PIPELINE_HEIGHT as H, PIPELINE_WIDTH as W};
+use vesselnav_core::geometry::BiplaneGeometry;
+use vesselnav_hal_sim::recording::Recording;
+
+/// The host reconstructor (two threads for the two views) as the replay loop's reconstruction.
+pub struct HostRecon {
+    rec: HostReconstructor,
+    geometry: BiplaneGeometry,
+}
+
+impl HostRecon {
+    /// DLT triangulation, the two views on two threads, for pipeline-size frames of `geometry`.
+    pub fn new(geometry: BiplaneGeometry) -> Self {
+        Self {
+            rec: HostReconstructor::new(params_for(Method::Dlt), true),
+            geometry,
+        }
+    }
+}
+
+impl Reconstruct<W, H> for HostRecon {
+    fn reconstruct(&mut self, a: &Frame, b: &Frame) -> Result<Vec<Branch>, String> {
+        self.rec
+            .run(a, b, &self.geometry)
+            .map_err(|e| format!("no centerline: {e}"))?;
+        let out = branches(&self.rec.output);
+        if out.is_empty() {
+            return Err("no centerline: nothing matched between the views".into());
+        }
+        Ok(to_centerline(&out))
+    }
+}
+
+/// Arguments of `replay`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Recording folder (`recording.json` and its frames; `vesselnav simulate --frames N` writes one).
+    pub recording: PathBuf,
+    /// Output folder (created if needed): `centerline_NNNN.csv` per reconstructed pair, `report.json`.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Fire the triggers at the recording's frame times on the host clock (default: simulated time).
+    #[arg(long)]
+    pub realtime: bool,
+    /// Injected faults per frame, e.g. `drop=0.01,desync=0.01,corrupt=0.01` (also `late`, `dup`).
+    #[arg(long, default_value = "")]
+    pub faults: String,
+    /// Seed of the injected faults: the same seed gives the same faults and the same centerlines.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+/// Runs `replay`.
+pub fn run(args: &Args) -> CliResult {
+    let rec = Recording::open(&args.recording).map_err(cli_err)?;
+    let (w, h) = rec.size();
+    if (w as usize, h as usize) != (W, H) {
+        return Err(cli_err(format!(
+            "recording frames are {w}x{h}; the pipeline is built for {W}x{H}"
+        )));
+    }
+    let opts = Options {
+        realtime: args.realtime,
+        rates: parse_faults(&args.faults).map_err(cli_err)?,
+        seed: args.seed,
+        progress: true,
+    };
+    let geometry = rec.calibration().to_geometry().map_err(cli_err)?;
+    let mut recon = HostRecon::new(geometry);
+    let r = replay::<_, W, H>(&rec, &args.out, &opts, &mut recon)?;
+    println!(
+        "{} frames: {} ok, {} dropped, {} desync, {} corrupt, {} late, {} duplicated, {} errors; \
+         latency p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms -> {}",
+        r.frames,
+        r.ok,
+        r.dropped,
+        r.desync,
+        r.corrupt,
+        r.late,
+        r.duplicated,
+        r.errors,
+        r.latency_ms.p50,
+        r.latency_ms.p99,
+        r.latency_ms.max,
+        args.out.join("report.json").display()
+    );
+    Ok(())
+}
