@@ -1,0 +1,76 @@
+//! `vesselnav replay` end to end on a simulated 256×256 recording: the host reconstructor on every
+//! good pair, faults at the frames the seed chose, outputs identical for the same seed.
+
+use std::path::{Path, PathBuf};
+use vesselnav_firmware_host::centerline::read_csv;
+use vesselnav_firmware_host::cmd::replay::{run, Args};
+use vesselnav_hal_sim::phantom::case::CaseParams;
+use vesselnav_hal_sim::phantom::sequence::{write_recording, SequenceParams};
+use vesselnav_hal_sim::phantom::tree::Kind;
+
+fn tmp(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn args(rec: &Path, out: &Path, seed: u64) -> Args {
+    Args {
+        recording: rec.to_path_buf(),
+        out: out.to_path_buf(),
+        realtime: false,
+        faults: "drop=0.2,desync=0.2,corrupt=0.1".into(),
+        seed,
+    }
+}
+
+#[test]
+fn a_simulated_recording_replays_into_centerlines_and_a_report() {
+    let rec_dir = tmp("replay_cmd_rec");
+    let seq = SequenceParams {
+        frames: 6,
+        heart_rate_bpm: 0.0,
+        ..SequenceParams::default()
+    };
+    write_recording(&CaseParams::new(Kind::Phantom, 1, 256), &seq, &rec_dir).unwrap();
+    let out = tmp("replay_cmd_out");
+    run(&args(&rec_dir, &out, 4)).unwrap();
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let n = |k: &str| report[k].as_u64().unwrap();
+    assert_eq!(n("frames"), 6);
+    let faults = [
+        "dropped",
+        "desync",
+        "corrupt",
+        "late",
+        "duplicated",
+        "errors",
+    ];
+    assert_eq!(n("ok") + faults.iter().map(|k| n(k)).sum::<u64>(), 6);
+    assert!(n("ok") >= 1, "{report}");
+    let bad: Vec<u64> = report["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["frame"].as_u64().unwrap())
+        .collect();
+    for k in 0..6u64 {
+        let path = out.join(format!("centerline_{k:04}.csv"));
+        assert_eq!(path.exists(), !bad.contains(&k), "frame {k}");
+        if path.exists() {
+            let c = read_csv(&path).unwrap();
+            assert!(!c.is_empty() && c.iter().all(|b| !b.points.is_empty()));
+        }
+    }
+    // The same seed gives the same centerlines, byte for byte.
+    let again = tmp("replay_cmd_out2");
+    run(&args(&rec_dir, &again, 4)).unwrap();
+    for k in 0..6u64 {
+        let name = format!("centerline_{k:04}.csv");
+        assert_eq!(
+            std::fs::read(out.join(&name)).ok(),
+            std::fs::read(again.join(&name)).ok()
+        );
+    }
+}
