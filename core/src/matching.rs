@@ -41,6 +41,9 @@
 
 mod align;
 mod prepare;
+mod rounds;
+
+use rounds::{accept_cheapest, accept_round, evaluate_dirty, Ctx, PairCache};
 
 use crate::assignment::{AssignmentError, AssignmentWorkspace};
 use crate::config::{MAX_MATCHED_BRANCHES, MAX_MATCHES, MAX_PATHS, MAX_PATH_POINTS};
@@ -58,7 +61,8 @@ pub struct MatchParams {
     /// a 5-point window that removes the staircase of pixel skeletons; at most 16, 0 disables).
     pub smooth_radius: usize,
     /// Epipolar tolerance: a point of A is a candidate for a segment of B that its epipolar line
-    /// misses by at most this (default 1.5 px, skeleton jitter after smoothing).
+    /// misses by at most this (default 1 px: skeleton jitter after smoothing; 0.7–2.5 px give
+    /// the same coverage on the synthetic trees, 0.7–1 px the lowest error).
     pub epipolar_tol_px: f32,
     /// Correspondences whose midpoint triangulation re-projects worse than this in either view are
     /// rejected (default 2 px).
@@ -84,11 +88,11 @@ pub struct MatchParams {
     /// Highest pair cost accepted in later rounds, where a pair must also attach in 3D (default 0.75).
     pub max_cost: f32,
     /// A pair that is no seed must attach: an end whose triangulated point lies within this
-    /// distance of an already matched one (default 2.5 mm: branches start on their parent, split
-    /// pieces continue their vessel)...
+    /// distance, plus 1.5 times the pixel gap between them in millimetres, of an already matched
+    /// one (default 1 mm: branches start on their parent, split pieces continue their vessel)...
     pub join_mm: f32,
     /// ...and whose pixels lie within this distance of that match's pixels in both views (default
-    /// 5 px), so that it continues the same junction rather than a vessel that passes nearby.
+    /// 20 px), so that it continues the same junction rather than a vessel that passes nearby.
     pub join_px: f32,
     /// Most rounds of pair assignment (default 32; at most 64).
     pub max_rounds: usize,
@@ -98,7 +102,8 @@ pub struct MatchParams {
     pub ambiguity_sin: f32,
     /// Largest epipolar distance of two tips paired as anchors (default 4 px).
     pub anchor_tol_px: f32,
-    /// Cost bonus of a pair of paths per consistent anchor (default 0.1).
+    /// Cost bonus of a pair of paths per consistent anchor (default 0.5: a pair whose tips are
+    /// anchored to each other is preferred over any pair that merely covers the same epipolar band).
     pub anchor_bonus: f32,
     /// Shape context of the tips (default: 5 radial × 12 angular bins, paper A).
     pub shape_context: ShapeContextParams,
@@ -110,7 +115,7 @@ impl Default for MatchParams {
     fn default() -> Self {
         Self {
             smooth_radius: 2,
-            epipolar_tol_px: 1.5,
+            epipolar_tol_px: 1.0,
             max_reproj_px: 2.0,
             gap_penalty: 0.25,
             min_match_points: 5,
@@ -120,12 +125,12 @@ impl Default for MatchParams {
             seed_min_coverage: 0.75,
             seed_margin: 0.0,
             max_cost: 0.75,
-            join_mm: 5.0,
+            join_mm: 1.0,
             join_px: 20.0,
             max_rounds: 32,
             ambiguity_sin: 0.2,
             anchor_tol_px: 4.0,
-            anchor_bonus: 0.1,
+            anchor_bonus: 0.5,
             shape_context: ShapeContextParams::default(),
             triangulate: TriangulateParams::DEFAULT,
         }
@@ -377,6 +382,8 @@ pub struct MatchWorkspace {
     pub(crate) pair_valid: [[bool; MAX_PATHS]; MAX_PATHS],
     /// Pairs set aside because they did not attach yet (re-allowed after new matches).
     pub(crate) pair_deferred: [[bool; MAX_PATHS]; MAX_PATHS],
+    /// The last alignment of each pair (re-used while nothing it uses is claimed).
+    pub(crate) pair_cache: [[PairCache; MAX_PATHS]; MAX_PATHS],
     /// Cached smaller coverage and aligned point count of each pair (seed test).
     pub(crate) pair_cov_min: [[f32; MAX_PATHS]; MAX_PATHS],
     pub(crate) pair_matched: [[u16; MAX_PATHS]; MAX_PATHS],
@@ -421,6 +428,7 @@ impl MatchWorkspace {
             pair_cost: [[0.0; MAX_PATHS]; MAX_PATHS],
             pair_valid: [[false; MAX_PATHS]; MAX_PATHS],
             pair_deferred: [[false; MAX_PATHS]; MAX_PATHS],
+            pair_cache: [[PairCache::EMPTY; MAX_PATHS]; MAX_PATHS],
             pair_cov_min: [[0.0; MAX_PATHS]; MAX_PATHS],
             pair_matched: [[0; MAX_PATHS]; MAX_PATHS],
             pair_candidate: [[false; MAX_PATHS]; MAX_PATHS],
@@ -478,6 +486,7 @@ pub fn match_views(
             ws.pair_candidate[i][j] = c;
             ws.pair_valid[i][j] = false;
             ws.pair_deferred[i][j] = false;
+            ws.pair_cache[i][j] = PairCache::EMPTY;
             stats.candidate_pairs += u32::from(c);
         }
     }
@@ -506,7 +515,15 @@ pub fn match_views(
             margin,
             round,
         };
-        let (accepted, rejected) = accept_round(&ctx, ws, out, &mut stats)?;
+        // Grow from what is matched; seeds only start the tree or a part that does not attach.
+        let (mut accepted, rejected) = accept_round(&ctx, out.is_empty(), ws, out, &mut stats)?;
+        if accepted == 0 && rejected == 0 && !out.is_empty() {
+            accepted = accept_round(&ctx, true, ws, out, &mut stats)?.0;
+        }
+        if accepted == 0 && out.is_empty() {
+            // No seed at all: start from the single cheapest pair rather than from nothing.
+            accepted = accept_cheapest(&ctx, ws, out, &mut stats)?;
+        }
         if accepted > 0 {
             // New matches may let deferred pairs attach now.
             for i in 0..na {
@@ -517,177 +534,12 @@ pub fn match_views(
                     }
                 }
             }
-        } else if out.is_empty() {
-            // No seed at all: start from the single cheapest pair rather than from nothing.
-            if accept_cheapest(&ctx, ws, out, &mut stats)? == 0 {
-                break;
-            }
         } else if rejected == 0 {
             break;
         }
     }
     finish_stats(a, b, out, &mut stats);
     Ok(stats)
-}
-
-/// Re-evaluates the cached cost of every candidate pair whose paths changed.
-fn evaluate_dirty(
-    a: &PathSet,
-    b: &PathSet,
-    params: &MatchParams,
-    margin: f64,
-    ws: &mut MatchWorkspace,
-    stats: &mut MatchStats,
-) {
-    for i in 0..a.num_paths() {
-        for j in 0..b.num_paths() {
-            if !ws.pair_candidate[i][j] || !(ws.dirty_a[i] || ws.dirty_b[j]) {
-                continue;
-            }
-            stats.pair_evaluations += 1;
-            let best = align::best_alignment(i, j, params, margin, ws);
-            ws.pair_valid[i][j] = false;
-            ws.pair_deferred[i][j] = false;
-            if let Some(r) = best {
-                let anchors = consistent_anchors(ws, i, j, r.reversed);
-                let cost = 1.0 - 0.5 * (r.cov_a + r.cov_b) - params.anchor_bonus * anchors as f32;
-                if r.matched >= params.min_match_points
-                    && r.cov_a.max(r.cov_b) >= params.min_coverage
-                {
-                    ws.pair_cost[i][j] = cost;
-                    ws.pair_cov_min[i][j] = r.cov_a.min(r.cov_b);
-                    ws.pair_matched[i][j] = r.matched as u16;
-                    ws.pair_valid[i][j] = true;
-                }
-            }
-        }
-    }
-    ws.dirty_a.fill(false);
-    ws.dirty_b.fill(false);
-}
-
-/// Number of ends of A path `i` whose anchor partner is the matching end of B path `j`.
-fn consistent_anchors(ws: &MatchWorkspace, i: usize, j: usize, reversed: bool) -> u32 {
-    let mut n = 0;
-    for end in 0..2 {
-        let code = ws.anchor_of_a[i][end];
-        if code == 0 {
-            continue;
-        }
-        let (pb, eb) = (usize::from((code - 1) / 2), usize::from((code - 1) % 2));
-        let want = if reversed { 1 - end } else { end };
-        if pb == j && eb == want {
-            n += 1;
-        }
-    }
-    n
-}
-
-/// What one round of acceptance works on.
-pub(crate) struct Ctx<'a> {
-    pub a: &'a PathSet,
-    pub nb: usize,
-    pub epi: &'a prepare::Epipolar,
-    pub params: &'a MatchParams,
-    /// Epipolar tolerance in φ units (radians).
-    pub margin: f64,
-    pub round: usize,
-}
-
-/// `true` when pair `(i, j)` is a seed: long, covering both paths, and clearly cheaper than every
-/// other candidate of path `i` of A and path `j` of B.
-fn is_seed(ctx: &Ctx<'_>, ws: &MatchWorkspace, i: usize, j: usize) -> bool {
-    let p = ctx.params;
-    let c = ws.pair_cost[i][j];
-    if !ws.pair_valid[i][j]
-        || c > p.seed_max_cost
-        || usize::from(ws.pair_matched[i][j]) < p.seed_min_points
-        || ws.pair_cov_min[i][j] < p.seed_min_coverage
-    {
-        return false;
-    }
-    let clear = |other: f32| other >= c + p.seed_margin;
-    (0..ctx.nb).all(|jj| jj == j || !ws.pair_valid[i][jj] || clear(ws.pair_cost[i][jj]))
-        && (0..ctx.a.num_paths())
-            .all(|ii| ii == i || !ws.pair_valid[ii][j] || clear(ws.pair_cost[ii][j]))
-}
-
-/// Commits the assigned pairs of one round, cheapest first: seeds as they are, other pairs up to
-/// [`MatchParams::max_cost`] if they attach to earlier matches. Returns how many were accepted
-/// and how many were set aside (rejected or deferred).
-fn accept_round(
-    ctx: &Ctx<'_>,
-    ws: &mut MatchWorkspace,
-    out: &mut Matches,
-    stats: &mut MatchStats,
-) -> Result<(usize, usize), MatchError> {
-    let na = ctx.a.num_paths();
-    let mut accepted = 0;
-    let mut rejected = 0;
-    let mut taken = [false; MAX_PATHS];
-    // Each pass takes the cheapest remaining assigned pair (at most `na` passes).
-    for _ in 0..na {
-        let mut best: Option<(usize, usize, f32)> = None;
-        for (i, t) in taken.iter().enumerate().take(na) {
-            if *t {
-                continue;
-            }
-            let Some(j) = ws.assign.col_of_row(i) else {
-                continue;
-            };
-            if !ws.pair_valid[i][j] || ws.pair_cost[i][j] > ctx.params.max_cost {
-                continue;
-            }
-            let c = ws.pair_cost[i][j];
-            if best.is_none_or(|(_, _, bc)| c < bc) {
-                best = Some((i, j, c));
-            }
-        }
-        let Some((i, j, cost)) = best else { break };
-        taken[i] = true;
-        let seed = is_seed(ctx, ws, i, j);
-        if !seed && out.is_empty() {
-            continue;
-        }
-        if align::commit_pair(ctx, i, j, cost, !seed, ws, out, stats)? {
-            accepted += 1;
-            ws.dirty_a[i] = true;
-            ws.dirty_b[j] = true;
-        } else {
-            rejected += 1;
-        }
-    }
-    Ok((accepted, rejected))
-}
-
-/// Commits the cheapest valid pair (up to [`MatchParams::max_cost`]) as a seed.
-fn accept_cheapest(
-    ctx: &Ctx<'_>,
-    ws: &mut MatchWorkspace,
-    out: &mut Matches,
-    stats: &mut MatchStats,
-) -> Result<usize, MatchError> {
-    let mut best: Option<(usize, usize, f32)> = None;
-    for i in 0..ctx.a.num_paths() {
-        for j in 0..ctx.nb {
-            let c = ws.pair_cost[i][j];
-            if ws.pair_valid[i][j]
-                && c <= ctx.params.max_cost
-                && best.is_none_or(|(_, _, bc)| c < bc)
-            {
-                best = Some((i, j, c));
-            }
-        }
-    }
-    let Some((i, j, cost)) = best else {
-        return Ok(0);
-    };
-    let ok = align::commit_pair(ctx, i, j, cost, false, ws, out, stats)?;
-    if ok {
-        ws.dirty_a[i] = true;
-        ws.dirty_b[j] = true;
-    }
-    Ok(usize::from(ok))
 }
 
 fn finish_stats(a: &PathSet, b: &PathSet, out: &Matches, stats: &mut MatchStats) {
