@@ -12,6 +12,11 @@
 //! acquisition's part is simulated (detector readout, polling) and the reconstruction's host time
 //! is added to the clock, so that a slow reconstruction also delays the next trigger as it would
 //! on the bench. Two frame buffers are allocated once and reused (memory stays flat).
+//!
+//! The reconstruction sees only the good pairs, in order; its midway equalisation keeps a running
+//! target over the sequence, so a pair lost to a fault changes the later centerlines a little. The
+//! same recording, faults and seed give the same centerline bytes; `latency_ms` is measured on the
+//! host and varies from run to run.
 
 use crate::centerline::{to_csv, Branch};
 use crate::error::{cli_err, CliResult};
