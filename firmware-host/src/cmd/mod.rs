@@ -5,6 +5,7 @@ pub mod demo;
 pub mod eval_recon;
 pub mod eval_seg;
 pub mod reconstruct;
+pub mod replay;
 pub mod segment;
 pub mod sim_realism;
 pub mod simulate;
