@@ -41,14 +41,17 @@ def view(shift):
 
 
 def midway(a, b):
-    qs = np.linspace(0, 1, 1024)
-    qa = np.quantile(a, qs)
-    qb = np.quantile(b, qs)
-    mid = 0.5 * (qa + qb)
+    """Histogram-based, as the core: 4096 bins, 1024 quantiles, a lookup table per view."""
+    qs = (np.arange(1024) + 0.5) / 1024
+    centres = (np.arange(4096) + 0.5) / 4096
+    hists = [np.bincount((img >> 4).ravel(), minlength=4096) for img in (a, b)]
+    cdfs = [np.cumsum(h) / h.sum() for h in hists]
+    quant = [np.interp(qs, c, centres) for c in cdfs]
+    mid = 0.5 * (quant[0] + quant[1])
     out = []
-    for img in (a, b):
-        ranks = np.searchsorted(np.sort(img.ravel()), img.ravel(), side="right") / img.size
-        out.append(np.interp(ranks, qs, mid).reshape(img.shape).astype(np.float32) / 65535.0)
+    for img, h, c in zip((a, b), hists, cdfs):
+        lut = np.interp(c - 0.5 * h / h.sum(), qs, mid).astype(np.float32)
+        out.append(lut[img >> 4])
     return out
 
 

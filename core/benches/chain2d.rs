@@ -54,6 +54,7 @@ fn bench(c: &mut Criterion) {
     let mut resp = Box::new(ImageF32::<N, N>::filled(0.0));
     let mut mask = Box::new(Mask::<N, N>::filled(false));
     let mut dark = Box::new(Mask::<N, N>::filled(false));
+    let mut scratch = Box::new(Mask::<N, N>::filled(false));
     let mut comps = Box::new(ComponentsWorkspace::<N, N>::new());
     let mut gws = Box::new(GuidedWorkspace::<N, N>::new());
     let mut hyst = Box::new(HysteresisWorkspace::<N, N>::new());
@@ -70,7 +71,16 @@ fn bench(c: &mut Criterion) {
         bn.iter(|| midway_pair(black_box(&a), &b, &mut ea, &mut eb, &mut eq_ws).unwrap())
     });
     g.bench_function("field_of_view", |bn| {
-        bn.iter(|| field_of_view_outside(black_box(&ea), &fp, &mut dark, &mut comps, &mut mask))
+        bn.iter(|| {
+            field_of_view_outside(
+                black_box(&ea),
+                &fp,
+                &mut dark,
+                &mut scratch,
+                &mut comps,
+                &mut mask,
+            )
+        })
     });
     g.bench_function("guided_filter r8", |bn| {
         bn.iter(|| guided_filter(black_box(&ea), &eb, 8, 1e-3, &mut gws, &mut resp))
@@ -110,7 +120,14 @@ fn bench(c: &mut Criterion) {
             // Equalisation is shared by the two views of a pair: half of it per view is charged
             // by equalising the view with itself.
             midway_pair(black_box(&a), &a, &mut ea, &mut eb, &mut eq_ws).unwrap();
-            field_of_view_outside(&ea, &fp, &mut dark, &mut comps, &mut seg_ws.outside_fov);
+            field_of_view_outside(
+                &ea,
+                &fp,
+                &mut dark,
+                &mut scratch,
+                &mut comps,
+                &mut seg_ws.outside_fov,
+            );
             enhance(&ea, &mut enhanced, &ep, &mut en_ws).unwrap();
             let mut s = VesselnessSegmenter {
                 params: sp,

@@ -10,7 +10,7 @@
 //! caller stores it in [`VesselnessWorkspace::outside_fov`]. All-false (the zeroed workspace)
 //! means the whole image is inside.
 
-use crate::components::{connected_to_border, remove_small, ComponentsWorkspace};
+use crate::components::{connected_to_border, label, remove_small, ComponentsWorkspace};
 use crate::image::{ImageF32, Mask};
 use crate::threshold::MAX_OTSU_CLASSES;
 use crate::threshold::{hysteresis, multi_otsu, Histogram, HysteresisWorkspace, ThresholdError};
@@ -76,6 +76,9 @@ pub struct VesselnessParams {
     /// Pixels next to the field of view's surround that are never vessel (the filter answers to
     /// the surround's edge). Default 4.
     pub fov_margin_px: usize,
+    /// A mask covering more than this fraction of the field of view is noise, not vessels: the
+    /// result is then empty. Default 0.25 (angiograms show well below 15 % vessel).
+    pub max_vessel_fraction: f32,
 }
 
 impl VesselnessParams {
@@ -86,6 +89,7 @@ impl VesselnessParams {
             classes: 3,
             min_component_px: 40,
             fov_margin_px: 4,
+            max_vessel_fraction: 0.25,
         }
     }
 }
@@ -183,7 +187,7 @@ impl<const W: usize, const H: usize> Segmenter<W, H> for VesselnessSegmenter<'_,
         let p = &self.params;
         let ws = &mut *self.ws;
         mask.fill(false);
-        if p.classes < 2 || p.classes > MAX_OTSU_CLASSES {
+        if p.classes < 2 || p.classes > MAX_OTSU_CLASSES || !(p.max_vessel_fraction > 0.0) {
             return Err(SegmentError::BadParams);
         }
         if enhanced.as_slice().iter().any(|v| !v.is_finite()) {
@@ -260,10 +264,15 @@ impl<const W: usize, const H: usize> Segmenter<W, H> for VesselnessSegmenter<'_,
         }
         let (low, high) = (thr[0], thr[nt - 1]);
         hysteresis(&ws.response, low, high, &mut ws.hyst, mask);
+        let mut inside = 0usize;
         for (m, &ex) in mask.as_mut_slice().iter_mut().zip(ws.excluded.as_slice()) {
             *m &= !ex;
+            inside += !ex as usize;
         }
-        remove_small(mask, p.min_component_px, &mut ws.comps);
+        let stats = remove_small(mask, p.min_component_px, &mut ws.comps);
+        if stats.pixels as f32 > p.max_vessel_fraction * inside as f32 {
+            mask.fill(false); // texture everywhere: noise, not vessels
+        }
         Ok(())
     }
 }
@@ -278,6 +287,10 @@ pub struct FovParams {
     /// If more than this fraction of the view is surround, no surround is reported (a mostly dark
     /// view is content, not collimation). Default 0.5.
     pub max_outside_fraction: f32,
+    /// Only dark regions wider than `2·r + 1` pixels somewhere seed the surround (a dark vessel
+    /// running off the border is not collimation); a seeded dark component is surround whole.
+    /// Default 3.
+    pub min_radius_px: usize,
 }
 
 impl FovParams {
@@ -286,6 +299,7 @@ impl FovParams {
         Self {
             dark_fraction: 0.06,
             max_outside_fraction: 0.5,
+            min_radius_px: 3,
         }
     }
 }
@@ -297,12 +311,14 @@ impl Default for FovParams {
 }
 
 /// Finds the dark surround of a circular field of view on `view` (vessels dark): the darkest
-/// pixels (see [`FovParams`]) 8-connected to the image border, into `outside`. Returns the count
-/// (0 when there is no surround; a constant or non-finite view has none).
+/// pixels (see [`FovParams`]), wide enough to survive an opening, 8-connected to the image
+/// border, into `outside`. `dark` and `scratch` are scratch masks. Returns the count (0 when
+/// there is no surround; a constant or non-finite view has none).
 pub fn field_of_view_outside<const W: usize, const H: usize>(
     view: &ImageF32<W, H>,
     params: &FovParams,
     dark: &mut Mask<W, H>,
+    scratch: &mut Mask<W, H>,
     ws: &mut ComponentsWorkspace<W, H>,
     outside: &mut Mask<W, H>,
 ) -> usize {
@@ -319,8 +335,29 @@ pub fn field_of_view_outside<const W: usize, const H: usize>(
         return 0;
     }
     let cut = lo + params.dark_fraction * (hi - lo);
+    let r = params.min_radius_px;
+    // Seeds: the dark pixels that survive an erosion (dilation of their complement) and touch
+    // the border. The surround: the dark components that hold a seed, whole (so thin slivers of
+    // real surround stay, and a thin dark vessel alone never seeds).
+    outside.map_from(view, |v| v > cut);
+    dilate(outside, r, scratch, dark);
+    for d in dark.as_mut_slice() {
+        *d = !*d;
+    }
+    connected_to_border(dark, ws, outside);
     dark.map_from(view, |v| v <= cut);
-    let n = connected_to_border(dark, ws, outside);
+    label(dark, ws);
+    const SEEDED: u32 = u32::MAX;
+    for (&o, &l) in outside.as_slice().iter().zip(ws.labels.as_slice()) {
+        if o && l != 0 {
+            ws.sizes.as_mut_slice()[l as usize] = SEEDED;
+        }
+    }
+    let mut n = 0usize;
+    for (o, &l) in outside.as_mut_slice().iter_mut().zip(ws.labels.as_slice()) {
+        *o = l != 0 && ws.sizes.as_slice()[l as usize] == SEEDED;
+        n += *o as usize;
+    }
     if n as f32 > params.max_outside_fraction * (W * H) as f32 {
         outside.fill(false);
         return 0;
@@ -427,13 +464,27 @@ mod tests {
             }
         }
         let mut dark = Box::new(Mask::filled(false));
+        let mut scratch = Box::new(Mask::filled(false));
         let mut ws = Box::new(ComponentsWorkspace::new());
         let mut out = Box::new(Mask::filled(false));
-        let n = field_of_view_outside(&view, &FovParams::new(), &mut dark, &mut ws, &mut out);
+        let p = FovParams {
+            min_radius_px: 2,
+            ..FovParams::new()
+        };
+        let n = field_of_view_outside(&view, &p, &mut dark, &mut scratch, &mut ws, &mut out);
         assert!(n > 0 && out.get(0, 0).unwrap() && !out.get(32, 32).unwrap());
+        // Without a surround, a dark vessel 3 px wide running off the border is not surround.
+        view.fill(0.6);
+        for y in 0..40 {
+            for x in 31..34 {
+                view.set(x, y, 0.02);
+            }
+        }
+        let n = field_of_view_outside(&view, &p, &mut dark, &mut scratch, &mut ws, &mut out);
+        assert_eq!(n, 0, "the vessel was taken for surround");
         let flat = Box::new(ImageF32::<64, 64>::filled(0.3));
         assert_eq!(
-            field_of_view_outside(&flat, &FovParams::new(), &mut dark, &mut ws, &mut out),
+            field_of_view_outside(&flat, &p, &mut dark, &mut scratch, &mut ws, &mut out),
             0
         );
     }

@@ -158,10 +158,14 @@ pub fn exp_neg(x: f32) -> f32 {
     #[allow(clippy::manual_clamp)]
     let x = x.max(-87.0).min(0.0);
     let t = x * core::f32::consts::LOG2_E;
-    // Rounds t ≤ 0 to the nearest integer (truncation toward zero of t − ½).
-    let n = (t - 0.5) as i32;
+    // Round to nearest by the 1.5·2²³ trick: the integer lands in the low mantissa bits, so no
+    // float-to-int conversion is needed (|t| ≤ 126 here).
+    const MAGIC: f32 = 12_582_912.0;
+    let shifted = t + MAGIC;
+    let n_f = shifted - MAGIC;
+    let n = shifted.to_bits() as i32 - MAGIC.to_bits() as i32;
     // ln 2 in two parts (Cody–Waite), so that r keeps its precision for large |n|.
-    let r = (x - n as f32 * 0.693_145_75) - n as f32 * 1.428_606_8e-6;
+    let r = (x - n_f * 0.693_145_75) - n_f * 1.428_606_8e-6;
     let p = 1.0
         + r * (1.0
             + r * (0.5
@@ -379,8 +383,8 @@ pub fn frangi<const W: usize, const H: usize>(
                 let f = exp_neg(-rb * rb / two_beta2);
                 *sh = if l2 < 0.0 { f } else { 0.0 };
                 *st = s2;
-                max_s2 = max_s2.max(s2);
             }
+            max_s2 = strength.iter().fold(max_s2, |m, &v| m.max(v));
             if two_kappa2 > 0.0 {
                 // Off-centre penalty: σ·|∇| is small against |λ2| on a ridge's centre line and
                 // large beside a step edge. |λ2| ≥ sqrt(S²/2).

@@ -168,3 +168,159 @@ fn zero_alloc_assignment_solve() {
         assert_eq!(ws.col_of_row(r), Some(scenes::optimal_column(r)));
     }
 }
+
+/// A raw 16-bit view of the scene: vessels dark on a sloping background.
+fn raw_view() -> Box<vesselnav_core::image::ImageU16<W, H>> {
+    let v = vessel_image();
+    let mut raw = boxed_zeroed::<vesselnav_core::image::ImageU16<W, H>>();
+    for (i, (r, &p)) in raw.as_mut_slice().iter_mut().zip(v.as_slice()).enumerate() {
+        let slope = 0.1 * (i % W) as f32 / W as f32;
+        *r = ((0.8 + slope - 0.4 * p.min(1.0)) * 65_535.0) as u16;
+    }
+    raw
+}
+
+#[test]
+fn zero_alloc_equalize_midway_pair() {
+    use vesselnav_core::equalize::{midway_pair, EqualizeWorkspace};
+    let raw = raw_view();
+    let mut ws = boxed_zeroed::<EqualizeWorkspace>();
+    let (mut a, mut b) = (
+        boxed_zeroed::<ImageF32<W, H>>(),
+        boxed_zeroed::<ImageF32<W, H>>(),
+    );
+    assert_no_alloc("midway_pair", || {
+        midway_pair(&raw, &raw, &mut a, &mut b, &mut ws)
+    })
+    .unwrap();
+    assert!(a.as_slice().iter().all(|v| (0.0..=1.0).contains(v)));
+    assert_eq!(a.as_slice(), b.as_slice());
+}
+
+#[test]
+fn zero_alloc_equalize_streaming() {
+    use vesselnav_core::equalize::{EqualizeWorkspace, MidwayParams, MidwayState};
+    let raw = raw_view();
+    let mut st = MidwayState::new(MidwayParams::new());
+    let mut ws = boxed_zeroed::<EqualizeWorkspace>();
+    let (mut a, mut b) = (
+        boxed_zeroed::<ImageF32<W, H>>(),
+        boxed_zeroed::<ImageF32<W, H>>(),
+    );
+    for _ in 0..3 {
+        assert_no_alloc("MidwayState::equalize_pair", || {
+            st.equalize_pair(&raw, &raw, &mut a, &mut b, &mut ws)
+        })
+        .unwrap();
+    }
+    assert_eq!(st.frames(), 3);
+}
+
+/// The equalised view, its enhancement and their workspaces.
+fn enhanced_view() -> (Box<ImageF32<W, H>>, Box<ImageF32<W, H>>) {
+    use vesselnav_core::enhance::{enhance, EnhanceParams, EnhanceWorkspace};
+    use vesselnav_core::equalize::{midway_pair, EqualizeWorkspace};
+    let raw = raw_view();
+    let mut ws = boxed_zeroed::<EqualizeWorkspace>();
+    let (mut a, mut b) = (
+        boxed_zeroed::<ImageF32<W, H>>(),
+        boxed_zeroed::<ImageF32<W, H>>(),
+    );
+    midway_pair(&raw, &raw, &mut a, &mut b, &mut ws).unwrap();
+    let mut en = boxed_zeroed::<ImageF32<W, H>>();
+    let mut ews = boxed_zeroed::<EnhanceWorkspace<W, H>>();
+    enhance(&a, &mut en, &EnhanceParams::new(), &mut ews).unwrap();
+    (a, en)
+}
+
+#[test]
+fn zero_alloc_enhance() {
+    use vesselnav_core::enhance::{enhance, EnhanceParams, EnhanceWorkspace};
+    let (eq, _) = enhanced_view();
+    let mut out = boxed_zeroed::<ImageF32<W, H>>();
+    let mut ws = boxed_zeroed::<EnhanceWorkspace<W, H>>();
+    let p = EnhanceParams::new();
+    assert_no_alloc("enhance", || enhance(&eq, &mut out, &p, &mut ws)).unwrap();
+    // Vessels bright: the mean over vessel pixels is above the mean over the rest.
+    let (mut sv, mut nv, mut sb, mut nb) = (0.0f64, 0usize, 0.0f64, 0usize);
+    for (i, &v) in out.as_slice().iter().enumerate() {
+        if scenes::is_vessel(i % W, i / W) {
+            sv += v as f64;
+            nv += 1;
+        } else {
+            sb += v as f64;
+            nb += 1;
+        }
+    }
+    assert!(sv / nv as f64 > sb / nb as f64 + 0.1);
+}
+
+#[test]
+fn zero_alloc_guided_filter() {
+    use vesselnav_core::guided::{guided_filter, GuidedWorkspace};
+    let (eq, en) = enhanced_view();
+    let mut out = boxed_zeroed::<ImageF32<W, H>>();
+    let mut ws = boxed_zeroed::<GuidedWorkspace<W, H>>();
+    assert_no_alloc("guided_filter", || {
+        guided_filter(&eq, &en, 8, 1e-3, &mut ws, &mut out)
+    });
+    assert!(out.as_slice().iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn zero_alloc_vesselness_frangi() {
+    use vesselnav_core::vesselness::{frangi, FrangiParams, HessianWorkspace};
+    let (_, en) = enhanced_view();
+    let mut out = boxed_zeroed::<ImageF32<W, H>>();
+    let mut ws = boxed_zeroed::<HessianWorkspace<W, H>>();
+    let p = FrangiParams::new();
+    assert_no_alloc("frangi", || frangi(&en, &p, &mut ws, &mut out)).unwrap();
+    // On the first vessel, away from the crossing (vesselness is low where vessels cross).
+    let on = out.get(60, 62).unwrap();
+    assert!(on > 0.3, "vesselness on a vessel centre: {on}");
+}
+
+#[test]
+fn zero_alloc_segment_vesselness() {
+    use vesselnav_core::segment::{
+        field_of_view_outside, FovParams, Segmenter, VesselnessParams, VesselnessSegmenter,
+        VesselnessWorkspace,
+    };
+    let (eq, en) = enhanced_view();
+    let mut ws = boxed_zeroed::<VesselnessWorkspace<W, H>>();
+    let mut dark = boxed_zeroed::<Mask<W, H>>();
+    let mut scratch = boxed_zeroed::<Mask<W, H>>();
+    let mut comps = boxed_zeroed::<ComponentsWorkspace<W, H>>();
+    let mut mask = boxed_zeroed::<Mask<W, H>>();
+    let fp = FovParams::new();
+    let n = assert_no_alloc("field_of_view_outside", || {
+        field_of_view_outside(
+            &eq,
+            &fp,
+            &mut dark,
+            &mut scratch,
+            &mut comps,
+            &mut ws.outside_fov,
+        )
+    });
+    assert_eq!(n, 0, "the scene has no surround");
+    let mut seg = VesselnessSegmenter {
+        params: VesselnessParams::new(),
+        ws: &mut ws,
+    };
+    assert_no_alloc("VesselnessSegmenter::segment", || {
+        seg.segment(&en, &mut mask)
+    })
+    .unwrap();
+    let (mut tp, mut fp_, mut fn_) = (0usize, 0usize, 0usize);
+    for (i, &m) in mask.as_slice().iter().enumerate() {
+        match (m, scenes::is_vessel(i % W, i / W)) {
+            (true, true) => tp += 1,
+            (true, false) => fp_ += 1,
+            (false, true) => fn_ += 1,
+            _ => {}
+        }
+    }
+    let dice = 2.0 * tp as f64 / (2 * tp + fp_ + fn_) as f64;
+    assert!(dice > 0.7, "Dice {dice}");
+}

@@ -61,6 +61,12 @@ pub struct Tune {
     /// Lower bound of the transmission.
     #[arg(long)]
     pub t_min: Option<f32>,
+    /// Opening radius of the field-of-view surround.
+    #[arg(long)]
+    pub fov_radius: Option<usize>,
+    /// Largest vessel fraction of the field of view before a mask counts as noise.
+    #[arg(long)]
+    pub max_vessel_fraction: Option<f32>,
 }
 
 impl Tune {
@@ -80,6 +86,9 @@ impl Tune {
         e.patch_radius = self.patch_radius.unwrap_or(e.patch_radius);
         e.omega = self.omega.unwrap_or(e.omega);
         e.t_min = self.t_min.unwrap_or(e.t_min);
+        chain.fov.min_radius_px = self.fov_radius.unwrap_or(chain.fov.min_radius_px);
+        let s = &mut chain.segment;
+        s.max_vessel_fraction = self.max_vessel_fraction.unwrap_or(s.max_vessel_fraction);
     }
 }
 

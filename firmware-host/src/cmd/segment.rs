@@ -54,6 +54,7 @@ pub struct Chain2d {
     seg_ws: Box<VesselnessWorkspace<PW, PH>>,
     comps: Box<ComponentsWorkspace<PW, PH>>,
     dark: Box<Mask<PW, PH>>,
+    fov_scratch: Box<Mask<PW, PH>>,
     /// The equalised view of the last call.
     pub equalized: Box<ImageF32<PW, PH>>,
     /// The enhanced view of the last call.
@@ -81,6 +82,7 @@ impl Chain2d {
             seg_ws: boxed_zeroed(),
             comps: boxed_zeroed(),
             dark: boxed_zeroed(),
+            fov_scratch: boxed_zeroed(),
             equalized: boxed_zeroed(),
             enhanced: boxed_zeroed(),
             mask: boxed_zeroed(),
@@ -108,6 +110,7 @@ impl Chain2d {
             &self.equalized,
             &self.fov,
             &mut self.dark,
+            &mut self.fov_scratch,
             &mut self.comps,
             &mut self.seg_ws.outside_fov,
         );
