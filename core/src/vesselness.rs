@@ -174,6 +174,19 @@ pub fn exp_neg(x: f32) -> f32 {
     p * f32::from_bits(((n + 127) as u32) << 23)
 }
 
+/// `√x` for finite `x ≥ 0`, branch-free (it vectorises, where `libm::sqrtf`'s inline assembly
+/// does not): the classic reciprocal-square-root estimate refined by three Newton steps, relative
+/// error below 1e-6; `√0 = 0`.
+#[inline]
+pub fn sqrt_nonneg(x: f32) -> f32 {
+    let x = x.max(0.0);
+    let mut y = f32::from_bits(0x5f37_59df_u32.wrapping_sub(x.to_bits() >> 1));
+    for _ in 0..3 {
+        y *= 1.5 - 0.5 * x * y * y;
+    }
+    x * y
+}
+
 #[inline]
 fn reflect(i: isize, n: usize) -> usize {
     let n = n as isize;
@@ -373,7 +386,7 @@ pub fn frangi<const W: usize, const H: usize>(
             {
                 let (a, b, c) = (a * norm, b * norm, c * norm);
                 let m = 0.5 * (a + c);
-                let d = libm::sqrtf(0.25 * (a - c) * (a - c) + b * b);
+                let d = sqrt_nonneg(0.25 * (a - c) * (a - c) + b * b);
                 let (e1, e2) = (m + d, m - d);
                 let small_first = e1.abs() <= e2.abs();
                 let l1 = if small_first { e1 } else { e2 };
@@ -480,6 +493,18 @@ mod tests {
         assert!(exp_neg(f32::NAN) < 1e-37);
         assert!(exp_neg(f32::NEG_INFINITY) < 1e-37);
         assert_eq!(exp_neg(0.0), 1.0);
+    }
+
+    #[test]
+    fn sqrt_nonneg_matches_libm() {
+        let mut x = 1e-30f32;
+        while x < 1e30 {
+            let (a, b) = (sqrt_nonneg(x), libm::sqrtf(x));
+            assert!((a - b).abs() <= 1e-6 * b, "{x}: {a} vs {b}");
+            x *= 1.37;
+        }
+        assert_eq!(sqrt_nonneg(0.0), 0.0);
+        assert_eq!(sqrt_nonneg(-1.0), 0.0);
     }
 
     #[test]
