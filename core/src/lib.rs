@@ -27,6 +27,11 @@
 //! - [`refine`]: sub-pixel refinement of skeleton paths onto the enhanced image's ridge.
 //! - [`shape_context`]: log-polar shape-context descriptors and their chi-square cost.
 //! - [`assignment`]: one-to-one minimum-cost assignment (Hungarian / Jonker–Volgenant).
+//! - [`matching`]: path-to-path and point-to-point correspondences between the two views
+//!   (epipolar coordinates, tip anchors, order-preserving alignment, rounds of assignment).
+//! - [`reconstruct`]: triangulated, smoothed, resampled 3D centerline branches from the matches.
+//! - [`pipeline`]: the [`pipeline::BiplaneReconstructor`]: every stage above in order, timed, with
+//!   the two views' 2D chains separable for two cores.
 //!
 //! # Rules
 //! Sizes are compile-time, capacities are named constants, a full capacity is an `Err`, every
@@ -49,8 +54,11 @@ pub mod geometry;
 pub mod graph;
 pub mod guided;
 pub mod image;
+pub mod matching;
 pub mod paths;
+pub mod pipeline;
 pub mod projection;
+pub mod reconstruct;
 pub mod refine;
 pub mod segment;
 pub mod shape_context;

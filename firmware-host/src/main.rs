@@ -22,10 +22,21 @@ enum Command {
     XcatCheck(cmd::xcat_check::Args),
     /// Simulate a biplane angiography case (and optionally a recording) with exact ground truth.
     Simulate(cmd::simulate::Args),
+    /// The main job: simulate a biplane recording, replay it through the simulated HAL,
+    /// reconstruct every pair, write results and pictures, print the timing.
+    Demo(cmd::demo::Args),
+    /// Reconstruct the 3D vessel centerline from a calibrated biplane pair.
+    Reconstruct(cmd::reconstruct::Args),
+    /// Evaluate the reconstruction on simulated case folders: accuracy per kind.
+    EvalRecon(cmd::eval_recon::Args),
     /// Segment the vessels of one view: an 8-bit mask (255 vessel) of the input's size.
     Segment(cmd::segment::Args),
     /// Evaluate the segmentation (Dice, ACC, JS) on real angiograms and simulated cases.
     EvalSeg(cmd::eval_seg::Args),
+    /// Compare simulated coronary angiograms with real ones (side-by-side PNG and statistics).
+    SimRealism(cmd::sim_realism::Args),
+    /// Skeleton and skeleton graph of one view (or mask): mask, skeleton, overlay and paths.
+    Skeleton(cmd::skeleton::Args),
 }
 
 fn main() {
@@ -34,8 +45,13 @@ fn main() {
         Command::CheckCalib(args) => cmd::check_calib::run(&args),
         Command::XcatCheck(args) => cmd::xcat_check::run(&args),
         Command::Simulate(args) => cmd::simulate::run(&args),
+        Command::Demo(args) => cmd::demo::run(&args),
+        Command::Reconstruct(args) => cmd::reconstruct::run(&args),
+        Command::EvalRecon(args) => cmd::eval_recon::run(&args),
         Command::Segment(args) => cmd::segment::run(&args),
         Command::EvalSeg(args) => cmd::eval_seg::run(&args),
+        Command::SimRealism(args) => cmd::sim_realism::run(&args),
+        Command::Skeleton(args) => cmd::skeleton::run(&args),
     };
     if let Err(e) = result {
         eprintln!("vesselnav: {e}");

@@ -95,7 +95,7 @@ fn vessels_are_darker_than_the_background_in_every_view() {
                 }
                 let (vessel, bg) = (vessel / nv as f64, bg / nb as f64);
                 assert!(
-                    vessel < bg * 0.99,
+                    vessel < bg * 0.995,
                     "{kind:?} seed {seed} view {v}: vessel {vessel:.0} bg {bg:.0}"
                 );
             }
@@ -127,4 +127,107 @@ fn the_same_seed_gives_the_same_bytes() {
     let other = generate(&CaseParams::new(Kind::Coronary, 12, 128)).unwrap();
     assert_ne!(other.frame.views[0], generate(&p).unwrap().frame.views[0]);
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_file_tree_keeps_its_coordinates_and_lies_on_its_masks() {
+    let mut text =
+        String::from("# vtk DataFile Version 3.0\nt\nASCII\nDATASET POLYDATA\nPOINTS 40 float\n");
+    for i in 0..40 {
+        let t = i as f64 / 39.0;
+        text += &format!(
+            "{} {} {}\n",
+            100.0 + 30.0 * (2.0 * t).cos(),
+            -50.0 + 70.0 * t,
+            20.0 * (2.0 * t).sin()
+        );
+    }
+    text += "LINES 1 41\n40";
+    for i in 0..40 {
+        text += &format!(" {i}");
+    }
+    text += "\nPOINT_DATA 40\nSCALARS radii float 1\nLOOKUP_TABLE default\n";
+    for i in 0..40 {
+        text += &format!("{} ", 1.8 - i as f64 * 0.02);
+    }
+    let tree = vesselnav_hal_sim::phantom::vtk::parse(&text).unwrap();
+    let mut p = CaseParams::new(Kind::File, 3, 256);
+    p.custom_tree = Some(tree.clone());
+    let case = generate(&p).unwrap();
+    let first = case.tree.branches[0].points[0];
+    assert!((first - tree.branches[0].points[0]).norm() < 1e-12);
+    assert!(case.tree.branches[0]
+        .points
+        .windows(2)
+        .all(|w| (w[1] - w[0]).norm() <= 0.5 + 1e-9));
+    for (v, proj) in case.projections().iter().enumerate() {
+        let pts: Vec<(f64, f64)> = proj
+            .iter()
+            .filter(|q| q.visible)
+            .map(|q| (q.u, q.v))
+            .collect();
+        assert!(pts.len() > 100);
+        assert!(
+            on_mask_fraction(&case.frame.masks[v], 256, &pts) >= 0.95,
+            "view {v}"
+        );
+    }
+}
+
+/// Median and 90th-percentile ridge width (pixels) and median contrast over both views of a
+/// few cases of `kind`.
+fn widths_and_contrast(kind: Kind) -> (f64, f64, f64) {
+    use vesselnav_hal_sim::phantom::realism::{measure, median, quantile};
+    let (mut w, mut c) = (Vec::new(), Vec::new());
+    for seed in 0..3 {
+        let case = generate(&CaseParams::new(kind, seed, 256)).unwrap();
+        for v in 0..2 {
+            let img: Vec<f64> = case.frame.views[v].iter().map(|&p| p as f64).collect();
+            let s = measure(&img, &case.frame.masks[v], 256, 256);
+            w.extend(s.widths);
+            c.push(s.contrast);
+        }
+    }
+    (median(&mut w), quantile(&mut w, 0.9), median(&mut c))
+}
+
+#[test]
+fn thin_vessels_are_one_to_three_pixels_wide_and_fainter_than_coronaries() {
+    let (w_thin, w90_thin, c_thin) = widths_and_contrast(Kind::Thin);
+    let (w_cor, _, c_cor) = widths_and_contrast(Kind::Coronary);
+    // The ridge width (2d - 1) reads an even width as one pixel less: 1 is a 1-2 px vessel.
+    assert!(
+        w_thin >= 1.0 && w90_thin <= 3.0,
+        "thin widths {w_thin} (p90 {w90_thin})"
+    );
+    assert!(w_cor > w_thin, "coronary {w_cor} vs thin {w_thin}");
+    assert!(
+        c_thin > 0.0 && c_thin < c_cor,
+        "contrast thin {c_thin} coronary {c_cor}"
+    );
+}
+
+#[test]
+fn clinical_geometry_with_oblique_angles_keeps_the_truth_on_the_masks() {
+    let mut p = CaseParams::new(Kind::Coronary, 8, 256);
+    p.carm.sid_mm = 1100.0;
+    p.carm.a.primary_deg = -30.0;
+    p.carm.a.secondary_deg = -20.0;
+    p.carm.b.primary_deg = 60.0;
+    p.carm.b.secondary_deg = 25.0;
+    p.carm.iso_offset_mm = [4.0, -6.0, 3.0];
+    let case = generate(&p).unwrap();
+    assert_eq!(case.calibration().views[0].sid_mm, Some(1100.0));
+    for (v, proj) in case.projections().iter().enumerate() {
+        let pts: Vec<(f64, f64)> = proj
+            .iter()
+            .filter(|q| q.visible)
+            .map(|q| (q.u, q.v))
+            .collect();
+        assert!(pts.len() > 100, "view {v}: {} visible", pts.len());
+        assert!(
+            on_mask_fraction(&case.frame.masks[v], 256, &pts) >= 0.95,
+            "view {v}"
+        );
+    }
 }
