@@ -158,16 +158,33 @@ pub fn exp_neg(x: f32) -> f32 {
     #[allow(clippy::manual_clamp)]
     let x = x.max(-87.0).min(0.0);
     let t = x * core::f32::consts::LOG2_E;
-    // Rounds t ≤ 0 to the nearest integer (truncation toward zero of t − ½).
-    let n = (t - 0.5) as i32;
+    // Round to nearest by the 1.5·2²³ trick: the integer lands in the low mantissa bits, so no
+    // float-to-int conversion is needed (|t| ≤ 126 here).
+    const MAGIC: f32 = 12_582_912.0;
+    let shifted = t + MAGIC;
+    let n_f = shifted - MAGIC;
+    let n = shifted.to_bits() as i32 - MAGIC.to_bits() as i32;
     // ln 2 in two parts (Cody–Waite), so that r keeps its precision for large |n|.
-    let r = (x - n as f32 * 0.693_145_75) - n as f32 * 1.428_606_8e-6;
+    let r = (x - n_f * 0.693_145_75) - n_f * 1.428_606_8e-6;
     let p = 1.0
         + r * (1.0
             + r * (0.5
                 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
     // n ≥ −126 here, so the exponent field is a normal number.
     p * f32::from_bits(((n + 127) as u32) << 23)
+}
+
+/// `√x` for finite `x ≥ 0`, branch-free (it vectorises, where `libm::sqrtf`'s inline assembly
+/// does not): the classic reciprocal-square-root estimate refined by three Newton steps, relative
+/// error below 1e-6; `√0 = 0`.
+#[inline]
+pub fn sqrt_nonneg(x: f32) -> f32 {
+    let x = x.max(0.0);
+    let mut y = f32::from_bits(0x5f37_59df_u32.wrapping_sub(x.to_bits() >> 1));
+    for _ in 0..3 {
+        y *= 1.5 - 0.5 * x * y * y;
+    }
+    x * y
 }
 
 #[inline]
@@ -369,7 +386,7 @@ pub fn frangi<const W: usize, const H: usize>(
             {
                 let (a, b, c) = (a * norm, b * norm, c * norm);
                 let m = 0.5 * (a + c);
-                let d = libm::sqrtf(0.25 * (a - c) * (a - c) + b * b);
+                let d = sqrt_nonneg(0.25 * (a - c) * (a - c) + b * b);
                 let (e1, e2) = (m + d, m - d);
                 let small_first = e1.abs() <= e2.abs();
                 let l1 = if small_first { e1 } else { e2 };
@@ -379,8 +396,8 @@ pub fn frangi<const W: usize, const H: usize>(
                 let f = exp_neg(-rb * rb / two_beta2);
                 *sh = if l2 < 0.0 { f } else { 0.0 };
                 *st = s2;
-                max_s2 = max_s2.max(s2);
             }
+            max_s2 = strength.iter().fold(max_s2, |m, &v| m.max(v));
             if two_kappa2 > 0.0 {
                 // Off-centre penalty: σ·|∇| is small against |λ2| on a ridge's centre line and
                 // large beside a step edge. |λ2| ≥ sqrt(S²/2).
@@ -476,6 +493,18 @@ mod tests {
         assert!(exp_neg(f32::NAN) < 1e-37);
         assert!(exp_neg(f32::NEG_INFINITY) < 1e-37);
         assert_eq!(exp_neg(0.0), 1.0);
+    }
+
+    #[test]
+    fn sqrt_nonneg_matches_libm() {
+        let mut x = 1e-30f32;
+        while x < 1e30 {
+            let (a, b) = (sqrt_nonneg(x), libm::sqrtf(x));
+            assert!((a - b).abs() <= 1e-6 * b, "{x}: {a} vs {b}");
+            x *= 1.37;
+        }
+        assert_eq!(sqrt_nonneg(0.0), 0.0);
+        assert_eq!(sqrt_nonneg(-1.0), 0.0);
     }
 
     #[test]
