@@ -13,6 +13,7 @@
 //! Every stage is timed with the caller's [`Clock`]; [`StageTimings`] holds the figures.
 
 use crate::clock::Clock;
+use crate::components::ComponentsWorkspace;
 use crate::enhance::{enhance, EnhanceError, EnhanceParams, EnhanceWorkspace};
 use crate::equalize::{EqualizeError, EqualizeWorkspace, MidwayParams, MidwayState};
 use crate::geometry::BiplaneGeometry;
@@ -25,7 +26,8 @@ use crate::reconstruct::{
 };
 use crate::refine::{refine_paths, RefineParams, RefineWorkspace};
 use crate::segment::{
-    SegmentError, Segmenter, VesselnessParams, VesselnessSegmenter, VesselnessWorkspace,
+    field_of_view_outside, FovParams, SegmentError, Segmenter, VesselnessParams,
+    VesselnessSegmenter, VesselnessWorkspace,
 };
 use crate::skeleton::{skeletonize, SkeletonError, SkeletonParams, SkeletonWorkspace};
 use core::fmt;
@@ -98,6 +100,9 @@ pub struct ReconstructorParams {
     pub enhance: EnhanceParams,
     /// Model-free vesselness segmentation.
     pub vesselness: VesselnessParams,
+    /// Detection of a circular field of view's dark surround (collimation), kept out of the
+    /// segmentation.
+    pub fov: FovParams,
     /// Thinning, pruning and small-component removal.
     pub skeleton: SkeletonParams,
     /// Sub-pixel refinement of the paths.
@@ -183,6 +188,17 @@ pub struct ViewWorkspace<const W: usize, const H: usize> {
     skeleton_ws: SkeletonWorkspace<W, H>,
     graph_ws: GraphWorkspace<W, H>,
     refine_ws: RefineWorkspace,
+    fov_dark: Mask<W, H>,
+    fov_scratch: Mask<W, H>,
+    fov_comps: ComponentsWorkspace<W, H>,
+}
+
+impl<const W: usize, const H: usize> ViewWorkspace<W, H> {
+    /// The vesselness segmenter's workspace of the last run (its response, thresholds, peak and
+    /// field of view), for diagnostics and overlays.
+    pub fn vesselness(&self) -> &VesselnessWorkspace<W, H> {
+        &self.vesselness_ws
+    }
 }
 
 /// Scratch of the whole pipeline: the two views' workspaces, the equaliser's and the matcher's.
@@ -251,6 +267,15 @@ impl BiplaneReconstructor {
         vw: &mut ViewWorkspace<W, H>,
         clock: &C,
     ) -> Result<(ViewTimings, ViewSummary), PipelineError> {
+        // The surround of a circular field of view, found on the equalised frame.
+        field_of_view_outside(
+            &vw.equalized,
+            &self.params.fov,
+            &mut vw.fov_dark,
+            &mut vw.fov_scratch,
+            &mut vw.fov_comps,
+            &mut vw.vesselness_ws.outside_fov,
+        );
         let (mut parts, vesselness_ws) = split(vw);
         let mut seg = VesselnessSegmenter {
             params: self.params.vesselness,
@@ -412,6 +437,7 @@ fn split<const W: usize, const H: usize>(
         skeleton_ws,
         graph_ws,
         refine_ws,
+        ..
     } = vw;
     (
         ViewParts {

@@ -79,6 +79,13 @@ pub struct VesselnessParams {
     /// A mask covering more than this fraction of the field of view is noise, not vessels: the
     /// result is then empty. Default 0.25 (angiograms show well below 15 % vessel).
     pub max_vessel_fraction: f32,
+    /// The strongest vesselness answer (before normalisation; Frangi's `c` makes it absolute)
+    /// below which the view holds no vessel and the mask is empty. Without this floor the
+    /// normalised response always has a "strongest ridge", and Otsu splits a vessel-free view
+    /// (a smooth gradient, the trace of the de-haze) into a vessel. Default 0.3: smooth vessel-free
+    /// views peak at 0.25-0.34, the faintest of the 40 real angiograms at 0.42, simulated views
+    /// at 0.5 and above.
+    pub min_peak_response: f32,
 }
 
 impl VesselnessParams {
@@ -90,6 +97,7 @@ impl VesselnessParams {
             min_component_px: 40,
             fov_margin_px: 4,
             max_vessel_fraction: 0.25,
+            min_peak_response: 0.3,
         }
     }
 }
@@ -116,6 +124,8 @@ pub struct VesselnessWorkspace<const W: usize, const H: usize> {
     hist: Histogram,
     /// Otsu thresholds of the last call (the first `classes − 1` are valid).
     pub thresholds: [f32; MAX_OTSU_CLASSES - 1],
+    /// The strongest vesselness answer of the last call, before normalisation.
+    pub peak_response: f32,
 }
 
 impl<const W: usize, const H: usize> VesselnessWorkspace<W, H> {
@@ -132,6 +142,7 @@ impl<const W: usize, const H: usize> VesselnessWorkspace<W, H> {
             comps: ComponentsWorkspace::new(),
             hist: Histogram::new(),
             thresholds: [0.0; MAX_OTSU_CLASSES - 1],
+            peak_response: 0.0,
         }
     }
 }
@@ -233,8 +244,9 @@ impl<const W: usize, const H: usize> Segmenter<W, H> for VesselnessSegmenter<'_,
             }
             peak = peak.max(*r);
         }
-        if peak <= 0.0 {
-            return Ok(()); // no ridge at all: no vessel
+        ws.peak_response = peak;
+        if peak <= 0.0 || peak < p.min_peak_response {
+            return Ok(()); // no ridge, or none strong enough: no vessel
         }
         for r in ws.response.as_mut_slice() {
             *r /= peak;

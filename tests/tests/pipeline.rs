@@ -92,7 +92,7 @@ fn zero_alloc_pipeline_reconstruct() {
 }
 
 #[test]
-fn blank_frames_are_errors_not_centerlines() {
+fn blank_and_vessel_free_frames_give_no_centerline() {
     let c = case(Kind::Phantom, 4);
     let g = geometry(&c);
     let rec = BiplaneReconstructor::default();
@@ -105,4 +105,24 @@ fn blank_frames_are_errors_not_centerlines() {
         assert!(matches!(r, Err(PipelineError::Equalize(_))), "{r:?}");
         assert!(out.is_empty());
     }
+    // A smooth ramp, and the same ramp with detector noise (different in each view): no vessel.
+    let mut ramp = boxed_zeroed::<Image<u16, W, H>>();
+    let mut noisy = [boxed_zeroed::<Image<u16, W, H>>(), boxed_zeroed()];
+    let mut h = 0x9e37_79b9_7f4a_7c15u64;
+    for (y, row) in ramp.rows_mut().iter_mut().enumerate() {
+        for (x, p) in row.iter_mut().enumerate() {
+            *p = (20_000 + 40 * x + 30 * y) as u16;
+            for n in noisy.iter_mut() {
+                h ^= h << 13;
+                h ^= h >> 7;
+                h ^= h << 17;
+                let e = (h % 601) as i64 - 300;
+                n.set(x, y, (*p as i64 + e) as u16);
+            }
+        }
+    }
+    let r = rec.reconstruct(&ramp, &ramp, &g, &mut ws, &NoClock, &mut out);
+    assert!(r.is_err() || out.is_empty(), "smooth ramp: {r:?}");
+    let r = rec.reconstruct(&noisy[0], &noisy[1], &g, &mut ws, &NoClock, &mut out);
+    assert!(r.is_err() || out.is_empty(), "noisy ramp: {r:?}");
 }
