@@ -12,7 +12,7 @@ use nalgebra::Point3;
 use vesselnav_core::assignment::AssignmentWorkspace;
 use vesselnav_core::config::{MAX_ASSIGNMENT, PIPELINE_HEIGHT, PIPELINE_WIDTH};
 use vesselnav_core::geometry::Camera;
-use vesselnav_core::image::ImageF32;
+use vesselnav_core::image::{ImageF32, ImageU16};
 
 /// Scene image width (the pipeline's working size).
 pub const W: usize = PIPELINE_WIDTH;
@@ -45,8 +45,15 @@ pub const SOURCE_TO_ISO_MM: f64 = 750.0;
 /// A biplane pair looking at the isocentre (world origin): plane A frontal, plane B lateral
 /// (rotated 90° about the world y axis), both with the principal point at the image centre.
 pub fn biplane() -> (Camera, Camera) {
-    let c = (W as f64 - 1.0) / 2.0;
-    let k = [[FOCAL_PX, 0.0, c], [0.0, FOCAL_PX, c], [0.0, 0.0, 1.0]];
+    biplane_sized(W)
+}
+
+/// [`biplane`] for `size × size` images (the focal length scaled with the image, so the same
+/// world is seen at another resolution).
+pub fn biplane_sized(size: usize) -> (Camera, Camera) {
+    let c = (size as f64 - 1.0) / 2.0;
+    let f = FOCAL_PX * size as f64 / W as f64;
+    let k = [[f, 0.0, c], [0.0, f, c], [0.0, 0.0, 1.0]];
     let t = [0.0, 0.0, SOURCE_TO_ISO_MM];
     let ra = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
     let rb = [[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]];
@@ -197,4 +204,89 @@ pub fn assignment_problem(ws: &mut AssignmentWorkspace) -> f64 {
         total += ws.cost(r, best);
     }
     total
+}
+
+// ---------------------------------------------------------------------------------------------
+// A biplane pair of the centerline curve, for the whole pipeline
+
+/// Radius of the simulated vessel in [`biplane_frames`], pixels of a `W`-wide image (scaled with
+/// the frame size).
+pub const FRAME_VESSEL_RADIUS_PX: f64 = 3.0;
+/// Points sampled along [`frame_curve_point`]'s curve by [`biplane_frames`].
+pub const FRAME_CURVE_POINTS: usize = 121;
+
+/// Point `i` of `n` along the 3D curve drawn by [`biplane_frames`] (millimetres): about 80 mm
+/// long, mostly along `y` (across the epipolar lines of [`biplane`], which run along rows) and
+/// bending in both `x` and `z`, so both views see it without foreshortening.
+pub fn frame_curve_point(i: usize, n: usize) -> Point3<f64> {
+    let s = i as f64 / (n.max(2) - 1) as f64 * 2.0 - 1.0;
+    Point3::new(
+        14.0 * s * s - 7.0 + 6.0 * s,
+        34.0 * s,
+        12.0 * s * s * s - 8.0 * s + 3.0,
+    )
+}
+
+/// Raw 16-bit frames (vessels dark) of [`frame_curve_point`]'s curve seen by [`biplane`]'s two
+/// views: a sloping background with hash noise and a tube of radius [`FRAME_VESSEL_RADIUS_PX`]
+/// darkened by its chord length. The whole pipeline must find the curve in both and triangulate
+/// it back to within about a millimetre.
+pub fn biplane_frames<const FW: usize, const FH: usize>(
+    a: &mut ImageU16<FW, FH>,
+    b: &mut ImageU16<FW, FH>,
+) {
+    let (ca, cb) = biplane_sized(FW);
+    let r = FRAME_VESSEL_RADIUS_PX * FW as f64 / W as f64;
+    for (view, (img, cam)) in [(a, &ca), (b, &cb)].into_iter().enumerate() {
+        for (y, row) in img.rows_mut().iter_mut().enumerate() {
+            for (x, p) in row.iter_mut().enumerate() {
+                let n = unit((view * FW * FH + y * FW + x) as u32) - 0.5;
+                let (u, v) = (
+                    x as f32 * W as f32 / FW as f32,
+                    y as f32 * H as f32 / FH as f32,
+                );
+                *p = (36_000.0 + 40.0 * u + 25.0 * v + 600.0 * n) as u16;
+            }
+        }
+        for i in 1..FRAME_CURVE_POINTS {
+            let (p0, p1) = match (
+                cam.project(&frame_curve_point(i - 1, FRAME_CURVE_POINTS)),
+                cam.project(&frame_curve_point(i, FRAME_CURVE_POINTS)),
+            ) {
+                (Ok(p0), Ok(p1)) => (p0, p1),
+                _ => continue,
+            };
+            let (x0, x1) = (p0.x.min(p1.x) - r - 1.0, p0.x.max(p1.x) + r + 1.0);
+            let (y0, y1) = (p0.y.min(p1.y) - r - 1.0, p0.y.max(p1.y) + r + 1.0);
+            let d = p1 - p0;
+            let len2 = d.norm_squared().max(1e-12);
+            for y in (y0.max(0.0) as usize)..=(y1.min((FH - 1) as f64) as usize) {
+                for x in (x0.max(0.0) as usize)..=(x1.min((FW - 1) as f64) as usize) {
+                    let q = nalgebra::Point2::new(x as f64, y as f64);
+                    let t = ((q - p0).dot(&d) / len2).clamp(0.0, 1.0);
+                    let dist = (q - (p0 + d * t)).norm();
+                    if dist < r {
+                        let chord = nalgebra::ComplexField::sqrt(r * r - dist * dist) / r;
+                        let v = (f64::from(img.rows()[y][x]) * (1.0 - 0.35 * chord)) as u16;
+                        if v < img.rows()[y][x] {
+                            img.set(x, y, v);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Distance of `p` (millimetres) to [`frame_curve_point`]'s curve, sampled finely.
+pub fn distance_to_curve(p: &Point3<f64>) -> f64 {
+    let n = 4 * FRAME_CURVE_POINTS;
+    let mut best = f64::INFINITY;
+    for i in 1..n {
+        let (a, b) = (frame_curve_point(i - 1, n), frame_curve_point(i, n));
+        let d = b - a;
+        let t = ((p - a).dot(&d) / d.norm_squared().max(1e-12)).clamp(0.0, 1.0);
+        best = best.min((p - (a + d * t)).norm());
+    }
+    best
 }

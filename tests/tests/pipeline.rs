@@ -126,3 +126,39 @@ fn blank_and_vessel_free_frames_give_no_centerline() {
     let r = rec.reconstruct(&noisy[0], &noisy[1], &g, &mut ws, &NoClock, &mut out);
     assert!(r.is_err() || out.is_empty(), "noisy ramp: {r:?}");
 }
+
+#[test]
+fn zero_alloc_pipeline_scene() {
+    // The scene the MCU harness reconstructs: the same answer on the host, without the heap.
+    use vesselnav_core::image::ImageU16;
+    use vesselnav_tests::scenes;
+    let mut fa = boxed_zeroed::<ImageU16<W, H>>();
+    let mut fb = boxed_zeroed::<ImageU16<W, H>>();
+    scenes::biplane_frames(&mut fa, &mut fb);
+    let (a, b) = scenes::biplane();
+    let g = BiplaneGeometry { a, b };
+    let rec = BiplaneReconstructor::default();
+    let mut ws = boxed_zeroed::<ReconstructorWorkspace<W, H>>();
+    let mut out = boxed_zeroed::<Reconstruction>();
+    let r = assert_no_alloc("BiplaneReconstructor::reconstruct (scene)", || {
+        rec.reconstruct(&fa, &fb, &g, &mut ws, &NoClock, &mut out)
+    });
+    assert!(r.is_ok(), "{r:?}");
+    let pts = out.all_points();
+    assert!(pts.len() > 120, "{} points", pts.len());
+    let mean: f64 = pts
+        .iter()
+        .map(|p| {
+            let x = nalgebra::Point3::new(p.x_mm[0] as f64, p.x_mm[1] as f64, p.x_mm[2] as f64);
+            scenes::distance_to_curve(&x)
+        })
+        .sum::<f64>()
+        / pts.len() as f64;
+    eprintln!(
+        "scene: {} points, mean {mean:.3} mm, workspace {} KiB, reconstruction {} KiB",
+        pts.len(),
+        std::mem::size_of::<ReconstructorWorkspace<W, H>>() / 1024,
+        std::mem::size_of::<Reconstruction>() / 1024
+    );
+    assert!(mean < 0.3, "mean distance {mean} mm");
+}

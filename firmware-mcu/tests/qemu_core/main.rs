@@ -14,6 +14,7 @@ mod components;
 mod geometry;
 mod image;
 mod matching;
+mod pipeline;
 #[path = "../../../tests/src/scenes.rs"]
 mod scenes;
 mod skeleton;
@@ -31,5 +32,6 @@ fn main() -> ! {
         matching::CHECKS,
         geometry::CHECKS,
         skeleton::CHECKS,
+        pipeline::CHECKS,
     ])
 }

@@ -1,0 +1,50 @@
+//! `core::pipeline` on the MCU: the whole biplane reconstruction of the scene's pair
+//! (equalisation, both views' 2D chains, matching, triangulation), checked against the curve it
+//! was drawn from. At 128×128: the 256×256 pipeline's workspace (about 18 MiB) does not fit the
+//! board's 16 MiB PSRAM; the code run is the same, generic over the size.
+
+use crate::scenes;
+use core::hint::black_box;
+use vesselnav_core::clock::NoClock;
+use vesselnav_core::geometry::BiplaneGeometry;
+use vesselnav_core::image::ImageU16;
+use vesselnav_core::pipeline::{BiplaneReconstructor, ReconstructorWorkspace};
+use vesselnav_core::reconstruct::Reconstruction;
+use vesselnav_firmware_mcu::{ensure, require, Arena, Check, CheckResult, Meter};
+
+/// Frame side of the check.
+const N: usize = 128;
+
+pub const CHECKS: &[Check] = &[Check::new("pipeline::reconstruct", reconstruct)];
+
+fn reconstruct(m: &mut Meter, a: &Arena) -> CheckResult {
+    let fa = a.zeroed::<ImageU16<N, N>>()?;
+    let fb = a.zeroed::<ImageU16<N, N>>()?;
+    scenes::biplane_frames(fa, fb);
+    let (ca, cb) = scenes::biplane_sized(N);
+    let geom = BiplaneGeometry { a: ca, b: cb };
+    let ws = a.zeroed::<ReconstructorWorkspace<N, N>>()?;
+    let out = a.zeroed::<Reconstruction>()?;
+    let rec = BiplaneReconstructor::default();
+    let r = m.measure("pipeline::reconstruct (128x128 pair)", || {
+        rec.reconstruct(black_box(&*fa), black_box(&*fb), &geom, ws, &NoClock, out)
+    });
+    require(r.ok(), "reconstruct failed")?;
+    ensure!(out.num_branches() > 0, "no branch");
+    let pts = out.all_points();
+    ensure!(pts.len() > 100, "too few points");
+    let mut sum = 0.0;
+    for p in pts {
+        let x = nalgebra::Point3::new(
+            f64::from(p.x_mm[0]),
+            f64::from(p.x_mm[1]),
+            f64::from(p.x_mm[2]),
+        );
+        sum += scenes::distance_to_curve(&x);
+    }
+    ensure!(
+        sum / (pts.len() as f64) < 0.3,
+        "mean distance to the curve above 0.3 mm"
+    );
+    Ok(())
+}
