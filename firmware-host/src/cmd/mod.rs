@@ -6,6 +6,7 @@ pub mod endo_pulse;
 pub mod eval_recon;
 pub mod eval_seg;
 pub mod reconstruct;
+pub mod replay;
 pub mod segment;
 pub mod sim_realism;
 pub mod simulate;
