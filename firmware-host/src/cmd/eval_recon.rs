@@ -25,6 +25,9 @@ pub struct Args {
     /// Write the per-case figures as JSON.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
+    /// Also print each case's matching and triangulation statistics.
+    #[arg(long)]
+    pub verbose: bool,
 }
 
 /// Figures of one case.
@@ -251,6 +254,17 @@ pub fn run(args: &Args) -> CliResult {
     let mut results = Vec::new();
     for d in &dirs {
         let r = eval_case(d, &mut rec, args.out.as_deref())?;
+        if args.verbose {
+            let ws = &rec.workspace;
+            eprintln!(
+                "{}: paths A {} B {}; {:?}; {:?}",
+                r.case,
+                ws.views[0].paths.num_paths(),
+                ws.views[1].paths.num_paths(),
+                ws.match_stats,
+                ws.recon_stats
+            );
+        }
         match &r.error {
             Some(e) => eprintln!("{}: {} FAILED: {e}", r.case, r.kind),
             None => eprintln!(
