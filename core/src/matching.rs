@@ -105,6 +105,15 @@ pub struct MatchParams {
     /// Cost bonus of a pair of paths per consistent anchor (default 0.5: a pair whose tips are
     /// anchored to each other is preferred over any pair that merely covers the same epipolar band).
     pub anchor_bonus: f32,
+    /// After the rounds, run an overlap pass (default `false`): the points of A left unmatched
+    /// are set aside and the matched ones offered again to the paths of B that found no partner,
+    /// every new pair attaching to the tree in 3D and aligning at least
+    /// [`Self::seed_min_points`] points over [`Self::seed_min_coverage`] of its B path. Vessels
+    /// superposed in view A share its points, so each can find its own B partner. On the
+    /// simulated phantoms (seeds 1-3) it raises coverage from 46% to 58% but the mean error from
+    /// 0.30 to 0.49 mm: where several vessels overlap in A, a B branch may align with the wrong
+    /// strand of A in the same epipolar band.
+    pub reuse_overlaps: bool,
     /// Shape context of the tips (default: 5 radial × 12 angular bins, paper A).
     pub shape_context: ShapeContextParams,
     /// Triangulation used by the re-projection check.
@@ -131,6 +140,7 @@ impl Default for MatchParams {
             ambiguity_sin: 0.2,
             anchor_tol_px: 4.0,
             anchor_bonus: 0.5,
+            reuse_overlaps: false,
             shape_context: ShapeContextParams::default(),
             triangulate: TriangulateParams::DEFAULT,
         }
@@ -387,6 +397,8 @@ pub struct MatchWorkspace {
     /// Cached smaller coverage and aligned point count of each pair (seed test).
     pub(crate) pair_cov_min: [[f32; MAX_PATHS]; MAX_PATHS],
     pub(crate) pair_matched: [[u16; MAX_PATHS]; MAX_PATHS],
+    /// Cached coverage of the B path of each pair (overlap pass).
+    pub(crate) pair_cov_b: [[f32; MAX_PATHS]; MAX_PATHS],
     pub(crate) pair_candidate: [[bool; MAX_PATHS]; MAX_PATHS],
     pub(crate) dirty_a: [bool; MAX_PATHS],
     pub(crate) dirty_b: [bool; MAX_PATHS],
@@ -431,6 +443,7 @@ impl MatchWorkspace {
             pair_cache: [[PairCache::EMPTY; MAX_PATHS]; MAX_PATHS],
             pair_cov_min: [[0.0; MAX_PATHS]; MAX_PATHS],
             pair_matched: [[0; MAX_PATHS]; MAX_PATHS],
+            pair_cov_b: [[0.0; MAX_PATHS]; MAX_PATHS],
             pair_candidate: [[false; MAX_PATHS]; MAX_PATHS],
             dirty_a: [false; MAX_PATHS],
             dirty_b: [false; MAX_PATHS],
@@ -492,9 +505,65 @@ pub fn match_views(
     }
     ws.dirty_a[..na].fill(true);
     ws.dirty_b[..nb].fill(true);
+    run_rounds(a, b, &epi, params, margin, false, ws, out, &mut stats)?;
+    if params.reuse_overlaps && !out.is_empty() {
+        // Overlap pass: vessels superposed in view A share its points, so A's claims are
+        // offered again (and its unmatched points set aside); B's claims stay.
+        let end_a = ws.view_a.range(na - 1).end;
+        for u in ws.view_a.used[..end_a].iter_mut() {
+            *u = !*u;
+        }
+        for i in 0..na {
+            for j in 0..nb {
+                ws.pair_valid[i][j] = false;
+                ws.pair_deferred[i][j] = false;
+                ws.pair_cache[i][j] = PairCache::EMPTY;
+            }
+        }
+        // Only paths of B left wholly unmatched look for a partner among A's shared points.
+        for p in out.pairs() {
+            for row in ws.pair_candidate[..na].iter_mut() {
+                row[usize::from(p.path_b)] = false;
+            }
+        }
+        ws.dirty_a[..na].fill(true);
+        ws.dirty_b[..nb].fill(true);
+        run_rounds(a, b, &epi, params, margin, true, ws, out, &mut stats)?;
+    }
+    finish_stats(a, b, out, &mut stats);
+    Ok(stats)
+}
+
+/// The rounds of pair assignment until nothing more is accepted (at most
+/// [`MatchParams::max_rounds`]); in the `overlap` pass no pair starts a new part of the tree.
+#[allow(clippy::too_many_arguments)]
+fn run_rounds(
+    a: &PathSet,
+    b: &PathSet,
+    epi: &prepare::Epipolar,
+    params: &MatchParams,
+    margin: f64,
+    overlap: bool,
+    ws: &mut MatchWorkspace,
+    out: &mut Matches,
+    stats: &mut MatchStats,
+) -> Result<(), MatchError> {
+    let (na, nb) = (a.num_paths(), b.num_paths());
     for round in 0..params.max_rounds {
         stats.rounds += 1;
-        evaluate_dirty(a, b, params, margin, ws, &mut stats);
+        evaluate_dirty(a, b, params, margin, ws, stats);
+        if overlap {
+            // A shared stretch of A must be matched over a seed's length to count.
+            for i in 0..na {
+                for j in 0..nb {
+                    if usize::from(ws.pair_matched[i][j]) < params.seed_min_points
+                        || ws.pair_cov_b[i][j] < params.seed_min_coverage
+                    {
+                        ws.pair_valid[i][j] = false;
+                    }
+                }
+            }
+        }
         ws.assign.reset(na, nb).map_err(MatchError::Assignment)?;
         for i in 0..na {
             for j in 0..nb {
@@ -510,19 +579,20 @@ pub fn match_views(
         let ctx = Ctx {
             a,
             nb,
-            epi: &epi,
+            epi,
             params,
             margin,
             round,
         };
         // Grow from what is matched; seeds only start the tree or a part that does not attach.
-        let (mut accepted, rejected) = accept_round(&ctx, out.is_empty(), ws, out, &mut stats)?;
-        if accepted == 0 && rejected == 0 && !out.is_empty() {
-            accepted = accept_round(&ctx, true, ws, out, &mut stats)?.0;
+        let seeds = out.is_empty() && !overlap;
+        let (mut accepted, rejected) = accept_round(&ctx, seeds, ws, out, stats)?;
+        if accepted == 0 && rejected == 0 && !out.is_empty() && !overlap {
+            accepted = accept_round(&ctx, true, ws, out, stats)?.0;
         }
         if accepted == 0 && out.is_empty() {
             // No seed at all: start from the single cheapest pair rather than from nothing.
-            accepted = accept_cheapest(&ctx, ws, out, &mut stats)?;
+            accepted = accept_cheapest(&ctx, ws, out, stats)?;
         }
         if accepted > 0 {
             // New matches may let deferred pairs attach now.
@@ -538,8 +608,7 @@ pub fn match_views(
             break;
         }
     }
-    finish_stats(a, b, out, &mut stats);
-    Ok(stats)
+    Ok(())
 }
 
 fn finish_stats(a: &PathSet, b: &PathSet, out: &Matches, stats: &mut MatchStats) {

@@ -480,3 +480,49 @@ proptest::proptest! {
         });
     }
 }
+
+/// The overlap pass only adds pairs: everything the rounds matched stays, the B arcs of
+/// different pairs stay disjoint, and every pair stays ordered and within the epipolar band.
+#[test]
+fn overlap_pass_only_adds_pairs() {
+    big_stack(|| {
+        let mut buf = Buffers::new();
+        let on = MatchParams {
+            reuse_overlaps: true,
+            ..MatchParams::default()
+        };
+        for seed in 1..7 {
+            let c = case(seed, 90.0, CLEAN);
+            let base = match_views(
+                &c.a,
+                &c.b,
+                &c.geom,
+                &MatchParams::default(),
+                &mut buf.ws,
+                &mut buf.m,
+            )
+            .unwrap();
+            let first: Vec<_> = buf.m.pairs().to_vec();
+            let more = match_views(&c.a, &c.b, &c.geom, &on, &mut buf.ws, &mut buf.m).unwrap();
+            assert!(more.correspondences >= base.correspondences, "seed {seed}");
+            assert_eq!(&buf.m.pairs()[..first.len()], &first[..], "seed {seed}");
+            let mut arcs: Vec<(u16, f32, f32)> = Vec::new();
+            for (i, p) in buf.m.pairs().iter().enumerate() {
+                let cs = buf.m.correspondences(i);
+                let (s0, s1) = (cs[0].s_b, cs[cs.len() - 1].s_b);
+                arcs.push((p.path_b, s0.min(s1), s0.max(s1)));
+                for x in cs {
+                    assert!(x.reproj_px <= on.max_reproj_px);
+                }
+            }
+            for (k, x) in arcs.iter().enumerate() {
+                for y in &arcs[k + 1..] {
+                    assert!(
+                        x.0 != y.0 || x.2 < y.1 || y.2 < x.1,
+                        "seed {seed}: {x:?} {y:?}"
+                    );
+                }
+            }
+        }
+    });
+}

@@ -57,6 +57,7 @@ pub(super) fn evaluate_dirty(
                 {
                     ws.pair_cost[i][j] = cost;
                     ws.pair_cov_min[i][j] = r.cov_a.min(r.cov_b);
+                    ws.pair_cov_b[i][j] = r.cov_b;
                     ws.pair_matched[i][j] = r.matched as u16;
                     ws.pair_valid[i][j] = true;
                 }
