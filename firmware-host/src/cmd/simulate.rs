@@ -29,6 +29,9 @@ pub struct Args {
     /// instead of a random tree; its coordinates are kept and the isocentre moves to its centre.
     #[arg(long)]
     pub tree: Option<PathBuf>,
+    /// Lumen radius for a `--tree` file without a radius array, millimetres.
+    #[arg(long, value_name = "MM")]
+    pub tree_radius_mm: Option<f64>,
     /// Seed of every random choice: the same seed gives the same bytes.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -92,7 +95,7 @@ pub fn params(args: &Args) -> CliResult<CaseParams> {
     p.carm.b.primary_deg = args.primary_b;
     p.carm.b.secondary_deg = args.secondary_b;
     if let Some(path) = &args.tree {
-        let tree = vtk::read(path).map_err(cli_err)?;
+        let tree = vtk::read_with_radius(path, args.tree_radius_mm).map_err(cli_err)?;
         p.kind = Kind::File;
         p.custom_tree = Some(tree);
     }

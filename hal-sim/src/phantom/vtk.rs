@@ -145,6 +145,16 @@ fn offset_cells(
 
 /// Parses the text of a legacy ASCII VTK centerline file.
 pub fn parse(text: &str) -> Result<VesselTree, VtkError> {
+    parse_with_radius(text, None)
+}
+
+/// As [`parse`], but a file without a radius array gets `default_radius_mm` at every point
+/// (centerlines exported without radii, such as the XCAT phantom's). A file with radii keeps
+/// them. `None` makes a missing radius array an error.
+pub fn parse_with_radius(
+    text: &str,
+    default_radius_mm: Option<f64>,
+) -> Result<VesselTree, VtkError> {
     let mut lines = text.lines();
     let header = lines.next().unwrap_or("");
     if !header.starts_with("# vtk DataFile") {
@@ -288,7 +298,11 @@ pub fn parse(text: &str) -> Result<VesselTree, VtkError> {
             other => return Err(VtkError::Malformed(format!("unexpected keyword {other:?}"))),
         }
     }
-    let radii = radii.ok_or(VtkError::NoRadii)?;
+    let radii = match (radii, default_radius_mm) {
+        (Some(r), _) => r,
+        (None, Some(d)) if d > 0.0 && d.is_finite() => vec![d; points.len()],
+        (None, _) => return Err(VtkError::NoRadii),
+    };
     if radii.len() != points.len() {
         return Err(VtkError::Malformed(format!(
             "{} radii for {} points",
@@ -332,10 +346,19 @@ pub fn parse(text: &str) -> Result<VesselTree, VtkError> {
 
 /// Reads a centerline file (see the module documentation).
 pub fn read(path: impl AsRef<Path>) -> Result<VesselTree, VtkError> {
+    read_with_radius(path, None)
+}
+
+/// Reads a centerline file, with a default radius for files without one (see
+/// [`parse_with_radius`]).
+pub fn read_with_radius(
+    path: impl AsRef<Path>,
+    default_radius_mm: Option<f64>,
+) -> Result<VesselTree, VtkError> {
     let path = path.as_ref();
     let text = std::fs::read_to_string(path)
         .map_err(|e| VtkError::Io(format!("{}: {e}", path.display())))?;
-    parse(&text)
+    parse_with_radius(&text, default_radius_mm)
 }
 
 #[cfg(test)]
@@ -346,6 +369,19 @@ mod tests {
         POINTS 5 float\n0 0 0  0 10 0  0 20 0  1 10 0  8 14 0\n\
         LINES 2 7\n3 0 1 2\n2 3 4\n\
         POINT_DATA 5\nSCALARS radii float 1\nLOOKUP_TABLE default\n2 1.8 1.6 1.0 0.8\n";
+
+    #[test]
+    fn default_radius_fills_a_file_without_radii() {
+        let text = "# vtk DataFile Version 2.0\nc\nASCII\nDATASET POLYDATA\nPOINTS 3 float\n0 0 0 1 0 0 2 0 0\nLINES 1 4\n3 0 1 2\n";
+        assert!(matches!(parse(text), Err(VtkError::NoRadii)));
+        assert!(matches!(
+            parse_with_radius(text, Some(-1.0)),
+            Err(VtkError::NoRadii)
+        ));
+        let t = parse_with_radius(text, Some(1.5)).unwrap();
+        assert_eq!(t.branches.len(), 1);
+        assert_eq!(t.branches[0].radii, vec![1.5; 3]);
+    }
 
     #[test]
     fn reads_lines_radii_and_parents() {
