@@ -231,6 +231,20 @@ pub struct Correspondence {
     pub interpolated: bool,
 }
 
+impl Correspondence {
+    /// The all-zero correspondence, which fills unused slots of fixed-capacity arrays.
+    pub const ZERO: Self = Self {
+        index_a: 0,
+        pa: [0.0; 2],
+        pb: [0.0; 2],
+        s_b: 0.0,
+        epipolar_px: 0.0,
+        reproj_px: 0.0,
+        confidence: 0.0,
+        interpolated: false,
+    };
+}
+
 /// A matched pair of paths and where its correspondences are stored.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -271,16 +285,7 @@ impl Default for Matches {
 impl Matches {
     /// An empty set (usable in a `static`).
     pub const fn new() -> Self {
-        const C: Correspondence = Correspondence {
-            index_a: 0,
-            pa: [0.0; 2],
-            pb: [0.0; 2],
-            s_b: 0.0,
-            epipolar_px: 0.0,
-            reproj_px: 0.0,
-            confidence: 0.0,
-            interpolated: false,
-        };
+        const C: Correspondence = Correspondence::ZERO;
         const P: MatchedPair = MatchedPair {
             path_a: 0,
             path_b: 0,
@@ -419,16 +424,7 @@ impl Default for MatchWorkspace {
 impl MatchWorkspace {
     /// An empty workspace (usable in a `static`).
     pub const fn new() -> Self {
-        const C: Correspondence = Correspondence {
-            index_a: 0,
-            pa: [0.0; 2],
-            pb: [0.0; 2],
-            s_b: 0.0,
-            epipolar_px: 0.0,
-            reproj_px: 0.0,
-            confidence: 0.0,
-            interpolated: false,
-        };
+        const C: Correspondence = Correspondence::ZERO;
         Self {
             view_a: prepare::ViewData::new(),
             view_b: prepare::ViewData::new(),
