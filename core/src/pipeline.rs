@@ -152,6 +152,18 @@ pub struct StageTimings {
     pub total_us: u64,
 }
 
+impl StageTimings {
+    /// Sum of every stage, both views included: what one core spends, whether or not the views
+    /// ran in parallel.
+    pub fn stages_sum_us(&self) -> u64 {
+        self.equalize_us
+            + self.views[0].total_us()
+            + self.views[1].total_us()
+            + self.matching_us
+            + self.reconstruct_us
+    }
+}
+
 /// What one view's chain produced, for overlays and diagnostics.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]

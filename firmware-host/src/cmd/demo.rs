@@ -55,6 +55,9 @@ pub struct PipelineReplay {
     geometry: BiplaneGeometry,
     /// Reports of the reconstructed pairs, in order.
     pub reports: Vec<RunReport>,
+    /// Whether the last pair handed to the pipeline was reconstructed (its workspace and output
+    /// then belong to the last centerline written).
+    pub last_ok: bool,
 }
 
 impl PipelineReplay {
@@ -64,6 +67,7 @@ impl PipelineReplay {
             rec: HostReconstructor::new(Default::default(), parallel),
             geometry,
             reports: Vec::new(),
+            last_ok: false,
         }
     }
 }
@@ -74,21 +78,20 @@ impl Reconstruct<W, H> for PipelineReplay {
         a: &ImageU16<W, H>,
         b: &ImageU16<W, H>,
     ) -> Result<Vec<Branch>, String> {
+        self.last_ok = false;
         let report = self
             .rec
             .run(a, b, &self.geometry)
             .map_err(|e| e.to_string())?;
         self.reports.push(report);
+        self.last_ok = true;
         Ok(to_centerline(&branches(&self.rec.output)))
     }
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
     v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+    centerline::percentile(&v, 0.5).unwrap_or(f64::NAN)
 }
 
 fn gray(w: u32, h: u32, px: Vec<u16>) -> GrayImage {
@@ -151,35 +154,32 @@ fn summarise(
         let gt = centerline::read_csv(&truth)?;
         rows.push((k, centerline::accuracy(&recon, &gt, &[], 1.0)));
     }
-    // Pictures of the last frame.
-    let last = recording.len() - 1;
-    let (pa, pb) = recording.load_frame_vec(last).map_err(cli_err)?;
-    let (w, h) = recording.size();
-    let images = [gray(w, h, pa), gray(w, h, pb)];
-    let file = recording.calibration();
-    let geometry = file.to_geometry().map_err(cli_err)?;
-    let inputs = Inputs::new(geometry, (w as usize, h as usize), &images[0], &images[1])?;
-    let mut rec = HostReconstructor::new(Default::default(), args.threads == 2);
-    rec.run(&inputs.a, &inputs.b, &inputs.geometry)
-        .map_err(|e| cli_err(format!("last frame: {e}")))?;
-    let recon = branches(&rec.output);
-    let truth_path = recording.dir().join(format!("gt/centerline_{last:06}.csv"));
-    let truth = centerline::read_csv(&truth_path).unwrap_or_default();
-    write_overlays(&args.out, &rec, &inputs, &images, &recon, &truth)?;
+    // Pictures of the last reconstructed pair, from the replay's own workspace (its skeletons
+    // and output are those of the last centerline written, when that pair was the last one).
+    let last = (0..recording.len())
+        .rev()
+        .find(|k| replay_dir.join(format!("centerline_{k:04}.csv")).is_file());
+    match last {
+        Some(last) if pipeline.last_ok => {
+            let (pa, pb) = recording.load_frame_vec(last).map_err(cli_err)?;
+            let (w, h) = recording.size();
+            let images = [gray(w, h, pa), gray(w, h, pb)];
+            let geometry = recording.calibration().to_geometry().map_err(cli_err)?;
+            let inputs = Inputs::new(geometry, (w as usize, h as usize), &images[0], &images[1])?;
+            let recon = branches(&pipeline.rec.output);
+            let truth_path = recording.dir().join(format!("gt/centerline_{last:06}.csv"));
+            let truth = centerline::read_csv(&truth_path).unwrap_or_default();
+            write_overlays(&args.out, &pipeline.rec, &inputs, &images, &recon, &truth)?;
+        }
+        _ => eprintln!("no pictures: the last pair gave no centerline"),
+    }
 
     // Timing: medians over the reconstructed pairs.
     let r = &pipeline.reports;
     let ms =
         |f: &dyn Fn(&RunReport) -> u64| median(r.iter().map(|x| f(x) as f64 / 1000.0).collect());
     let latency = ms(&|x| x.latency_us);
-    let seq = ms(&|x| {
-        let t = &x.timings;
-        t.equalize_us
-            + t.views[0].total_us()
-            + t.views[1].total_us()
-            + t.matching_us
-            + t.reconstruct_us
-    });
+    let seq = ms(&|x| x.timings.stages_sum_us());
     println!(
         "VesselNav demo: {} frames of a {:?} recording",
         report.frames, args.kind

@@ -130,8 +130,7 @@ pub fn timings_json(report: &RunReport) -> serde_json::Value {
     stages.insert("triangulate".into(), ms(t.reconstruct_us).into());
     serde_json::json!({
         "total_ms": ms(report.latency_us),
-        "sequential_ms": ms(t.equalize_us + t.views[0].total_us() + t.views[1].total_us()
-            + t.matching_us + t.reconstruct_us),
+        "sequential_ms": ms(t.stages_sum_us()),
         "stages": stages,
     })
 }
