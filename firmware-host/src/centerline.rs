@@ -194,11 +194,42 @@ pub fn accuracy(
     truth_visible: &[Vec<bool>],
     tolerance_mm: f64,
 ) -> Accuracy {
-    let mut d: Vec<f64> = recon
+    accuracy_with_distances(
+        &distances(recon, truth),
+        recon,
+        truth,
+        truth_visible,
+        tolerance_mm,
+    )
+}
+
+/// Distance of every reconstructed point (branches in order) to the true centerline, mm.
+pub fn distances(recon: &[Branch], truth: &[Branch]) -> Vec<f64> {
+    recon
         .iter()
         .flat_map(|b| b.points.iter())
         .map(|p| distance_to_branches(p, truth))
-        .collect();
+        .collect()
+}
+
+/// Nearest-rank percentile `q` in `[0, 1]` of ascending `sorted` values (`None` when empty).
+pub fn percentile(sorted: &[f64], q: f64) -> Option<f64> {
+    if sorted.is_empty() {
+        return None;
+    }
+    let i = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len()) - 1;
+    Some(sorted[i])
+}
+
+/// [`accuracy`] from the [`distances`] of `recon` to `truth`, already computed.
+pub fn accuracy_with_distances(
+    distances: &[f64],
+    recon: &[Branch],
+    truth: &[Branch],
+    truth_visible: &[Vec<bool>],
+    tolerance_mm: f64,
+) -> Accuracy {
+    let mut d = distances.to_vec();
     let points = d.len();
     d.sort_by(f64::total_cmp);
     let mean_mm = if d.is_empty() {
@@ -206,11 +237,7 @@ pub fn accuracy(
     } else {
         d.iter().sum::<f64>() / d.len() as f64
     };
-    let p95_mm = if d.is_empty() {
-        f64::NAN
-    } else {
-        d[((d.len() as f64 * 0.95).ceil() as usize).clamp(1, d.len()) - 1]
-    };
+    let p95_mm = percentile(&d, 0.95).unwrap_or(f64::NAN);
     let dense = densify(recon, 0.25);
     let (mut seen, mut covered) = (0usize, 0usize);
     for (bi, br) in truth.iter().enumerate() {
@@ -258,6 +285,15 @@ mod tests {
         assert_eq!(again[1].points, b[1].points);
         assert!(parse_csv("a,b\n").is_err());
         assert!(parse_csv("branch,index,x_mm,y_mm,z_mm\n0,0,nan,0,0\n").is_err());
+    }
+
+    #[test]
+    fn nearest_rank_percentiles() {
+        let v = [1.0, 2.0, 3.0, 4.0];
+        assert_eq!(percentile(&v, 0.5), Some(2.0));
+        assert_eq!(percentile(&v, 0.95), Some(4.0));
+        assert_eq!(percentile(&v, 0.0), Some(1.0));
+        assert_eq!(percentile(&[], 0.5), None);
     }
 
     #[test]

@@ -18,7 +18,7 @@
 //! same recording, faults and seed give the same centerline bytes; `latency_ms` is measured on the
 //! host and varies from run to run.
 
-use crate::centerline::{to_csv, Branch};
+use crate::centerline::{percentile, to_csv, Branch};
 use crate::error::{cli_err, CliResult};
 use embedded_hal::delay::DelayNs;
 use serde::Serialize;
@@ -111,13 +111,7 @@ impl Latency {
     pub fn of(ms: &[f64]) -> Self {
         let mut v = ms.to_vec();
         v.sort_by(f64::total_cmp);
-        let rank = |p: f64| -> f64 {
-            if v.is_empty() {
-                return 0.0;
-            }
-            let i = ((p * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1;
-            v[i]
-        };
+        let rank = |p: f64| percentile(&v, p).unwrap_or(0.0);
         Self {
             p50: rank(0.5),
             p99: rank(0.99),

@@ -168,12 +168,8 @@ pub fn eval_case(
         result.error = Some("empty reconstruction".into());
         return Ok(result);
     }
-    let acc = centerline::accuracy(&cl, &truth, &both, 1.0);
-    result.distances = cl
-        .iter()
-        .flat_map(|b| b.points.iter())
-        .map(|p| centerline::distance_to_branches(p, &truth))
-        .collect();
+    result.distances = centerline::distances(&cl, &truth);
+    let acc = centerline::accuracy_with_distances(&result.distances, &cl, &truth, &both, 1.0);
     result.mean_mm = acc.mean_mm;
     result.p95_mm = acc.p95_mm;
     result.coverage = acc.coverage;
@@ -204,11 +200,7 @@ pub fn case_dirs(dir: &Path) -> CliResult<Vec<PathBuf>> {
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let i = ((sorted.len() - 1) as f64 * q).round() as usize;
-    sorted[i]
+    centerline::percentile(sorted, q).unwrap_or(f64::NAN)
 }
 
 /// Prints the per-kind table and returns it as text.
