@@ -15,6 +15,7 @@
 //! - [`enhance`]: inversion and de-hazing (dark channel, guided transmission).
 //! - [`vesselness`]: multiscale Hessian (Frangi) vesselness.
 //! - [`segment`]: the [`segment::Segmenter`] trait and the vesselness segmenter.
+//! - [`segment_edges`]: widening of a vesselness mask to the vessels' edges at half maximum.
 //! - [`geometry`]: the calibration contract's camera model (K, R, t), projection and rays.
 //! - [`projection`]: RQ decomposition of 3×4 projection matrices into K, R, t.
 //! - [`epipolar`]: fundamental matrix, epipolar lines and epipoles between the two views.
@@ -64,6 +65,7 @@ pub mod projection;
 pub mod reconstruct;
 pub mod refine;
 pub mod segment;
+pub mod segment_edges;
 pub mod shape_context;
 pub mod skeleton;
 pub mod threshold;

@@ -12,6 +12,7 @@
 
 use crate::components::{connected_to_border, label, remove_small, ComponentsWorkspace};
 use crate::image::{ImageF32, Mask};
+use crate::segment_edges::{dilate, grow_to_half_maximum, EdgeParams, EdgeScratch};
 use crate::threshold::MAX_OTSU_CLASSES;
 use crate::threshold::{hysteresis, multi_otsu, Histogram, HysteresisWorkspace, ThresholdError};
 use crate::vesselness::{frangi, FrangiParams, HessianWorkspace, VesselnessError};
@@ -86,6 +87,9 @@ pub struct VesselnessParams {
     /// views peak at 0.25-0.34, the faintest of the 40 real angiograms at 0.42, simulated views
     /// at 0.5 and above.
     pub min_peak_response: f32,
+    /// Widening of the thresholded mask to the vessels' edges at half maximum (thresholded
+    /// vesselness stops inside the edges of wide vessels); `grow_px` 0 turns it off.
+    pub edges: EdgeParams,
 }
 
 impl VesselnessParams {
@@ -98,6 +102,7 @@ impl VesselnessParams {
             fov_margin_px: 4,
             max_vessel_fraction: 0.25,
             min_peak_response: 0.3,
+            edges: EdgeParams::new(),
         }
     }
 }
@@ -122,6 +127,8 @@ pub struct VesselnessWorkspace<const W: usize, const H: usize> {
     hyst: HysteresisWorkspace<W, H>,
     comps: ComponentsWorkspace<W, H>,
     hist: Histogram,
+    ring: Mask<W, H>,
+    outer: Mask<W, H>,
     /// Otsu thresholds of the last call (the first `classes − 1` are valid).
     pub thresholds: [f32; MAX_OTSU_CLASSES - 1],
     /// The strongest vesselness answer of the last call, before normalisation.
@@ -141,6 +148,8 @@ impl<const W: usize, const H: usize> VesselnessWorkspace<W, H> {
             hyst: HysteresisWorkspace::new(),
             comps: ComponentsWorkspace::new(),
             hist: Histogram::new(),
+            ring: Mask::filled(false),
+            outer: Mask::filled(false),
             thresholds: [0.0; MAX_OTSU_CLASSES - 1],
             peak_response: 0.0,
         }
@@ -162,33 +171,6 @@ pub struct VesselnessSegmenter<'a, const W: usize, const H: usize> {
     pub ws: &'a mut VesselnessWorkspace<W, H>,
 }
 
-/// Dilates `src` by a square of radius `r` into `out` (separable, `tmp` for the first pass).
-fn dilate<const W: usize, const H: usize>(
-    src: &Mask<W, H>,
-    r: usize,
-    tmp: &mut Mask<W, H>,
-    out: &mut Mask<W, H>,
-) {
-    for (s, t) in src.rows().iter().zip(tmp.rows_mut().iter_mut()) {
-        for (x, tv) in t.iter_mut().enumerate() {
-            let lo = x.saturating_sub(r);
-            let hi = (x + r).min(W - 1);
-            *tv = s[lo..=hi].iter().any(|&v| v);
-        }
-    }
-    for y in 0..H {
-        let lo = y.saturating_sub(r);
-        let hi = (y + r).min(H - 1);
-        let orow = out.row_mut(y);
-        orow.fill(false);
-        for yy in lo..=hi {
-            for (o, &v) in orow.iter_mut().zip(tmp.row(yy).iter()) {
-                *o |= v;
-            }
-        }
-    }
-}
-
 impl<const W: usize, const H: usize> Segmenter<W, H> for VesselnessSegmenter<'_, W, H> {
     fn segment(
         &mut self,
@@ -198,7 +180,11 @@ impl<const W: usize, const H: usize> Segmenter<W, H> for VesselnessSegmenter<'_,
         let p = &self.params;
         let ws = &mut *self.ws;
         mask.fill(false);
-        if p.classes < 2 || p.classes > MAX_OTSU_CLASSES || !(p.max_vessel_fraction > 0.0) {
+        if p.classes < 2
+            || p.classes > MAX_OTSU_CLASSES
+            || !(p.max_vessel_fraction > 0.0)
+            || !p.edges.valid::<W, H>()
+        {
             return Err(SegmentError::BadParams);
         }
         if enhanced.as_slice().iter().any(|v| !v.is_finite()) {
@@ -284,7 +270,19 @@ impl<const W: usize, const H: usize> Segmenter<W, H> for VesselnessSegmenter<'_,
         let stats = remove_small(mask, p.min_component_px, &mut ws.comps);
         if stats.pixels as f32 > p.max_vessel_fraction * inside as f32 {
             mask.fill(false); // texture everywhere: noise, not vessels
+            return Ok(());
         }
+        let h = &mut ws.hessian;
+        let scratch = EdgeScratch {
+            ring: &mut ws.ring,
+            outer: &mut ws.outer,
+            tmp_mask: &mut ws.scratch,
+            fg: &mut h.smooth,
+            bg: &mut h.shape,
+            count: &mut h.strength,
+            tmp: &mut h.tmp,
+        };
+        grow_to_half_maximum(&ws.input, mask, &ws.excluded, &p.edges, scratch);
         Ok(())
     }
 }
@@ -419,6 +417,59 @@ mod tests {
         seg.segment(&img, &mut m).unwrap();
         assert!(m.get(31, 40).unwrap() && m.get(10, 21).unwrap());
         assert!(!m.get(10, 50).unwrap() && !m.get(50, 5).unwrap());
+    }
+
+    /// Regression: thresholded vesselness stopped 1-2 px inside the edges of a wide vessel (the
+    /// phantom's 10-15 px tubes lost a quarter of their area); the half-maximum edges restore
+    /// the width.
+    #[test]
+    fn wide_vessel_keeps_its_width() {
+        /// Blur of the imaging, pixels (σ).
+        const BLUR: f32 = 0.6;
+        let mut img = Box::new(ImageF32::<64, 64>::filled(0.1));
+        for y in 0..64 {
+            for x in 0..64 {
+                // The projection of a cylinder 14 px across (columns 25..=38), contrast ∝ its
+                // thickness, blurred: half of the centre's at |d| ≈ 6.06, so its full width at
+                // half maximum covers the 12 columns 26..=37.
+                let (mut v, mut wsum) = (0.0, 0.0);
+                for k in 0..41 {
+                    let u = (k as f32 - 20.0) * 0.1;
+                    let d = (x as f32 - 31.5 + u) / 7.0;
+                    let w = libm::expf(-0.5 * u * u / (BLUR * BLUR));
+                    v += w * libm::sqrtf((1.0 - d * d).max(0.0));
+                    wsum += w;
+                }
+                img.set(x, y, 0.1 + 0.8 * v / wsum);
+            }
+        }
+        let width = |edges: EdgeParams| {
+            let mut ws = Box::new(VesselnessWorkspace::new());
+            let params = VesselnessParams {
+                frangi: FrangiParams {
+                    min_width_px: 10.0,
+                    max_width_px: 15.0,
+                    scales: 2,
+                    ..FrangiParams::new()
+                },
+                edges,
+                ..VesselnessParams::new()
+            };
+            let mut seg = VesselnessSegmenter {
+                params,
+                ws: &mut ws,
+            };
+            let mut m = Box::new(Mask::filled(false));
+            seg.segment(&img, &mut m).unwrap();
+            (0..64).filter(|&x| m.get(x, 32).unwrap()).count()
+        };
+        let off = EdgeParams {
+            grow_px: 0,
+            ..EdgeParams::new()
+        };
+        let (narrow, grown) = (width(off), width(EdgeParams::new()));
+        assert!(narrow <= 10, "{narrow} (the test no longer shows the bug)");
+        assert_eq!(grown, 12);
     }
 
     #[test]

@@ -125,10 +125,10 @@ impl Default for FrangiParams {
 
 /// Scratch memory of [`vesselness`]: four frame-sized float images. All-zero is valid.
 pub struct HessianWorkspace<const W: usize, const H: usize> {
-    tmp: ImageF32<W, H>,
-    smooth: ImageF32<W, H>,
-    shape: ImageF32<W, H>,
-    strength: ImageF32<W, H>,
+    pub(crate) tmp: ImageF32<W, H>,
+    pub(crate) smooth: ImageF32<W, H>,
+    pub(crate) shape: ImageF32<W, H>,
+    pub(crate) strength: ImageF32<W, H>,
 }
 
 impl<const W: usize, const H: usize> HessianWorkspace<W, H> {

@@ -67,6 +67,15 @@ pub struct Tune {
     /// Largest vessel fraction of the field of view before a mask counts as noise.
     #[arg(long)]
     pub max_vessel_fraction: Option<f32>,
+    /// Widening of the mask to the vessels' half-maximum edges, pixels (0: off).
+    #[arg(long)]
+    pub edge_grow: Option<usize>,
+    /// Window radius of the half-maximum edges' local means.
+    #[arg(long)]
+    pub edge_radius: Option<usize>,
+    /// Fraction between local background and vessel that counts as vessel at the edges.
+    #[arg(long)]
+    pub edge_fraction: Option<f32>,
 }
 
 impl Tune {
@@ -89,6 +98,10 @@ impl Tune {
         chain.fov.min_radius_px = self.fov_radius.unwrap_or(chain.fov.min_radius_px);
         let s = &mut chain.segment;
         s.max_vessel_fraction = self.max_vessel_fraction.unwrap_or(s.max_vessel_fraction);
+        let e = &mut s.edges;
+        e.grow_px = self.edge_grow.unwrap_or(e.grow_px);
+        e.radius_px = self.edge_radius.unwrap_or(e.radius_px);
+        e.fraction = self.edge_fraction.unwrap_or(e.fraction);
     }
 }
 

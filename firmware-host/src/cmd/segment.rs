@@ -38,6 +38,9 @@ pub struct Args {
     /// Also write the enhanced view (pipeline size) to this PNG.
     #[arg(long)]
     pub enhanced: Option<PathBuf>,
+    /// Parameter overrides, among them the expected vessel widths (defaults: the library's).
+    #[command(flatten)]
+    pub tune: crate::cmd::eval_seg::Tune,
 }
 
 /// The per-view 2D chain at the pipeline size, with its workspaces on the heap (reused across
@@ -134,6 +137,7 @@ impl Chain2d {
 pub fn run(args: &Args) -> CliResult {
     let view = GrayImage::read(&args.image)?;
     let mut chain = Chain2d::new();
+    args.tune.apply(&mut chain);
     match args.method {
         Method::Vesselness => chain.run(&view)?,
     }

@@ -44,6 +44,9 @@ pub struct Args {
     /// Mask holes of at most this many pixels are filled before thinning (0: none).
     #[arg(long, default_value_t = SkeletonParams::DEFAULT.max_hole_area)]
     pub max_hole: usize,
+    /// Segmentation overrides, among them the expected vessel widths (defaults: the library's).
+    #[command(flatten)]
+    pub tune: crate::cmd::eval_seg::Tune,
 }
 
 /// The skeleton of one view at the pipeline size, with its graph and paths.
@@ -224,6 +227,7 @@ pub fn run(args: &Args) -> CliResult {
         (Some(img), _) => {
             let view = GrayImage::read(img)?;
             let mut chain = Chain2d::new();
+            args.tune.apply(&mut chain);
             chain.run(&view)?;
             let mut mask = boxed_zeroed::<Mask<PW, PH>>();
             mask.copy_from(&chain.mask);

@@ -17,6 +17,7 @@ fn args(mask: Option<PathBuf>, image: Option<PathBuf>, out: &Path) -> Args {
         spur_len: SkeletonParams::DEFAULT.spur_len,
         min_len: SkeletonParams::DEFAULT.min_component_len,
         max_hole: SkeletonParams::DEFAULT.max_hole_area,
+        tune: Default::default(),
     }
 }
 

@@ -1,0 +1,348 @@
+//! Vessel edges at half maximum: widening a vesselness mask to the vessel's own edges.
+//!
+//! Thresholded vesselness finds vessel centres well but their edges poorly: Frangi's strength
+//! term falls to zero where the cross-section's second derivative changes sign, so the mask of
+//! a wide vessel stops one or two pixels inside its edges (a 14 px tube of the phantom loses a
+//! quarter of its area). [`grow_to_half_maximum`] adds to the mask the pixels within
+//! [`EdgeParams::grow_px`] of it whose intensity is above the local half maximum: half-way
+//! (for [`EdgeParams::fraction`] 0.5) between the local mean over the mask and the local mean
+//! of a background ring just outside the grown band, both over a `(2r+1)²` window. A vessel
+//! of width `w` then keeps the pixels where its profile is above half its contrast: its full
+//! width at half maximum, what a reader draws.
+
+use crate::image::{ImageF32, Mask};
+
+/// Parameters of [`grow_to_half_maximum`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct EdgeParams {
+    /// Farthest a pixel may be from the mask (square neighbourhood) to be added, pixels; 0 turns
+    /// the step off. Default 2.
+    pub grow_px: usize,
+    /// Radius of the window of the local vessel and background means, pixels. Default 5.
+    pub radius_px: usize,
+    /// Where between the local background (0) and vessel (1) means a pixel counts as vessel.
+    /// Default 0.5 (half maximum).
+    pub fraction: f32,
+}
+
+impl EdgeParams {
+    /// The documented defaults.
+    pub const fn new() -> Self {
+        Self {
+            grow_px: 2,
+            radius_px: 5,
+            fraction: 0.5,
+        }
+    }
+
+    /// Whether the parameters are in range (`fraction` finite in `[0, 1]`, the window smaller
+    /// than the image).
+    pub fn valid<const W: usize, const H: usize>(&self) -> bool {
+        (0.0..=1.0).contains(&self.fraction) && self.radius_px < W.min(H) && self.grow_px < W.min(H)
+    }
+}
+
+impl Default for EdgeParams {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Frame-sized scratch of [`grow_to_half_maximum`], borrowed from the caller's workspaces.
+pub(crate) struct EdgeScratch<'a, const W: usize, const H: usize> {
+    /// The band within `grow_px` of the mask.
+    pub ring: &'a mut Mask<W, H>,
+    /// The background ring outside the band.
+    pub outer: &'a mut Mask<W, H>,
+    /// A mask for the dilations.
+    pub tmp_mask: &'a mut Mask<W, H>,
+    /// Box sums, then the local vessel mean.
+    pub fg: &'a mut ImageF32<W, H>,
+    /// Box sums, then the local background mean.
+    pub bg: &'a mut ImageF32<W, H>,
+    /// Box counts.
+    pub count: &'a mut ImageF32<W, H>,
+    /// The horizontal pass of the box sums.
+    pub tmp: &'a mut ImageF32<W, H>,
+}
+
+/// Dilates `src` by a square of radius `r` into `out` (separable, `tmp` for the first pass).
+pub(crate) fn dilate<const W: usize, const H: usize>(
+    src: &Mask<W, H>,
+    r: usize,
+    tmp: &mut Mask<W, H>,
+    out: &mut Mask<W, H>,
+) {
+    for (s, t) in src.rows().iter().zip(tmp.rows_mut().iter_mut()) {
+        // Running count of set pixels in the window [x − r, x + r].
+        let mut n = s[..r.min(W - 1) + 1].iter().filter(|&&v| v).count();
+        for (x, tv) in t.iter_mut().enumerate() {
+            *tv = n > 0;
+            if x + r + 1 < W && s[x + r + 1] {
+                n += 1;
+            }
+            if x >= r && s[x - r] {
+                n -= 1;
+            }
+        }
+    }
+    let mut n = [0u16; W];
+    for row in tmp.rows().iter().take(r.min(H - 1) + 1) {
+        for (c, &v) in n.iter_mut().zip(row.iter()) {
+            *c += v as u16;
+        }
+    }
+    for y in 0..H {
+        for (o, &c) in out.row_mut(y).iter_mut().zip(n.iter()) {
+            *o = c > 0;
+        }
+        if y + r + 1 < H {
+            for (c, &v) in n.iter_mut().zip(tmp.row(y + r + 1).iter()) {
+                *c += v as u16;
+            }
+        }
+        if y >= r {
+            for (c, &v) in n.iter_mut().zip(tmp.row(y - r).iter()) {
+                *c -= v as u16;
+            }
+        }
+    }
+}
+
+/// Sums of `value(x, y)` over the `(2r+1)²` window around each pixel, truncated at the image
+/// border, into `out` (`tmp` holds the horizontal pass). Exact for sums of at most 2²⁴ in
+/// steps of whole numbers; otherwise running-sum rounding of a few ulps.
+fn box_sum<const W: usize, const H: usize>(
+    value: impl Fn(usize, usize) -> f32,
+    r: usize,
+    tmp: &mut ImageF32<W, H>,
+    out: &mut ImageF32<W, H>,
+) {
+    for (y, trow) in tmp.rows_mut().iter_mut().enumerate() {
+        let mut acc = 0.0f32;
+        for x in 0..r.min(W - 1) + 1 {
+            acc += value(x, y);
+        }
+        for (x, t) in trow.iter_mut().enumerate() {
+            *t = acc;
+            if x + r + 1 < W {
+                acc += value(x + r + 1, y);
+            }
+            if x >= r {
+                acc -= value(x - r, y);
+            }
+        }
+    }
+    let mut acc = [0.0f32; W];
+    for row in tmp.rows().iter().take(r.min(H - 1) + 1) {
+        for (a, &v) in acc.iter_mut().zip(row.iter()) {
+            *a += v;
+        }
+    }
+    for y in 0..H {
+        out.row_mut(y).copy_from_slice(&acc);
+        if y + r + 1 < H {
+            for (a, &v) in acc.iter_mut().zip(tmp.row(y + r + 1).iter()) {
+                *a += v;
+            }
+        }
+        if y >= r {
+            for (a, &v) in acc.iter_mut().zip(tmp.row(y - r).iter()) {
+                *a -= v;
+            }
+        }
+    }
+}
+
+/// Local means of `image` over the pixels of `sel` into `mean` (NaN where the window holds none
+/// of them); `count` and `tmp` are scratch.
+fn local_mean<const W: usize, const H: usize>(
+    image: &ImageF32<W, H>,
+    sel: &Mask<W, H>,
+    r: usize,
+    count: &mut ImageF32<W, H>,
+    tmp: &mut ImageF32<W, H>,
+    mean: &mut ImageF32<W, H>,
+) {
+    let pick = |x: usize, y: usize| if sel.row(y)[x] { image.row(y)[x] } else { 0.0 };
+    box_sum(pick, r, tmp, mean);
+    box_sum(|x, y| sel.row(y)[x] as u8 as f32, r, tmp, count);
+    for (m, &c) in mean.as_mut_slice().iter_mut().zip(count.as_slice()) {
+        // Counts are whole numbers summed exactly: below one half means none.
+        *m = if c > 0.5 { *m / c } else { f32::NAN };
+    }
+}
+
+/// Adds to `mask` the pixels of `image` (vessels bright) within `params.grow_px` of it, not in
+/// `excluded`, whose value is at least the local half maximum (see the module). Returns the
+/// pixels added. Cost: two dilations and four box sums, `O(W·H)` whatever the radii.
+pub(crate) fn grow_to_half_maximum<const W: usize, const H: usize>(
+    image: &ImageF32<W, H>,
+    mask: &mut Mask<W, H>,
+    excluded: &Mask<W, H>,
+    params: &EdgeParams,
+    s: EdgeScratch<'_, W, H>,
+) -> usize {
+    if params.grow_px == 0 || mask.count() == 0 {
+        return 0;
+    }
+    /// Width of the background ring outside the band, pixels.
+    const BACKGROUND_RING_PX: usize = 2;
+    dilate(mask, params.grow_px, s.tmp_mask, s.ring);
+    dilate(s.ring, BACKGROUND_RING_PX, s.tmp_mask, s.outer);
+    for (o, (&r, &ex)) in s
+        .outer
+        .as_mut_slice()
+        .iter_mut()
+        .zip(s.ring.as_slice().iter().zip(excluded.as_slice()))
+    {
+        *o &= !r && !ex;
+    }
+    let r = params.radius_px;
+    local_mean(image, mask, r, s.count, s.tmp, s.fg);
+    local_mean(image, s.outer, r, s.count, s.tmp, s.bg);
+    let mut added = 0usize;
+    for (i, m) in mask.as_mut_slice().iter_mut().enumerate() {
+        if *m || !s.ring.as_slice()[i] || excluded.as_slice()[i] {
+            continue;
+        }
+        let (fg, bg) = (s.fg.as_slice()[i], s.bg.as_slice()[i]);
+        // NaN (no vessel or no background in the window) compares false: not added.
+        if fg > bg && image.as_slice()[i] >= bg + params.fraction * (fg - bg) {
+            *m = true;
+            added += 1;
+        }
+    }
+    added
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scratch_run<const W: usize, const H: usize>(
+        image: &ImageF32<W, H>,
+        mask: &mut Mask<W, H>,
+        excluded: &Mask<W, H>,
+        params: &EdgeParams,
+    ) -> usize {
+        let mut m = [
+            Box::new(Mask::<W, H>::filled(false)),
+            Box::new(Mask::filled(false)),
+            Box::new(Mask::filled(false)),
+        ];
+        let mut f = [
+            Box::new(ImageF32::<W, H>::filled(0.0)),
+            Box::new(ImageF32::filled(0.0)),
+            Box::new(ImageF32::filled(0.0)),
+            Box::new(ImageF32::filled(0.0)),
+        ];
+        let [m0, m1, m2] = &mut m;
+        let [f0, f1, f2, f3] = &mut f;
+        let s = EdgeScratch {
+            ring: m0,
+            outer: m1,
+            tmp_mask: m2,
+            fg: f0,
+            bg: f1,
+            count: f2,
+            tmp: f3,
+        };
+        grow_to_half_maximum(image, mask, excluded, params, s)
+    }
+
+    #[test]
+    fn dilate_matches_brute_force() {
+        let mut src = Box::new(Mask::<20, 17>::filled(false));
+        for (i, p) in src.as_mut_slice().iter_mut().enumerate() {
+            *p = (i * 2_654_435_761usize) % 97 < 4;
+        }
+        src.set(0, 0, true);
+        src.set(19, 16, true);
+        let (mut tmp, mut out) = (Box::new(Mask::filled(false)), Box::new(Mask::filled(false)));
+        for r in [0usize, 1, 2, 5, 30] {
+            dilate(&src, r, &mut tmp, &mut out);
+            for y in 0..17usize {
+                for x in 0..20usize {
+                    let mut want = false;
+                    for yy in y.saturating_sub(r)..=(y + r).min(16) {
+                        for xx in x.saturating_sub(r)..=(x + r).min(19) {
+                            want |= src.get(xx, yy).unwrap();
+                        }
+                    }
+                    assert_eq!(out.get(x, y).unwrap(), want, "r {r} at {x},{y}");
+                }
+            }
+        }
+    }
+
+    /// A vertical bar 8 px wide with soft (linear, 2 px) edges whose mask was found 1 px too
+    /// narrow on each side: growing restores the pixels above half the contrast, no more.
+    #[test]
+    fn narrow_mask_grows_to_half_maximum() {
+        let mut img = Box::new(ImageF32::<48, 32>::filled(0.1));
+        // Profile: 0.9 for |x − 23.5| ≤ 4, linear to 0.1 at |x − 23.5| = 6.
+        for y in 0..32 {
+            for x in 0..48 {
+                let d = (x as f32 - 23.5).abs();
+                let v = if d <= 4.0 {
+                    0.9
+                } else if d >= 6.0 {
+                    0.1
+                } else {
+                    0.9 - 0.4 * (d - 4.0)
+                };
+                img.set(x, y, v);
+            }
+        }
+        let mut mask = Box::new(Mask::filled(false));
+        for y in 0..32 {
+            for x in 21..27 {
+                mask.set(x, y, true);
+            }
+        }
+        let ex = Box::new(Mask::filled(false));
+        let p = EdgeParams::new();
+        let added = scratch_run(&img, &mut mask, &ex, &p);
+        // Local vessel mean 0.9, background ring (columns 17, 18 and 29, 30) 0.2: the half
+        // maximum 0.55 keeps columns 19..=28 (0.7 and up), not 18 or 29 (0.3).
+        for x in 0..48 {
+            let want = (19..=28).contains(&x);
+            assert_eq!(mask.get(x, 16).unwrap(), want, "column {x}");
+        }
+        assert_eq!(added, 4 * 32);
+    }
+
+    #[test]
+    fn excluded_and_flat_pixels_stay_out() {
+        let img = Box::new(ImageF32::<32, 32>::filled(0.4));
+        let mut mask = Box::new(Mask::filled(false));
+        mask.set(10, 10, true);
+        let ex = Box::new(Mask::filled(false));
+        // A flat image has no contrast: nothing is added.
+        assert_eq!(scratch_run(&img, &mut mask, &ex, &EdgeParams::new()), 0);
+        let mut img = img;
+        for y in 0..32 {
+            for x in 14..17 {
+                img.set(x, y, 0.9);
+            }
+        }
+        let mut mask = Box::new(Mask::filled(false));
+        for y in 0..32 {
+            mask.set(15, y, true);
+        }
+        let mut ex = Box::new(Mask::filled(false));
+        for x in 0..32 {
+            ex.set(x, 0, true);
+        }
+        let added = scratch_run(&img, &mut mask, &ex, &EdgeParams::new());
+        assert_eq!(added, 2 * 31);
+        assert!(!mask.get(14, 0).unwrap() && mask.get(14, 1).unwrap());
+        let off = EdgeParams {
+            grow_px: 0,
+            ..EdgeParams::new()
+        };
+        assert_eq!(scratch_run(&img, &mut mask, &ex, &off), 0);
+    }
+}
