@@ -7,6 +7,8 @@ use crate::error::{cli_err, CliResult};
 use crate::imageio::{mask_to_size, read_mask, GrayImage};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use vesselnav_core::config::PIPELINE_WIDTH as PW;
+use vesselnav_hal_sim::phantom::tree::TreeParams;
 
 /// Arguments of `eval-seg`.
 #[derive(clap::Args, Debug)]
@@ -14,7 +16,8 @@ pub struct Args {
     /// Folder of real angiograms `N.png` with masks `N_gt.png` (0/255).
     #[arg(long)]
     pub real: Option<PathBuf>,
-    /// A simulated case folder (with `case.json`), or a folder of such folders.
+    /// A simulated case folder (with `case.json`), or a folder of such folders. Each kind is
+    /// segmented at its expected vessel widths unless `--min-width`/`--max-width` are given.
     #[arg(long)]
     pub cases: Option<PathBuf>,
     /// Print one line per image.
@@ -67,6 +70,9 @@ pub struct Tune {
     /// Largest vessel fraction of the field of view before a mask counts as noise.
     #[arg(long)]
     pub max_vessel_fraction: Option<f32>,
+    /// Strongest vesselness answer below which a view holds no vessel.
+    #[arg(long)]
+    pub min_peak: Option<f32>,
     /// Widening of the mask to the vessels' half-maximum edges, pixels (0: off).
     #[arg(long)]
     pub edge_grow: Option<usize>,
@@ -98,6 +104,7 @@ impl Tune {
         chain.fov.min_radius_px = self.fov_radius.unwrap_or(chain.fov.min_radius_px);
         let s = &mut chain.segment;
         s.max_vessel_fraction = self.max_vessel_fraction.unwrap_or(s.max_vessel_fraction);
+        s.min_peak_response = self.min_peak.unwrap_or(s.min_peak_response);
         let e = &mut s.edges;
         e.grow_px = self.edge_grow.unwrap_or(e.grow_px);
         e.radius_px = self.edge_radius.unwrap_or(e.radius_px);
@@ -280,19 +287,63 @@ fn case_dirs(dir: &Path) -> CliResult<Vec<PathBuf>> {
     Ok(v)
 }
 
-/// Evaluates simulated cases (both views of each), per kind.
+/// The expected vessel widths, pixels at the pipeline size, of a simulated case of `kind`: the
+/// simulator's documented default sizes ([`TreeParams`]: tube and coronary diameters in mm at the
+/// isocentre's pixel size from the case's calibration, the thin kind's widths in pixels), for an
+/// image of `size` pixels. `None` for an unknown kind or a calibration without pixel sizes.
+pub fn kind_widths_px(kind: &str, calib: &serde_json::Value, size: usize) -> Option<(f32, f32)> {
+    let t = TreeParams::default();
+    let scale = PW as f64 / size.max(1) as f64;
+    let view = &calib["views"][0];
+    let iso_mm_per_px = || -> Option<f64> {
+        let px = view["pixel_spacing_mm"].as_f64()?;
+        let (sod, sid) = (view["sod_mm"].as_f64()?, view["sid_mm"].as_f64()?);
+        (px > 0.0 && sod > 0.0 && sid > 0.0).then_some(px * sod / sid)
+    };
+    let (lo, hi) = match kind {
+        "thin" => (t.thin_width_px[0], t.thin_width_px[1]),
+        "phantom" => {
+            let m = iso_mm_per_px()?;
+            let [main, branch] = t.phantom_radii_mm;
+            (2.0 * main.min(branch) / m, 2.0 * main.max(branch) / m)
+        }
+        "coronary" => {
+            let m = iso_mm_per_px()?;
+            (2.0 * t.tip_radius_mm / m, 2.0 * t.root_radius_mm / m)
+        }
+        _ => return None,
+    };
+    Some(((lo * scale) as f32, (hi * scale) as f32))
+}
+
+/// Evaluates simulated cases (both views of each), per kind. Each is segmented at its kind's
+/// expected widths ([`kind_widths_px`]) unless `fixed_widths` (the widths were given).
 pub fn evaluate_cases(
     chain: &mut Chain2d,
     dir: &Path,
     verbose: bool,
+    fixed_widths: bool,
 ) -> CliResult<BTreeMap<String, Summary>> {
     let mut by_kind: BTreeMap<String, Summary> = BTreeMap::new();
+    let defaults = chain.segment.frangi;
     for case in case_dirs(dir)? {
         let meta = std::fs::read_to_string(case.join("case.json"))
             .map_err(|e| cli_err(format!("{}: {e}", case.display())))?;
         let meta: serde_json::Value = serde_json::from_str(&meta)
             .map_err(|e| cli_err(format!("{}/case.json: {e}", case.display())))?;
         let kind = meta["kind"].as_str().unwrap_or("unknown").to_owned();
+        chain.segment.frangi = defaults;
+        if !fixed_widths {
+            let calib: serde_json::Value = std::fs::read_to_string(case.join("calib.json"))
+                .ok()
+                .and_then(|t| serde_json::from_str(&t).ok())
+                .unwrap_or_default();
+            let size = meta["size"].as_u64().unwrap_or(PW as u64) as usize;
+            if let Some((lo, hi)) = kind_widths_px(&kind, &calib, size) {
+                chain.segment.frangi.min_width_px = lo;
+                chain.segment.frangi.max_width_px = hi;
+            }
+        }
         for v in ["a", "b"] {
             let view_path = case.join(format!("view_{v}.png"));
             let mask_path = case.join(format!("mask_{v}.png"));
@@ -336,7 +387,8 @@ pub fn run(args: &Args) -> CliResult {
         print_summary("real", &s);
     }
     if let Some(dir) = &args.cases {
-        for (kind, s) in evaluate_cases(&mut chain, dir, args.verbose)? {
+        let fixed = args.tune.min_width.is_some() || args.tune.max_width.is_some();
+        for (kind, s) in evaluate_cases(&mut chain, dir, args.verbose, fixed)? {
             print_summary(&kind, &s);
         }
     }
@@ -346,6 +398,26 @@ pub fn run(args: &Args) -> CliResult {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn kind_widths_from_the_simulator_sizes() {
+        let calib = serde_json::json!({"views": [
+            {"pixel_spacing_mm": 0.5, "sod_mm": 300.0, "sid_mm": 400.0}
+        ]});
+        // 0.375 mm per pixel at the isocentre; tubes of radius 2 and 3 mm.
+        let (lo, hi) = kind_widths_px("phantom", &calib, PW).unwrap();
+        assert!((lo - 4.0 / 0.375).abs() < 1e-4 && (hi - 6.0 / 0.375).abs() < 1e-4);
+        let (lo, hi) = kind_widths_px("coronary", &calib, PW).unwrap();
+        assert!((lo - 1.0 / 0.375).abs() < 1e-4 && (hi - 4.0 / 0.375).abs() < 1e-4);
+        // Thin widths are pixels of the simulated image, rescaled to the pipeline size.
+        let (lo, hi) = kind_widths_px("thin", &serde_json::Value::Null, 2 * PW).unwrap();
+        assert!((lo - 0.6).abs() < 1e-6 && (hi - 1.5).abs() < 1e-6);
+        assert_eq!(
+            kind_widths_px("phantom", &serde_json::Value::Null, PW),
+            None
+        );
+        assert_eq!(kind_widths_px("xcat", &calib, PW), None);
+    }
 
     #[test]
     fn confusion_figures() {
