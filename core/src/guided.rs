@@ -27,6 +27,17 @@ fn reflect(i: isize, n: usize) -> usize {
     i.clamp(0, n - 1) as usize
 }
 
+/// The smaller of `a` and `b` by one comparison (`f32::min`'s NaN handling costs several
+/// instructions per lane and the inputs here are finite).
+#[inline]
+fn min2(a: f32, b: f32) -> f32 {
+    if b < a {
+        b
+    } else {
+        a
+    }
+}
+
 /// Mean of `src` over the `(2r+1) × (2r+1)` window around each pixel (reflected borders), into
 /// `out`, using `tmp` for the horizontal pass. `O(W·H)` whatever `r`.
 pub fn box_mean<const W: usize, const H: usize>(
@@ -43,13 +54,28 @@ pub fn box_mean<const W: usize, const H: usize>(
             acc += srow[reflect(k, W)];
         }
         trow[0] = acc * norm;
-        for (x, t) in trow.iter_mut().enumerate().skip(1) {
-            if x > r && x + r < W {
-                acc += srow[x + r] - srow[x - r - 1];
-            } else {
-                let xi = x as isize;
-                acc += srow[reflect(xi + ri, W)] - srow[reflect(xi - ri - 1, W)];
+        // Borders through reflection; the interior `r < x < W − r` as plain slices (no index
+        // arithmetic or bounds checks in the running sum).
+        let lo = (r + 1).min(W);
+        let hi = W.saturating_sub(r).max(lo);
+        for (x, t) in trow.iter_mut().enumerate().take(lo).skip(1) {
+            let xi = x as isize;
+            acc += srow[reflect(xi + ri, W)] - srow[reflect(xi - ri - 1, W)];
+            *t = acc * norm;
+        }
+        if hi > lo {
+            for ((t, &add), &sub) in trow[lo..hi]
+                .iter_mut()
+                .zip(&srow[lo + r..hi + r])
+                .zip(&srow[lo - r - 1..hi - r - 1])
+            {
+                acc += add - sub;
+                *t = acc * norm;
             }
+        }
+        for (x, t) in trow.iter_mut().enumerate().skip(hi.max(1)) {
+            let xi = x as isize;
+            acc += srow[reflect(xi + ri, W)] - srow[reflect(xi - ri - 1, W)];
             *t = acc * norm;
         }
     }
@@ -78,7 +104,7 @@ pub fn box_mean<const W: usize, const H: usize>(
 }
 
 /// Minimum of `src` over the `(2r+1) × (2r+1)` window around each pixel (reflected borders),
-/// into `out`, using `tmp`. At most `2·(2r+1)·W·H` comparisons.
+/// into `out`, using `tmp`. At most `2·(2r+1)·W·H` comparisons, over whole rows (vectorised).
 pub fn min_filter<const W: usize, const H: usize>(
     src: &ImageF32<W, H>,
     r: usize,
@@ -92,7 +118,7 @@ pub fn min_filter<const W: usize, const H: usize>(
             if x < r || x + r >= W {
                 let mut m = f32::INFINITY;
                 for k in -ri..=ri {
-                    m = m.min(srow[reflect(x as isize + k, W)]);
+                    m = min2(m, srow[reflect(x as isize + k, W)]);
                 }
                 *t = m;
             }
@@ -102,18 +128,18 @@ pub fn min_filter<const W: usize, const H: usize>(
             inner.copy_from_slice(&srow[..W - 2 * r]);
             for k in 1..=2 * r {
                 for (t, &v) in inner.iter_mut().zip(&srow[k..W - 2 * r + k]) {
-                    *t = t.min(v);
+                    *t = min2(*t, v);
                 }
             }
         }
     }
     for y in 0..H {
         let orow = out.row_mut(y);
-        orow.fill(f32::INFINITY);
-        for k in -ri..=ri {
+        orow.copy_from_slice(tmp.row(reflect(y as isize - ri, H)));
+        for k in -ri + 1..=ri {
             let trow = tmp.row(reflect(y as isize + k, H));
             for (o, &v) in orow.iter_mut().zip(trow.iter()) {
-                *o = o.min(v);
+                *o = min2(*o, v);
             }
         }
     }

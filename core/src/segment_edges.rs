@@ -65,109 +65,119 @@ pub(crate) struct EdgeScratch<'a, const W: usize, const H: usize> {
     pub count: &'a mut ImageF32<W, H>,
     /// The horizontal pass of the box sums.
     pub tmp: &'a mut ImageF32<W, H>,
+    /// The horizontal pass of the box counts.
+    pub tmp_count: &'a mut ImageF32<W, H>,
 }
 
-/// Dilates `src` by a square of radius `r` into `out` (separable, `tmp` for the first pass).
+/// Dilates `src` by a square of radius `r` into `out` (separable, `tmp` for the first pass): an
+/// OR of `2r+1` shifted rows each way over whole slices (vectorises; meant for small `r`).
 pub(crate) fn dilate<const W: usize, const H: usize>(
     src: &Mask<W, H>,
     r: usize,
     tmp: &mut Mask<W, H>,
     out: &mut Mask<W, H>,
 ) {
+    let r = r.min(W.max(H));
     for (s, t) in src.rows().iter().zip(tmp.rows_mut().iter_mut()) {
-        // Running count of set pixels in the window [x − r, x + r].
-        let mut n = s[..r.min(W - 1) + 1].iter().filter(|&&v| v).count();
-        for (x, tv) in t.iter_mut().enumerate() {
-            *tv = n > 0;
-            if x + r + 1 < W && s[x + r + 1] {
-                n += 1;
+        t.copy_from_slice(s);
+        for k in 1..=r.min(W - 1) {
+            // Pixel x takes s[x + k] and s[x − k].
+            for (tv, &v) in t[..W - k].iter_mut().zip(&s[k..]) {
+                *tv |= v;
             }
-            if x >= r && s[x - r] {
-                n -= 1;
+            for (tv, &v) in t[k..].iter_mut().zip(&s[..W - k]) {
+                *tv |= v;
             }
-        }
-    }
-    let mut n = [0u16; W];
-    for row in tmp.rows().iter().take(r.min(H - 1) + 1) {
-        for (c, &v) in n.iter_mut().zip(row.iter()) {
-            *c += v as u16;
         }
     }
     for y in 0..H {
-        for (o, &c) in out.row_mut(y).iter_mut().zip(n.iter()) {
-            *o = c > 0;
-        }
-        if y + r + 1 < H {
-            for (c, &v) in n.iter_mut().zip(tmp.row(y + r + 1).iter()) {
-                *c += v as u16;
-            }
-        }
-        if y >= r {
-            for (c, &v) in n.iter_mut().zip(tmp.row(y - r).iter()) {
-                *c -= v as u16;
+        let orow = out.row_mut(y);
+        orow.copy_from_slice(tmp.row(y));
+        for yy in y.saturating_sub(r)..=(y + r).min(H - 1) {
+            for (o, &v) in orow.iter_mut().zip(tmp.row(yy).iter()) {
+                *o |= v;
             }
         }
     }
 }
 
-/// Sums of `value(x, y)` over the `(2r+1)²` window around each pixel, truncated at the image
-/// border, into `out` (`tmp` holds the horizontal pass). Exact for sums of at most 2²⁴ in
-/// steps of whole numbers; otherwise running-sum rounding of a few ulps.
-fn box_sum<const W: usize, const H: usize>(
-    value: impl Fn(usize, usize) -> f32,
+/// Sums over the `(2r+1)²` window around each pixel, truncated at the image border, of
+/// `image` where `sel` is set (`sum`) and of `sel`'s count (`count`); `tmp` and `tmp_count` hold
+/// the horizontal passes. Counts are exact; sums carry running-sum rounding of a few ulps.
+fn box_sums<const W: usize, const H: usize>(
+    image: &ImageF32<W, H>,
+    sel: &Mask<W, H>,
     r: usize,
     tmp: &mut ImageF32<W, H>,
-    out: &mut ImageF32<W, H>,
+    tmp_count: &mut ImageF32<W, H>,
+    sum: &mut ImageF32<W, H>,
+    count: &mut ImageF32<W, H>,
 ) {
-    for (y, trow) in tmp.rows_mut().iter_mut().enumerate() {
-        let mut acc = 0.0f32;
-        for x in 0..r.min(W - 1) + 1 {
-            acc += value(x, y);
+    let r = r.min(W.max(H));
+    // Horizontal: the selected values of each row, then a running sum over its window.
+    for y in 0..H {
+        let (irow, mrow) = (image.row(y), sel.row(y));
+        let mut v = [0.0f32; W];
+        let mut c = [0.0f32; W];
+        for (((v, c), &i), &m) in v.iter_mut().zip(c.iter_mut()).zip(irow).zip(mrow) {
+            *c = m as u8 as f32;
+            *v = i * *c;
         }
-        for (x, t) in trow.iter_mut().enumerate() {
-            *t = acc;
+        let (mut a, mut n) = (0.0f32, 0.0f32);
+        for x in 0..r.min(W - 1) + 1 {
+            a += v[x];
+            n += c[x];
+        }
+        let (trow, tcrow) = (tmp.row_mut(y), tmp_count.row_mut(y));
+        for x in 0..W {
+            trow[x] = a;
+            tcrow[x] = n;
             if x + r + 1 < W {
-                acc += value(x + r + 1, y);
+                a += v[x + r + 1];
+                n += c[x + r + 1];
             }
             if x >= r {
-                acc -= value(x - r, y);
+                a -= v[x - r];
+                n -= c[x - r];
             }
         }
     }
-    let mut acc = [0.0f32; W];
-    for row in tmp.rows().iter().take(r.min(H - 1) + 1) {
-        for (a, &v) in acc.iter_mut().zip(row.iter()) {
-            *a += v;
-        }
-    }
-    for y in 0..H {
-        out.row_mut(y).copy_from_slice(&acc);
-        if y + r + 1 < H {
-            for (a, &v) in acc.iter_mut().zip(tmp.row(y + r + 1).iter()) {
+    // Vertical: running sums of whole rows (vectorises over x).
+    for (src, dst) in [(&*tmp, &mut *sum), (&*tmp_count, &mut *count)] {
+        let mut acc = [0.0f32; W];
+        for row in src.rows().iter().take(r.min(H - 1) + 1) {
+            for (a, &v) in acc.iter_mut().zip(row.iter()) {
                 *a += v;
             }
         }
-        if y >= r {
-            for (a, &v) in acc.iter_mut().zip(tmp.row(y - r).iter()) {
-                *a -= v;
+        for y in 0..H {
+            dst.row_mut(y).copy_from_slice(&acc);
+            if y + r + 1 < H {
+                for (a, &v) in acc.iter_mut().zip(src.row(y + r + 1).iter()) {
+                    *a += v;
+                }
+            }
+            if y >= r {
+                for (a, &v) in acc.iter_mut().zip(src.row(y - r).iter()) {
+                    *a -= v;
+                }
             }
         }
     }
 }
 
 /// Local means of `image` over the pixels of `sel` into `mean` (NaN where the window holds none
-/// of them); `count` and `tmp` are scratch.
+/// of them); `count`, `tmp` and `tmp_count` are scratch.
 fn local_mean<const W: usize, const H: usize>(
     image: &ImageF32<W, H>,
     sel: &Mask<W, H>,
     r: usize,
     count: &mut ImageF32<W, H>,
     tmp: &mut ImageF32<W, H>,
+    tmp_count: &mut ImageF32<W, H>,
     mean: &mut ImageF32<W, H>,
 ) {
-    let pick = |x: usize, y: usize| if sel.row(y)[x] { image.row(y)[x] } else { 0.0 };
-    box_sum(pick, r, tmp, mean);
-    box_sum(|x, y| sel.row(y)[x] as u8 as f32, r, tmp, count);
+    box_sums(image, sel, r, tmp, tmp_count, mean, count);
     for (m, &c) in mean.as_mut_slice().iter_mut().zip(count.as_slice()) {
         // Counts are whole numbers summed exactly: below one half means none.
         *m = if c > 0.5 { *m / c } else { f32::NAN };
@@ -200,8 +210,8 @@ pub(crate) fn grow_to_half_maximum<const W: usize, const H: usize>(
         *o &= !r && !ex;
     }
     let r = params.radius_px;
-    local_mean(image, mask, r, s.count, s.tmp, s.fg);
-    local_mean(image, s.outer, r, s.count, s.tmp, s.bg);
+    local_mean(image, mask, r, s.count, s.tmp, s.tmp_count, s.fg);
+    local_mean(image, s.outer, r, s.count, s.tmp, s.tmp_count, s.bg);
     let mut added = 0usize;
     for (i, m) in mask.as_mut_slice().iter_mut().enumerate() {
         if *m || !s.ring.as_slice()[i] || excluded.as_slice()[i] {
@@ -237,9 +247,10 @@ mod tests {
             Box::new(ImageF32::filled(0.0)),
             Box::new(ImageF32::filled(0.0)),
             Box::new(ImageF32::filled(0.0)),
+            Box::new(ImageF32::filled(0.0)),
         ];
         let [m0, m1, m2] = &mut m;
-        let [f0, f1, f2, f3] = &mut f;
+        let [f0, f1, f2, f3, f4] = &mut f;
         let s = EdgeScratch {
             ring: m0,
             outer: m1,
@@ -248,6 +259,7 @@ mod tests {
             bg: f1,
             count: f2,
             tmp: f3,
+            tmp_count: f4,
         };
         grow_to_half_maximum(image, mask, excluded, params, s)
     }

@@ -150,8 +150,8 @@ impl<const W: usize, const H: usize> Default for HessianWorkspace<W, H> {
 }
 
 /// `e^x` for `x ≤ 0` (`x` is clamped into `[−87, 0]`, NaN counts as −87, so the result is at
-/// least `e^−87 ≈ 1.6e−38`), by range reduction to `|r| ≤ ln2 / 2` and a degree-6 polynomial:
-/// relative error below 2e-6, branch-free (it vectorises), several times faster than `libm::expf`.
+/// least `e^−87 ≈ 1.6e−38`), by range reduction to `|r| ≤ ln2 / 2` and a degree-5 polynomial:
+/// relative error below 1e-6, branch-free (it vectorises), several times faster than `libm::expf`.
 #[inline]
 pub fn exp_neg(x: f32) -> f32 {
     // Not `clamp`: `max` maps NaN to −87 where `clamp` would keep it.
@@ -166,10 +166,10 @@ pub fn exp_neg(x: f32) -> f32 {
     let n = shifted.to_bits() as i32 - MAGIC.to_bits() as i32;
     // ln 2 in two parts (Cody–Waite), so that r keeps its precision for large |n|.
     let r = (x - n_f * 0.693_145_75) - n_f * 1.428_606_8e-6;
+    // Near-minimax degree 5 on |r| ≤ ln2/2 with p(0) = 1 (relative error below 2e-7 in f32).
     let p = 1.0
-        + r * (1.0
-            + r * (0.5
-                + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
+        + r * (0.999_999_7
+            + r * (0.499_991_5 + r * (0.166_676_36 + r * (0.041_897_93 + r * 0.008_290_314))));
     // n ≥ −126 here, so the exponent field is a normal number.
     p * f32::from_bits(((n + 127) as u32) << 23)
 }
@@ -221,43 +221,49 @@ pub(crate) fn gaussian<const W: usize, const H: usize>(
         *k /= sum;
     }
     let kernel = &kernel[..len];
-    // Horizontal pass through a padded copy of each row (tap-major loop: vectorises over x).
-    let mut pad = [0.0f32; 4 * MAX_GAUSSIAN_RADIUS + 2];
+    // Horizontal pass. The interior `r ≤ x < W − r` by symmetric pairs of taps over whole
+    // slices (vectorises over x), the reflected borders pixel by pixel.
     let r = radius as isize;
+    let (k0, side) = (kernel[radius], &kernel[radius + 1..]);
     for (srow, trow) in src.rows().iter().zip(tmp.rows_mut().iter_mut()) {
-        if W + 2 * radius <= pad.len() {
-            for (i, p) in pad.iter_mut().enumerate().take(W + 2 * radius) {
-                *p = srow[reflect(i as isize - r, W)];
+        let interior = 2 * radius < W;
+        if interior {
+            let inner = &mut trow[radius..W - radius];
+            for (t, &v) in inner.iter_mut().zip(&srow[radius..W - radius]) {
+                *t = k0 * v;
             }
-            trow.fill(0.0);
-            for (j, &k) in kernel.iter().enumerate() {
-                for (t, &p) in trow.iter_mut().zip(&pad[j..j + W]) {
-                    *t += k * p;
-                }
-            }
-        } else {
-            trow.fill(0.0);
-            for (j, &k) in kernel.iter().enumerate() {
-                let off = j as isize - r;
-                // Interior, then the reflected borders.
-                let lo = (-off).max(0) as usize;
-                let hi = (W as isize - off.max(0)) as usize;
-                for x in lo..hi.max(lo) {
-                    trow[x] += k * srow[(x as isize + off) as usize];
-                }
-                for x in (0..lo).chain(hi.max(lo)..W) {
-                    trow[x] += k * srow[reflect(x as isize + off, W)];
+            for (j, &k) in side.iter().enumerate() {
+                let j = j + 1;
+                let left = &srow[radius - j..W - radius - j];
+                let right = &srow[radius + j..W - radius + j];
+                for ((t, &a), &b) in inner.iter_mut().zip(left).zip(right) {
+                    *t += k * (a + b);
                 }
             }
         }
+        for x in 0..W {
+            if interior && x >= radius && x < W - radius {
+                continue;
+            }
+            let mut acc = 0.0f32;
+            for (j, &k) in kernel.iter().enumerate() {
+                acc += k * srow[reflect(x as isize + j as isize - r, W)];
+            }
+            trow[x] = acc;
+        }
     }
+    // Vertical pass, by symmetric pairs of rows (vectorises over x).
     for y in 0..H {
         let orow = out.row_mut(y);
-        orow.fill(0.0);
-        for (j, &k) in kernel.iter().enumerate() {
-            let trow = tmp.row(reflect(y as isize + j as isize - r, H));
-            for (o, &t) in orow.iter_mut().zip(trow.iter()) {
-                *o += k * t;
+        for (o, &t) in orow.iter_mut().zip(tmp.row(y).iter()) {
+            *o = k0 * t;
+        }
+        for (j, &k) in side.iter().enumerate() {
+            let j = j as isize + 1;
+            let up = tmp.row(reflect(y as isize - j, H));
+            let down = tmp.row(reflect(y as isize + j, H));
+            for ((o, &a), &b) in orow.iter_mut().zip(up.iter()).zip(down.iter()) {
+                *o += k * (a + b);
             }
         }
     }
@@ -336,6 +342,19 @@ fn second_derivatives<const W: usize>(
     }
 }
 
+/// Eigenvalues `(λ1, λ2)`, `|λ1| ≤ |λ2|`, of the symmetric matrix `[[a, b], [b, c]]`.
+#[inline]
+fn eigen_sorted(a: f32, b: f32, c: f32) -> (f32, f32) {
+    let m = 0.5 * (a + c);
+    let d = sqrt_nonneg(0.25 * (a - c) * (a - c) + b * b);
+    let (e1, e2) = (m + d, m - d);
+    if e1.abs() <= e2.abs() {
+        (e1, e2)
+    } else {
+        (e2, e1)
+    }
+}
+
 /// Frangi vesselness of the bright structures of `input` into `out` (values in `[0, 1]`), the
 /// maximum over `params.scales` scales. Cost per scale: `2·(2r+1)` multiply-adds per pixel for
 /// the smoothing plus a fixed stencil and two exponentials per pixel.
@@ -354,6 +373,10 @@ pub fn frangi<const W: usize, const H: usize>(
     out.fill(0.0);
     let two_beta2 = 2.0 * params.beta * params.beta;
     let two_kappa2 = 2.0 * params.kappa * params.kappa;
+    // With a fixed `c` and no off-centre penalty, each scale's answer goes straight into the
+    // maximum, in the same pass as the eigenvalues.
+    let fused = params.c > 0.0 && two_kappa2 == 0.0;
+    let two_c2_fixed = 2.0 * params.c * params.c;
     for k in 0..params.scales {
         let sigma = params.sigma(k);
         let radius = params.radius(sigma);
@@ -374,6 +397,23 @@ pub fn frangi<const W: usize, const H: usize>(
                 ws.smooth.row((y + 2).min(H - 1)),
             );
             second_derivatives(rmm, rm, r0, rp, rpp, wide, &mut hxx, &mut hyy, &mut hxy);
+            if fused {
+                let orow = out.row_mut(y);
+                for (((o, &a), &c), &b) in orow
+                    .iter_mut()
+                    .zip(hxx.iter())
+                    .zip(hyy.iter())
+                    .zip(hxy.iter())
+                {
+                    let (l1, l2) = eigen_sorted(a * norm, b * norm, c * norm);
+                    let s2 = l1 * l1 + l2 * l2;
+                    let rb = l1 / if l2 < 0.0 { l2 } else { -1.0 };
+                    let v = exp_neg(-rb * rb / two_beta2) * (1.0 - exp_neg(-s2 / two_c2_fixed));
+                    let v = if l2 < 0.0 { v } else { 0.0 };
+                    *o = if v > *o { v } else { *o };
+                }
+                continue;
+            }
             let shape = ws.shape.row_mut(y);
             let strength = ws.strength.row_mut(y);
             // Branch-free per pixel, so that it vectorises.
@@ -384,13 +424,7 @@ pub fn frangi<const W: usize, const H: usize>(
                 .zip(hyy.iter())
                 .zip(hxy.iter())
             {
-                let (a, b, c) = (a * norm, b * norm, c * norm);
-                let m = 0.5 * (a + c);
-                let d = sqrt_nonneg(0.25 * (a - c) * (a - c) + b * b);
-                let (e1, e2) = (m + d, m - d);
-                let small_first = e1.abs() <= e2.abs();
-                let l1 = if small_first { e1 } else { e2 };
-                let l2 = if small_first { e2 } else { e1 };
+                let (l1, l2) = eigen_sorted(a * norm, b * norm, c * norm);
                 let s2 = l1 * l1 + l2 * l2;
                 let rb = l1 / if l2 < 0.0 { l2 } else { -1.0 };
                 let f = exp_neg(-rb * rb / two_beta2);
@@ -410,6 +444,9 @@ pub fn frangi<const W: usize, const H: usize>(
                     shape[x] *= exp_neg(-g2 / (l2sq * two_kappa2));
                 }
             }
+        }
+        if fused {
+            continue;
         }
         let two_c2 = if params.c > 0.0 {
             2.0 * params.c * params.c
