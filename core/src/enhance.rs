@@ -91,6 +91,18 @@ impl Default for EnhanceParams {
     }
 }
 
+/// `v` clamped into `[lo, hi]` by two comparisons (`f32::clamp` also orders NaN, which costs
+/// several instructions per lane; the values here are finite).
+#[inline]
+fn clamp_to(v: f32, lo: f32, hi: f32) -> f32 {
+    let v = if v < lo { lo } else { v };
+    if v > hi {
+        hi
+    } else {
+        v
+    }
+}
+
 /// Bins of the dark-channel histogram that picks the brightest fraction.
 const LIGHT_BINS: usize = 256;
 
@@ -151,13 +163,14 @@ pub fn enhance<const W: usize, const H: usize>(
     if hi <= lo {
         return Err(EnhanceError::Constant);
     }
-    ws.inverted.map_from(input, |v| 1.0 - v.clamp(0.0, 1.0));
+    ws.inverted.map_from(input, |v| 1.0 - clamp_to(v, 0.0, 1.0));
     min_filter(&ws.inverted, params.patch_radius, &mut ws.tmp, &mut ws.dark);
 
     // Atmospheric light: mean of I_inv where the dark channel is in its brightest fraction,
     // found with a histogram of the dark channel (values in [0, 1]).
     let mut counts = [0u32; LIGHT_BINS];
-    let bin = |v: f32| ((v * LIGHT_BINS as f32) as usize).min(LIGHT_BINS - 1);
+    // `as i32` saturates (NaN to 0) with fewer instructions than `as usize`.
+    let bin = |v: f32| ((v * LIGHT_BINS as f32) as i32).clamp(0, LIGHT_BINS as i32 - 1) as usize;
     for &d in ws.dark.as_slice() {
         counts[bin(d)] += 1;
     }
@@ -195,7 +208,7 @@ pub fn enhance<const W: usize, const H: usize>(
         &mut ws.transmission,
     );
     for t in ws.transmission.as_mut_slice() {
-        *t = t.clamp(params.t_min, 1.0);
+        *t = clamp_to(*t, params.t_min, 1.0);
     }
     for ((o, &i), &t) in out
         .as_mut_slice()
@@ -203,7 +216,7 @@ pub fn enhance<const W: usize, const H: usize>(
         .zip(ws.inverted.as_slice())
         .zip(ws.transmission.as_slice())
     {
-        *o = ((i - light) / t + light).clamp(0.0, 1.0);
+        *o = clamp_to((i - light) / t + light, 0.0, 1.0);
     }
     Ok(())
 }

@@ -75,11 +75,17 @@ impl Histogram {
     ) -> Result<(), ThresholdError> {
         let chosen = |i: usize| select.is_none_or(|m| m.as_slice()[i]);
         let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        // Branch-free over whole rows: a pixel not chosen (or not finite) counts as +∞ for the
+        // minimum and −∞ for the maximum.
         for (i, &v) in img.as_slice().iter().enumerate() {
-            if v.is_finite() && chosen(i) {
-                lo = lo.min(v);
-                hi = hi.max(v);
-            }
+            let ok = v.is_finite() && chosen(i);
+            let (a, b) = if ok {
+                (v, v)
+            } else {
+                (f32::INFINITY, f32::NEG_INFINITY)
+            };
+            lo = if a < lo { a } else { lo };
+            hi = if b > hi { b } else { hi };
         }
         if lo > hi {
             return Err(ThresholdError::Empty);
@@ -102,8 +108,8 @@ impl Histogram {
     #[inline]
     pub fn bin_of(&self, v: f32) -> usize {
         let t = (v - self.lo) / (self.hi - self.lo) * HISTOGRAM_BINS as f32;
-        // `as usize` saturates NaN and negatives to 0.
-        (t as usize).min(HISTOGRAM_BINS - 1)
+        // `as i32` saturates NaN and negatives to 0 (with fewer instructions than `as usize`).
+        (t as i32).clamp(0, HISTOGRAM_BINS as i32 - 1) as usize
     }
 
     /// The centre value of bin `i`.

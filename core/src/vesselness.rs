@@ -241,10 +241,12 @@ pub(crate) fn gaussian<const W: usize, const H: usize>(
                 }
             }
         }
-        for x in 0..W {
-            if interior && x >= radius && x < W - radius {
-                continue;
-            }
+        let (lo, hi) = if interior {
+            (radius, W - radius)
+        } else {
+            (W, W)
+        };
+        for x in (0..lo).chain(hi..W) {
             let mut acc = 0.0f32;
             for (j, &k) in kernel.iter().enumerate() {
                 acc += k * srow[reflect(x as isize + j as isize - r, W)];
