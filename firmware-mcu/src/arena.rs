@@ -13,7 +13,7 @@ use core::panic::Location;
 use vesselnav_drivers::heap::ZeroInit;
 
 /// Size of the arena: the largest set of workspaces one check may hold at once.
-pub const ARENA_BYTES: usize = 8 * 1024 * 1024;
+pub const ARENA_BYTES: usize = 12 * 1024 * 1024;
 
 const ALIGN: usize = 16;
 

@@ -10,6 +10,7 @@
 #![no_std]
 #![no_main]
 
+mod chain2d;
 mod components;
 mod geometry;
 mod image;
@@ -32,6 +33,7 @@ fn main() -> ! {
         matching::CHECKS,
         geometry::CHECKS,
         skeleton::CHECKS,
+        chain2d::CHECKS,
         pipeline::CHECKS,
     ])
 }
