@@ -1,5 +1,6 @@
 //! The per-view 2D chain on 256×256 views: each step and the whole chain (midway equalisation,
-//! field of view, enhancement, vesselness segmentation). `tools/bench_chain2d.py` times the
+//! field of view, enhancement, vesselness segmentation; then also thinning, pruning and the
+//! skeleton graph). `tools/bench_chain2d.py` times the
 //! scikit-image / OpenCV equivalents on the same synthetic view.
 
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -7,12 +8,15 @@ use std::hint::black_box;
 use vesselnav_core::components::{remove_small, ComponentsWorkspace};
 use vesselnav_core::enhance::{enhance, EnhanceParams, EnhanceWorkspace};
 use vesselnav_core::equalize::{midway_pair, EqualizeWorkspace};
+use vesselnav_core::graph::{build, GraphWorkspace, SkeletonGraph};
 use vesselnav_core::guided::{guided_filter, GuidedWorkspace};
 use vesselnav_core::image::{ImageF32, ImageU16, Mask};
+use vesselnav_core::paths::PathSet;
 use vesselnav_core::segment::{
     field_of_view_outside, FovParams, Segmenter, VesselnessParams, VesselnessSegmenter,
     VesselnessWorkspace,
 };
+use vesselnav_core::skeleton::{skeletonize, SkeletonParams, SkeletonWorkspace};
 use vesselnav_core::threshold::{hysteresis, multi_otsu, Histogram, HysteresisWorkspace};
 use vesselnav_core::vesselness::{frangi, HessianWorkspace};
 
@@ -58,6 +62,11 @@ fn bench(c: &mut Criterion) {
     let mut comps = Box::new(ComponentsWorkspace::<N, N>::new());
     let mut gws = Box::new(GuidedWorkspace::<N, N>::new());
     let mut hyst = Box::new(HysteresisWorkspace::<N, N>::new());
+    let mut skel = Box::new(Mask::<N, N>::filled(false));
+    let mut sk_ws = Box::new(SkeletonWorkspace::<N, N>::new());
+    let mut graph = Box::new(SkeletonGraph::new());
+    let mut g_ws = Box::new(GraphWorkspace::<N, N>::new());
+    let mut paths = Box::new(PathSet::new());
     let ep = EnhanceParams::new();
     let sp = VesselnessParams::new();
     let fp = FovParams::new();
@@ -134,6 +143,28 @@ fn bench(c: &mut Criterion) {
                 ws: &mut seg_ws,
             };
             s.segment(&enhanced, &mut mask).unwrap()
+        })
+    });
+    g.bench_function("whole chain per view with skeleton and graph", |bn| {
+        bn.iter(|| {
+            midway_pair(black_box(&a), &a, &mut ea, &mut eb, &mut eq_ws).unwrap();
+            field_of_view_outside(
+                &ea,
+                &fp,
+                &mut dark,
+                &mut scratch,
+                &mut comps,
+                &mut seg_ws.outside_fov,
+            );
+            enhance(&ea, &mut enhanced, &ep, &mut en_ws).unwrap();
+            let mut s = VesselnessSegmenter {
+                params: sp,
+                ws: &mut seg_ws,
+            };
+            s.segment(&enhanced, &mut mask).unwrap();
+            skeletonize(&mask, &mut skel, &SkeletonParams::DEFAULT, &mut sk_ws).unwrap();
+            build(&skel, &mut graph, &mut g_ws).unwrap();
+            graph.to_paths(&mut paths).unwrap();
         })
     });
     g.finish();

@@ -379,6 +379,7 @@ pub fn frangi<const W: usize, const H: usize>(
     // maximum, in the same pass as the eigenvalues.
     let fused = params.c > 0.0 && two_kappa2 == 0.0;
     let two_c2_fixed = 2.0 * params.c * params.c;
+    let (inv_two_beta2, inv_two_c2_fixed) = (1.0 / two_beta2, 1.0 / two_c2_fixed);
     for k in 0..params.scales {
         let sigma = params.sigma(k);
         let radius = params.radius(sigma);
@@ -410,7 +411,9 @@ pub fn frangi<const W: usize, const H: usize>(
                     let (l1, l2) = eigen_sorted(a * norm, b * norm, c * norm);
                     let s2 = l1 * l1 + l2 * l2;
                     let rb = l1 / if l2 < 0.0 { l2 } else { -1.0 };
-                    let v = exp_neg(-rb * rb / two_beta2) * (1.0 - exp_neg(-s2 / two_c2_fixed));
+                    // Reciprocals instead of two divisions per pixel.
+                    let v =
+                        exp_neg(-rb * rb * inv_two_beta2) * (1.0 - exp_neg(-s2 * inv_two_c2_fixed));
                     let v = if l2 < 0.0 { v } else { 0.0 };
                     *o = if v > *o { v } else { *o };
                 }
