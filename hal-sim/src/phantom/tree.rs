@@ -372,7 +372,9 @@ pub fn coronary(rng: &mut Rng, p: &TreeParams) -> VesselTree {
 }
 
 /// Generates paper A's phantom: a gently curved main tube of 100-120 mm with two branches of
-/// 45-60 mm leaving at 35-55 deg, constant radii.
+/// 45-60 mm leaving at 35-55 deg, constant radii. The branches lie in one plane through the tube
+/// (a flat phantom) whose orientation about the tube is drawn uniformly, so a case may show the
+/// plane face-on, oblique or edge-on to either view, as a phantom placed on the table by hand does.
 pub fn phantom(rng: &mut Rng, p: &TreeParams) -> VesselTree {
     let [r_main, r_branch] = p.phantom_radii_mm;
     let dir = Vector3::new(rng.range(-0.3, 0.3), -1.0, rng.range(-0.3, 0.3)).normalize();
@@ -391,7 +393,8 @@ pub fn phantom(rng: &mut Rng, p: &TreeParams) -> VesselTree {
         radii: rad,
         parent: None,
     });
-    let side = any_perpendicular(&dir);
+    let roll = walk.rng.range(0.0, core::f64::consts::PI);
+    let side = rotate(&any_perpendicular(&dir), &dir, roll);
     for (k, frac) in [(1.0, 0.35), (-1.0, 0.6)] {
         let pi = (n as f64 * frac) as usize;
         let angle = walk.rng.range(35.0, 55.0).to_radians();
@@ -495,6 +498,30 @@ mod tests {
                 "{rmin}..{rmax}"
             );
         }
+    }
+
+    /// The flat phantom's branch plane is turned at random about the tube: over seeds, its normal
+    /// points along the antero-posterior axis (plane face-on to an AP view) in some cases and
+    /// across it (edge-on) in others, instead of always the same way.
+    #[test]
+    fn phantom_plane_orientation_varies_over_seeds() {
+        let mut along_ap = Vec::new();
+        for seed in 0..24 {
+            let t = phantom(&mut Rng::new(seed), &TreeParams::default());
+            let trunk = &t.branches[0].points;
+            let branch = &t.branches[1].points;
+            let d0 = (trunk[trunk.len() - 1] - trunk[0]).normalize();
+            let d1 = (branch[branch.len() - 1] - branch[0]).normalize();
+            let normal = d0.cross(&d1).normalize();
+            along_ap.push(normal.z.abs());
+        }
+        let lo = along_ap.iter().copied().fold(1.0f64, f64::min);
+        let hi = along_ap.iter().copied().fold(0.0f64, f64::max);
+        let oblique = along_ap
+            .iter()
+            .filter(|&&a| (0.3..0.8).contains(&a))
+            .count();
+        assert!(lo < 0.3 && hi > 0.8 && oblique >= 4, "{along_ap:?}");
     }
 
     #[test]
