@@ -330,6 +330,24 @@ pub fn read_mask(path: &Path) -> Result<(usize, usize, Vec<bool>), ImageIoError>
     Ok((g.width, g.height, m))
 }
 
+/// Reads a mask file of any size and resamples it to the pipeline size (threshold one half);
+/// returns the input's width, height and the pipeline-size mask.
+pub fn read_pipeline_mask(
+    path: &Path,
+) -> Result<(usize, usize, Box<Mask<PIPELINE_WIDTH, PIPELINE_HEIGHT>>), ImageIoError> {
+    let (w, h, m) = read_mask(path)?;
+    let src: Vec<f32> = m.iter().map(|&v| f32::from(u8::from(v))).collect();
+    let mut mask = boxed_zeroed::<Mask<PIPELINE_WIDTH, PIPELINE_HEIGHT>>();
+    for (d, v) in
+        mask.as_mut_slice()
+            .iter_mut()
+            .zip(resample(&src, w, h, PIPELINE_WIDTH, PIPELINE_HEIGHT))
+    {
+        *d = v >= 0.5;
+    }
+    Ok((w, h, mask))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -9,12 +9,13 @@ use std::time::Instant;
 use vesselnav_core::clock::Clock;
 use vesselnav_core::config::{PIPELINE_HEIGHT, PIPELINE_WIDTH};
 use vesselnav_core::geometry::{BiplaneGeometry, Camera};
-use vesselnav_core::image::Image;
+use vesselnav_core::image::{Image, ImageF32, Mask};
 use vesselnav_core::pipeline::{
     BiplaneReconstructor, PipelineError, ReconstructorParams, ReconstructorWorkspace, StageTimings,
-    View, ViewSummary,
+    View, ViewSummary, ViewWorkspace,
 };
 use vesselnav_core::reconstruct::Reconstruction;
+use vesselnav_core::segment::{SegmentError, Segmenter};
 use vesselnav_drivers::heap::boxed_zeroed;
 
 /// The pipeline's frame type.
@@ -124,6 +125,29 @@ impl HostReconstructor {
         b: &Frame,
         geometry: &BiplaneGeometry,
     ) -> Result<RunReport, PipelineError> {
+        self.run_inner(a, b, geometry, None)
+    }
+
+    /// Like [`Self::run`], but with the given vessel masks of views A and B in place of the
+    /// segmentation (a diagnostic: with true masks, what remains is the error of the skeleton,
+    /// matching and triangulation stages).
+    pub fn run_with_masks(
+        &mut self,
+        a: &Frame,
+        b: &Frame,
+        geometry: &BiplaneGeometry,
+        masks: [&PipelineMask; 2],
+    ) -> Result<RunReport, PipelineError> {
+        self.run_inner(a, b, geometry, Some(masks))
+    }
+
+    fn run_inner(
+        &mut self,
+        a: &Frame,
+        b: &Frame,
+        geometry: &BiplaneGeometry,
+        masks: Option<[&PipelineMask; 2]>,
+    ) -> Result<RunReport, PipelineError> {
         let clock = self.clock;
         let rec = self.reconstructor;
         let start = clock.now_us();
@@ -132,17 +156,25 @@ impl HostReconstructor {
         let t_eq = clock.now_us();
         timings.equalize_us = t_eq - start;
         let [va, vb] = &mut self.workspace.views;
+        let one = |view: View, vw: &mut ViewWorkspace<PIPELINE_WIDTH, PIPELINE_HEIGHT>| match masks
+        {
+            Some(m) => {
+                let mut seg = GivenMask(m[view as usize]);
+                rec.run_view_with_segmenter(view, vw, &mut seg, &clock)
+            }
+            None => rec.run_view(view, vw, &clock),
+        };
         let (ra, rb) = if self.parallel {
             std::thread::scope(|s| {
-                let hb = s.spawn(|| rec.run_view(View::B, vb, &clock));
-                let ra = rec.run_view(View::A, va, &clock);
+                let hb = s.spawn(|| one(View::B, vb));
+                let ra = one(View::A, va);
                 // The core does not panic; should it, the panic goes on in this thread.
                 let rb = hb.join().unwrap_or_else(|p| std::panic::resume_unwind(p));
                 (ra, rb)
             })
         } else {
-            let ra = rec.run_view(View::A, va, &clock);
-            (ra, rec.run_view(View::B, vb, &clock))
+            let ra = one(View::A, va);
+            (ra, one(View::B, vb))
         };
         let (ta, sa) = ra?;
         let (tb, sb) = rb?;
@@ -161,6 +193,23 @@ impl HostReconstructor {
             latency_us: end - start,
             summaries: [sa, sb],
         })
+    }
+}
+
+/// A pipeline-size vessel mask.
+pub type PipelineMask = Mask<PIPELINE_WIDTH, PIPELINE_HEIGHT>;
+
+/// A [`Segmenter`] that returns a mask given in advance, whatever the frame.
+struct GivenMask<'a>(&'a PipelineMask);
+
+impl Segmenter<PIPELINE_WIDTH, PIPELINE_HEIGHT> for GivenMask<'_> {
+    fn segment(
+        &mut self,
+        _enhanced: &ImageF32<PIPELINE_WIDTH, PIPELINE_HEIGHT>,
+        mask: &mut PipelineMask,
+    ) -> Result<(), SegmentError> {
+        mask.copy_from(self.0);
+        Ok(())
     }
 }
 

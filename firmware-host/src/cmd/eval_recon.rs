@@ -3,6 +3,7 @@
 use crate::centerline::{self, Branch};
 use crate::cmd::reconstruct::{self, branches, load_inputs, params_for, to_centerline, Method};
 use crate::error::{cli_err, CliResult};
+use crate::imageio::read_pipeline_mask;
 use crate::recon::HostReconstructor;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -28,6 +29,11 @@ pub struct Args {
     /// Also print each case's matching and triangulation statistics.
     #[arg(long)]
     pub verbose: bool,
+    /// Diagnostic: evaluate every case a second time with its true vessel masks (`mask_a.png`,
+    /// `mask_b.png`) in place of the segmentation, so the skeleton, matching and triangulation
+    /// stages are measured apart from segmentation errors; both tables are printed.
+    #[arg(long)]
+    pub gt_masks: bool,
 }
 
 /// Figures of one case.
@@ -35,6 +41,8 @@ pub struct Args {
 pub struct CaseResult {
     /// Case folder name.
     pub case: String,
+    /// What the masks came from: `segmentation`, or `true_masks` (`--gt-masks`).
+    pub masks: &'static str,
     /// Simulator kind from `case.json`.
     pub kind: String,
     /// Why the case failed (reconstruction error or empty result), if it did.
@@ -114,10 +122,12 @@ fn kind_of(dir: &Path) -> String {
 }
 
 /// Evaluates one case folder.
+/// With `gt_masks`, the case's true masks replace the segmentation.
 pub fn eval_case(
     dir: &Path,
     rec: &mut HostReconstructor,
     out: Option<&Path>,
+    gt_masks: bool,
 ) -> CliResult<CaseResult> {
     let name = dir
         .file_name()
@@ -138,6 +148,11 @@ pub fn eval_case(
     )?;
     let mut result = CaseResult {
         case: name.clone(),
+        masks: if gt_masks {
+            "true_masks"
+        } else {
+            "segmentation"
+        },
         kind: kind_of(dir),
         error: None,
         distances: Vec::new(),
@@ -148,7 +163,14 @@ pub fn eval_case(
         latency_ms: f64::NAN,
         points: 0,
     };
-    let report = match rec.run(&inputs.a, &inputs.b, &inputs.geometry) {
+    let run = if gt_masks {
+        let (_, _, ma) = read_pipeline_mask(&dir.join("mask_a.png"))?;
+        let (_, _, mb) = read_pipeline_mask(&dir.join("mask_b.png"))?;
+        rec.run_with_masks(&inputs.a, &inputs.b, &inputs.geometry, [&ma, &mb])
+    } else {
+        rec.run(&inputs.a, &inputs.b, &inputs.geometry)
+    };
+    let report = match run {
         Ok(r) => r,
         Err(e) => {
             result.error = Some(e.to_string());
@@ -159,7 +181,11 @@ pub fn eval_case(
     let recon = branches(&rec.output);
     let cl = to_centerline(&recon);
     if let Some(o) = out {
-        let d = o.join(&name);
+        let d = if gt_masks {
+            o.join(format!("{name}_true_masks"))
+        } else {
+            o.join(&name)
+        };
         reconstruct::write_overlays(&d, rec, &inputs, &images, &recon, &truth)?;
         std::fs::write(d.join("centerline.csv"), centerline::to_csv(&cl))
             .map_err(|e| cli_err(format!("cannot write: {e}")))?;
@@ -239,40 +265,67 @@ pub fn summarise(results: &[CaseResult]) -> String {
     s
 }
 
+fn report_case(r: &CaseResult, rec: &HostReconstructor, verbose: bool) {
+    let tag = if r.masks == "true_masks" {
+        " (true masks)"
+    } else {
+        ""
+    };
+    if verbose {
+        let ws = &rec.workspace;
+        eprintln!(
+            "{}{tag}: paths A {} B {}; {:?}; {:?}",
+            r.case,
+            ws.views[0].paths.num_paths(),
+            ws.views[1].paths.num_paths(),
+            ws.match_stats,
+            ws.recon_stats
+        );
+    }
+    match &r.error {
+        Some(e) => eprintln!("{}{tag}: {} FAILED: {e}", r.case, r.kind),
+        None => eprintln!(
+            "{}{tag}: {} mean {:.3} mm, p95 {:.3} mm, coverage {:.1}%, reproj {:.2} px, {:.2} ms",
+            r.case,
+            r.kind,
+            r.mean_mm,
+            r.p95_mm,
+            100.0 * r.coverage,
+            r.reproj_px,
+            r.latency_ms
+        ),
+    }
+}
+
 /// Runs `eval-recon`.
 pub fn run(args: &Args) -> CliResult {
     let dirs = case_dirs(&args.cases)?;
     let mut rec = HostReconstructor::new(params_for(args.method), args.threads == 2);
     let mut results = Vec::new();
-    for d in &dirs {
-        let r = eval_case(d, &mut rec, args.out.as_deref())?;
-        if args.verbose {
-            let ws = &rec.workspace;
-            eprintln!(
-                "{}: paths A {} B {}; {:?}; {:?}",
-                r.case,
-                ws.views[0].paths.num_paths(),
-                ws.views[1].paths.num_paths(),
-                ws.match_stats,
-                ws.recon_stats
+    let passes: &[bool] = if args.gt_masks {
+        &[false, true]
+    } else {
+        &[false]
+    };
+    for &gt in passes {
+        let first = results.len();
+        for d in &dirs {
+            let r = eval_case(d, &mut rec, args.out.as_deref(), gt)?;
+            report_case(&r, &rec, args.verbose);
+            results.push(r);
+        }
+        if args.gt_masks {
+            println!(
+                "masks: {}",
+                if gt {
+                    "true (mask_a.png, mask_b.png)"
+                } else {
+                    "segmentation"
+                }
             );
         }
-        match &r.error {
-            Some(e) => eprintln!("{}: {} FAILED: {e}", r.case, r.kind),
-            None => eprintln!(
-                "{}: {} mean {:.3} mm, p95 {:.3} mm, coverage {:.1}%, reproj {:.2} px, {:.2} ms",
-                r.case,
-                r.kind,
-                r.mean_mm,
-                r.p95_mm,
-                100.0 * r.coverage,
-                r.reproj_px,
-                r.latency_ms
-            ),
-        }
-        results.push(r);
+        print!("{}", summarise(&results[first..]));
     }
-    print!("{}", summarise(&results));
     if let Some(j) = &args.json {
         let text = serde_json::to_string_pretty(&results).map_err(cli_err)?;
         std::fs::write(j, text)

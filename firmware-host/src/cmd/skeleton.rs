@@ -13,7 +13,7 @@
 
 use crate::cmd::segment::Chain2d;
 use crate::error::{cli_err, CliResult};
-use crate::imageio::{mask_to_size, read_mask, resample, write_png_rgb, write_png_u8, GrayImage};
+use crate::imageio::{mask_to_size, read_pipeline_mask, write_png_rgb, write_png_u8, GrayImage};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use vesselnav_core::config::{PIPELINE_HEIGHT as PH, PIPELINE_WIDTH as PW};
@@ -84,21 +84,6 @@ pub fn skeleton_of(mask: Box<Mask<PW, PH>>, params: &SkeletonParams) -> CliResul
         skeleton_stats,
         graph_stats,
     })
-}
-
-/// Reads a mask file of any size and resamples it to the pipeline size (threshold one half).
-fn read_pipeline_mask(path: &std::path::Path) -> CliResult<(usize, usize, Box<Mask<PW, PH>>)> {
-    let (w, h, m) = read_mask(path)?;
-    let src: Vec<f32> = m.iter().map(|&v| f32::from(u8::from(v))).collect();
-    let mut mask = boxed_zeroed::<Mask<PW, PH>>();
-    for (d, v) in mask
-        .as_mut_slice()
-        .iter_mut()
-        .zip(resample(&src, w, h, PW, PH))
-    {
-        *d = v >= 0.5;
-    }
-    Ok((w, h, mask))
 }
 
 /// Maps a pipeline pixel centre to the input's pixel coordinates.
