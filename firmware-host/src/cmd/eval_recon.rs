@@ -34,6 +34,10 @@ pub struct Args {
     /// stages are measured apart from segmentation errors; both tables are printed.
     #[arg(long)]
     pub gt_masks: bool,
+    /// Override the matching's overlap handling (`true` or `false`; default: the core's default,
+    /// `MatchParams::reuse_overlaps`).
+    #[arg(long, value_name = "BOOL")]
+    pub reuse_overlaps: Option<bool>,
 }
 
 /// Figures of one case.
@@ -62,6 +66,10 @@ pub struct CaseResult {
     pub latency_ms: f64,
     /// Reconstructed points.
     pub points: usize,
+    /// Per reconstructed branch: its matched pair and the branch's mean distance to the truth
+    /// (for `--verbose`).
+    #[serde(skip)]
+    pub branch_errors: Vec<String>,
 }
 
 /// Reads the `visible` column of a `gt_proj_*.csv` (`branch,index,u_px,v_px,visible`) into
@@ -162,7 +170,10 @@ pub fn eval_case(
         reproj_px: f64::NAN,
         latency_ms: f64::NAN,
         points: 0,
+        branch_errors: Vec::new(),
     };
+    // Cases are independent: none is equalised onto the running target of the ones before.
+    rec.reconstructor.reset_sequence(&mut rec.workspace);
     let run = if gt_masks {
         let (_, _, ma) = read_pipeline_mask(&dir.join("mask_a.png"))?;
         let (_, _, mb) = read_pipeline_mask(&dir.join("mask_b.png"))?;
@@ -196,6 +207,27 @@ pub fn eval_case(
     }
     result.distances = centerline::distances(&cl, &truth);
     let acc = centerline::accuracy_with_distances(&result.distances, &cl, &truth, &both, 1.0);
+    let mut at = 0;
+    for (bi, b) in cl.iter().enumerate() {
+        let d = &result.distances[at..at + b.points.len()];
+        at += b.points.len();
+        let Some(rb) = rec.output.branches().get(bi) else {
+            continue;
+        };
+        let Some(p) = rec.workspace.matches.pair(usize::from(rb.pair)) else {
+            continue;
+        };
+        result.branch_errors.push(format!(
+            "A{}-B{}{} round {} cost {:.2}: {} pts, mean {:.2} mm",
+            p.path_a,
+            p.path_b,
+            if p.reversed { "r" } else { "" },
+            p.round,
+            p.cost,
+            d.len(),
+            d.iter().sum::<f64>() / d.len().max(1) as f64
+        ));
+    }
     result.mean_mm = acc.mean_mm;
     result.p95_mm = acc.p95_mm;
     result.coverage = acc.coverage;
@@ -281,6 +313,9 @@ fn report_case(r: &CaseResult, rec: &HostReconstructor, verbose: bool) {
             ws.match_stats,
             ws.recon_stats
         );
+        for l in &r.branch_errors {
+            eprintln!("    {l}");
+        }
     }
     match &r.error {
         Some(e) => eprintln!("{}{tag}: {} FAILED: {e}", r.case, r.kind),
@@ -300,7 +335,11 @@ fn report_case(r: &CaseResult, rec: &HostReconstructor, verbose: bool) {
 /// Runs `eval-recon`.
 pub fn run(args: &Args) -> CliResult {
     let dirs = case_dirs(&args.cases)?;
-    let mut rec = HostReconstructor::new(params_for(args.method), args.threads == 2);
+    let mut params = params_for(args.method);
+    if let Some(r) = args.reuse_overlaps {
+        params.matching.reuse_overlaps = r;
+    }
+    let mut rec = HostReconstructor::new(params, args.threads == 2);
     let mut results = Vec::new();
     let passes: &[bool] = if args.gt_masks {
         &[false, true]
