@@ -24,6 +24,9 @@ pub const MAX_ALIGN_SAMPLES: usize = 256;
 pub const MAX_MATCHED_BRANCHES: usize = 128;
 /// Most point correspondences produced by [`crate::matching`] (at most one per view-A point).
 pub const MAX_MATCHES: usize = MAX_PATH_POINTS;
+/// Most seed hypotheses matching tries besides its confident seeds
+/// (`MatchParams::seed_hypotheses`).
+pub const MAX_SEED_HYPOTHESES: usize = 8;
 /// Most 3D branches of a [`crate::reconstruct::Reconstruction`].
 pub const MAX_RECON_BRANCHES: usize = 128;
 /// Most 3D points of a [`crate::reconstruct::Reconstruction`] (all branches together; 4096

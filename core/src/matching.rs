@@ -42,11 +42,14 @@
 mod align;
 mod prepare;
 mod rounds;
+mod search;
 
-use rounds::{accept_cheapest, accept_round, evaluate_dirty, Ctx, PairCache};
+use rounds::{Ctx, PairCache};
 
 use crate::assignment::{AssignmentError, AssignmentWorkspace};
-use crate::config::{MAX_MATCHED_BRANCHES, MAX_MATCHES, MAX_PATHS, MAX_PATH_POINTS};
+use crate::config::{
+    MAX_MATCHED_BRANCHES, MAX_MATCHES, MAX_PATHS, MAX_PATH_POINTS, MAX_SEED_HYPOTHESES,
+};
 use crate::geometry::{BiplaneGeometry, GeometryError};
 use crate::paths::{NodeKind, PathSet};
 use crate::shape_context::{ShapeContextParams, ShapeContexts};
@@ -114,6 +117,11 @@ pub struct MatchParams {
     /// 0.30 to 0.49 mm: where several vessels overlap in A, a B branch may align with the wrong
     /// strand of A in the same epipolar band.
     pub reuse_overlaps: bool,
+    /// Seed hypotheses tried besides the confident seeds (default 4; at most
+    /// [`MAX_SEED_HYPOTHESES`], 0 disables): each of the cheapest pairs aligning at least
+    /// [`Self::seed_min_points`] points (one per path of A) starts a search of its own, and the
+    /// search keeping the most correspondences wins. Each costs about one more matching.
+    pub seed_hypotheses: usize,
     /// Shape context of the tips (default: 5 radial × 12 angular bins, paper A).
     pub shape_context: ShapeContextParams,
     /// Triangulation used by the re-projection check.
@@ -141,6 +149,7 @@ impl Default for MatchParams {
             anchor_tol_px: 4.0,
             anchor_bonus: 0.5,
             reuse_overlaps: false,
+            seed_hypotheses: 4,
             shape_context: ShapeContextParams::default(),
             triangulate: TriangulateParams::DEFAULT,
         }
@@ -167,6 +176,7 @@ impl MatchParams {
             && self.seed_margin >= 0.0
             && self.seed_margin.is_finite()
             && (1..=64).contains(&self.max_rounds)
+            && self.seed_hypotheses <= MAX_SEED_HYPOTHESES
             && unit(self.ambiguity_sin)
             && pos(self.anchor_tol_px)
             && self.anchor_bonus >= 0.0
@@ -378,6 +388,9 @@ pub struct MatchStats {
     pub unmatched_paths_b: u32,
     /// Mean epipolar distance of the kept correspondences, pixels.
     pub mean_epipolar_px: f32,
+    /// Searches run (the confident seeds' and each seed hypothesis'); every other figure but
+    /// `pair_evaluations` (all searches together) describes the search kept.
+    pub hypotheses: u32,
 }
 
 /// Scratch of [`match_views`]. All-zero is a valid value; [`MatchWorkspace::new`] is `const`.
@@ -413,6 +426,9 @@ pub struct MatchWorkspace {
     pub(crate) tmp: [Correspondence; MAX_PATH_POINTS],
     pub(crate) tmp_seg: [u32; MAX_PATH_POINTS],
     pub(crate) tmp_cond: [f32; MAX_PATH_POINTS],
+    /// Starting pairs of the seed hypotheses, cheapest first.
+    pub(crate) seed_pairs: [(u16, u16); MAX_SEED_HYPOTHESES],
+    pub(crate) seed_count: usize,
 }
 
 impl Default for MatchWorkspace {
@@ -447,6 +463,8 @@ impl MatchWorkspace {
             tmp: [C; MAX_PATH_POINTS],
             tmp_seg: [0; MAX_PATH_POINTS],
             tmp_cond: [0.0; MAX_PATH_POINTS],
+            seed_pairs: [(0, 0); MAX_SEED_HYPOTHESES],
+            seed_count: 0,
         }
     }
 }
@@ -485,126 +503,48 @@ pub fn match_views(
     ws.view_b
         .fill(b, &epi, prepare::Side::B, params.smooth_radius);
     stats.anchors = prepare::anchors(a, b, &epi, params, ws);
-    let (na, nb) = (a.num_paths(), b.num_paths());
     let margin = f64::from(params.epipolar_tol_px) * epi.rad_per_px_b;
-    for i in 0..na {
-        for j in 0..nb {
-            let ra = ws.view_a.phi_range[i];
-            let rb = ws.view_b.phi_range[j];
-            let c = ra[0] <= rb[1] + margin && rb[0] <= ra[1] + margin;
-            ws.pair_candidate[i][j] = c;
-            ws.pair_valid[i][j] = false;
-            ws.pair_deferred[i][j] = false;
-            ws.pair_cache[i][j] = PairCache::EMPTY;
-            stats.candidate_pairs += u32::from(c);
+    let search = search::Search {
+        a,
+        b,
+        epi: &epi,
+        params,
+        margin,
+    };
+    // Hypothesis 0 grows from the confident seeds (or the cheapest pair); it also lists the
+    // cheapest long pairs, each of which then seeds a search of its own.
+    let base = stats;
+    search.run(None, ws, out, &mut stats)?;
+    let n_cand = ws.seed_count.min(params.seed_hypotheses);
+    let mut evaluations = stats.pair_evaluations;
+    let mut best: (usize, Option<usize>) = (search::score(out), None);
+    let mut last = None;
+    let first = out.pairs().first().map(|p| (p.path_a, p.path_b));
+    for h in 0..n_cand {
+        if Some(ws.seed_pairs[h]) == first {
+            continue;
+        }
+        let mut s = base;
+        search.run(Some(ws.seed_pairs[h]), ws, out, &mut s)?;
+        evaluations += s.pair_evaluations;
+        last = Some(h);
+        let score = search::score(out);
+        if score > best.0 {
+            best = (score, Some(h));
+            stats = s;
         }
     }
-    ws.dirty_a[..na].fill(true);
-    ws.dirty_b[..nb].fill(true);
-    run_rounds(a, b, &epi, params, margin, false, ws, out, &mut stats)?;
-    if params.reuse_overlaps && !out.is_empty() {
-        // Overlap pass: vessels superposed in view A share its points, so A's claims are
-        // offered again (and its unmatched points set aside); B's claims stay.
-        let end_a = ws.view_a.range(na - 1).end;
-        for u in ws.view_a.used[..end_a].iter_mut() {
-            *u = !*u;
-        }
-        for i in 0..na {
-            for j in 0..nb {
-                ws.pair_valid[i][j] = false;
-                ws.pair_deferred[i][j] = false;
-                ws.pair_cache[i][j] = PairCache::EMPTY;
-            }
-        }
-        // Only paths of B left wholly unmatched look for a partner among A's shared points.
-        for p in out.pairs() {
-            for row in ws.pair_candidate[..na].iter_mut() {
-                row[usize::from(p.path_b)] = false;
-            }
-        }
-        ws.dirty_a[..na].fill(true);
-        ws.dirty_b[..nb].fill(true);
-        run_rounds(a, b, &epi, params, margin, true, ws, out, &mut stats)?;
+    if last != best.1 {
+        // The best hypothesis was not the last one run: run it again into `out`.
+        let mut s = base;
+        search.run(best.1.map(|h| ws.seed_pairs[h]), ws, out, &mut s)?;
+        evaluations += s.pair_evaluations;
+        stats = s;
     }
+    stats.pair_evaluations = evaluations;
+    stats.hypotheses = 1 + n_cand as u32;
     finish_stats(a, b, out, &mut stats);
     Ok(stats)
-}
-
-/// The rounds of pair assignment until nothing more is accepted (at most
-/// [`MatchParams::max_rounds`]); in the `overlap` pass no pair starts a new part of the tree.
-#[allow(clippy::too_many_arguments)]
-fn run_rounds(
-    a: &PathSet,
-    b: &PathSet,
-    epi: &prepare::Epipolar,
-    params: &MatchParams,
-    margin: f64,
-    overlap: bool,
-    ws: &mut MatchWorkspace,
-    out: &mut Matches,
-    stats: &mut MatchStats,
-) -> Result<(), MatchError> {
-    let (na, nb) = (a.num_paths(), b.num_paths());
-    for round in 0..params.max_rounds {
-        stats.rounds += 1;
-        evaluate_dirty(a, b, params, margin, ws, stats);
-        if overlap {
-            // A shared stretch of A must be matched over a seed's length to count.
-            for i in 0..na {
-                for j in 0..nb {
-                    if usize::from(ws.pair_matched[i][j]) < params.seed_min_points
-                        || ws.pair_cov_b[i][j] < params.seed_min_coverage
-                    {
-                        ws.pair_valid[i][j] = false;
-                    }
-                }
-            }
-        }
-        ws.assign.reset(na, nb).map_err(MatchError::Assignment)?;
-        for i in 0..na {
-            for j in 0..nb {
-                let c = if ws.pair_valid[i][j] {
-                    f64::from(ws.pair_cost[i][j])
-                } else {
-                    FORBIDDEN
-                };
-                ws.assign.set(i, j, c);
-            }
-        }
-        ws.assign.solve().map_err(MatchError::Assignment)?;
-        let ctx = Ctx {
-            a,
-            nb,
-            epi,
-            params,
-            margin,
-            round,
-        };
-        // Grow from what is matched; seeds only start the tree or a part that does not attach.
-        let seeds = out.is_empty() && !overlap;
-        let (mut accepted, rejected) = accept_round(&ctx, seeds, ws, out, stats)?;
-        if accepted == 0 && rejected == 0 && !out.is_empty() && !overlap {
-            accepted = accept_round(&ctx, true, ws, out, stats)?.0;
-        }
-        if accepted == 0 && out.is_empty() {
-            // No seed at all: start from the single cheapest pair rather than from nothing.
-            accepted = accept_cheapest(&ctx, ws, out, stats)?;
-        }
-        if accepted > 0 {
-            // New matches may let deferred pairs attach now.
-            for i in 0..na {
-                for j in 0..nb {
-                    if ws.pair_deferred[i][j] {
-                        ws.pair_deferred[i][j] = false;
-                        ws.pair_valid[i][j] = true;
-                    }
-                }
-            }
-        } else if rejected == 0 {
-            break;
-        }
-    }
-    Ok(())
 }
 
 fn finish_stats(a: &PathSet, b: &PathSet, out: &Matches, stats: &mut MatchStats) {
