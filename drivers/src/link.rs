@@ -10,7 +10,7 @@ use crate::protocol::{
     POINTS_PER_CHUNK,
 };
 use core::fmt;
-use embedded_io::{Read, Write};
+use embedded_io::{Read, ReadReady, Write};
 
 /// Bytes read from the stream at a time.
 pub const RX_CHUNK: usize = 64;
@@ -135,6 +135,34 @@ impl<IO: Read + Write> Link<IO> {
     }
 }
 
+impl<IO: Read + ReadReady + Write> Link<IO> {
+    /// Like [`Link::recv`], but never waits for bytes that have not arrived: returns `Ok(None)`
+    /// when the bytes received so far complete no frame. Reads at most what the stream says is
+    /// ready, so a controller can be polled between acquisition cycles.
+    pub fn try_recv(&mut self) -> Result<Option<Packet>, LinkError<IO::Error>> {
+        loop {
+            while self.rx_at < self.rx_len {
+                let b = self.rx[self.rx_at];
+                self.rx_at += 1;
+                match self.decoder.push(b) {
+                    Ok(Some(p)) => return Ok(Some(p)),
+                    Ok(None) => {}
+                    Err(e) => return Err(LinkError::Protocol(e)),
+                }
+            }
+            if !self.io.read_ready().map_err(LinkError::Io)? {
+                return Ok(None);
+            }
+            let n = self.io.read(&mut self.rx).map_err(LinkError::Io)?;
+            if n == 0 {
+                return Err(LinkError::Closed);
+            }
+            self.rx_at = 0;
+            self.rx_len = n;
+        }
+    }
+}
+
 #[cfg(feature = "std")]
 pub use host::{open_serial, StdIo};
 
@@ -167,6 +195,17 @@ mod host {
         }
         fn flush(&mut self) -> Result<(), std::io::Error> {
             self.0.flush()
+        }
+    }
+
+    /// A serial port is ready when the OS holds received bytes for it.
+    impl embedded_io::ReadReady for StdIo<serialport::TTYPort> {
+        fn read_ready(&mut self) -> Result<bool, std::io::Error> {
+            use serialport::SerialPort as _;
+            self.0
+                .bytes_to_read()
+                .map(|n| n > 0)
+                .map_err(std::io::Error::from)
         }
     }
 

@@ -9,4 +9,5 @@ pub mod imageio;
 pub mod plot;
 pub mod recon;
 pub mod replay;
+pub mod serve;
 pub mod xcat;

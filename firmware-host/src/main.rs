@@ -31,6 +31,8 @@ enum Command {
     EvalRecon(cmd::eval_recon::Args),
     /// Replay a recording through the simulated HAL (faults optional): centerlines and a report.
     Replay(cmd::replay::Args),
+    /// Serve the X-ray controller on a serial port: acquisition and reconstruction on its commands.
+    Serve(cmd::serve::Args),
     /// Segment the vessels of one view: an 8-bit mask (255 vessel) of the input's size.
     Segment(cmd::segment::Args),
     /// Evaluate the segmentation (Dice, ACC, JS) on real angiograms and simulated cases.
@@ -53,6 +55,7 @@ fn main() {
         Command::Reconstruct(args) => cmd::reconstruct::run(&args),
         Command::EvalRecon(args) => cmd::eval_recon::run(&args),
         Command::Replay(args) => cmd::replay::run(&args),
+        Command::Serve(args) => cmd::serve::run(&args),
         Command::Segment(args) => cmd::segment::run(&args),
         Command::EvalSeg(args) => cmd::eval_seg::run(&args),
         Command::SimRealism(args) => cmd::sim_realism::run(&args),

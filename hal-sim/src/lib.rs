@@ -2,6 +2,8 @@
 //!
 //! # Module map
 //! - [`clock`]: a simulated clock whose delays advance it (and the host clock for real-time runs).
+//! - [`controller`]: a simulated X-ray controller on the far end of a pseudo-terminal pair, checking
+//!   what VesselNav sends over the controller link.
 //! - [`pins`]: simulated embedded-hal pins that record their edges with timestamps.
 //! - [`grabber`]: replay grabbers serving a recording's frames when their exposure line fires.
 //! - [`faults`]: a seeded fault-injection wrapper for grabbers (dropped, late, duplicated,
@@ -20,6 +22,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod clock;
+pub mod controller;
 pub mod faults;
 pub mod grabber;
 pub mod phantom;

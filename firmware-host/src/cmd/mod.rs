@@ -8,6 +8,7 @@ pub mod eval_seg;
 pub mod reconstruct;
 pub mod replay;
 pub mod segment;
+pub mod serve;
 pub mod sim_realism;
 pub mod simulate;
 pub mod skeleton;
