@@ -1,20 +1,19 @@
 #!/usr/bin/env python3
 """A minimal X-ray controller for the VesselNav controller link, written from docs/protocol.md.
 
-Standard library only (a pseudo-terminal or serial device opened with os/termios). It sends
-Configure and Arm, then prints one JSON line per message received, until VesselNav's second Status
-(the first answers Configure; the last follows the armed frames).
+Opens a serial port (or a pseudo-terminal's /dev/pts/N) with pyserial, optionally puts line noise
+on it, sends Configure and Arm, then prints one JSON line per message received until the idle
+Status that ends the armed run (the Status answering Arm is the running one, state 2).
 
-    python3 tools/controller_client.py /dev/pts/N --frames 2
+    venv/bin/python tools/controller_client.py /dev/pts/N --frames 2 [--noise]
 """
 import argparse
 import binascii
 import json
-import os
 import struct
 import sys
-import termios
-import tty
+
+import serial
 
 VERSION = 1
 TYPES = {0x01: "Configure", 0x02: "Arm", 0x03: "Disarm", 0x04: "GetStatus",
@@ -95,27 +94,28 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("port")
     ap.add_argument("--frames", type=int, default=1)
+    ap.add_argument("--baud", type=int, default=115200)
+    ap.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for a message")
+    ap.add_argument("--noise", action="store_true", help="send a damaged frame first")
     args = ap.parse_args()
-    fd = os.open(args.port, os.O_RDWR | os.O_NOCTTY)
-    tty.setraw(fd)
-    attrs = termios.tcgetattr(fd)
-    attrs[6][termios.VMIN], attrs[6][termios.VTIME] = 1, 50
-    termios.tcsetattr(fd, termios.TCSANOW, attrs)
+    port = serial.Serial(args.port, args.baud, timeout=args.timeout)
     seq = 0
 
     def send(kind, payload=b""):
         nonlocal seq
-        os.write(fd, packet(kind, seq, payload))
+        port.write(packet(kind, seq, payload))
+        port.flush()
         seq += 1
 
+    if args.noise:
+        port.write(b"\x13\x37\xff\x00")
     send(0x01, struct.pack("<IIII", 66_667, 100, 66_666, 500))
-    send(0x02, struct.pack("<I", args.frames))
+    armed = False
     buf = bytearray()
-    statuses = 0
-    while statuses < 2:
-        chunk = os.read(fd, 256)
+    while True:
+        chunk = port.read(max(1, port.in_waiting))
         if not chunk:
-            print(json.dumps({"type": "closed"}))
+            print(json.dumps({"type": "timeout"}), flush=True)
             return 1
         buf += chunk
         while b"\x00" in buf:
@@ -128,9 +128,15 @@ def main() -> int:
             except ValueError as e:
                 m = {"type": "bad", "why": str(e)}
             print(json.dumps(m), flush=True)
-            if m["type"] == "Status":
-                statuses += 1
-    return 0
+            if m["type"] != "Status":
+                continue
+            if not armed:
+                # Configure answered: arm.
+                send(0x02, struct.pack("<I", args.frames))
+                armed = True
+            elif m["state"] == 0:
+                port.close()
+                return 0
 
 
 if __name__ == "__main__":

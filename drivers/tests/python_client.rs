@@ -1,7 +1,9 @@
-//! The controller link against an independent client: `tools/controller_client.py` (standard
-//! library Python, written from `docs/protocol.md`) on the far end of a pseudo-terminal pair.
+//! The controller link against an independent client: `tools/controller_client.py` (Python with
+//! pyserial, written from `docs/protocol.md`) on the far end of a pseudo-terminal pair. Needs the
+//! venv of `tools/setup.sh` (or `VESSELNAV_PYTHON`) with pyserial; skipped with a message otherwise.
 
 use serialport::SerialPort;
+use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 use vesselnav_drivers::link::{Link, StdIo};
@@ -9,17 +11,36 @@ use vesselnav_drivers::protocol::{
     CenterlinePoint, Configure, ErrorReport, FrameDone, Message, Status,
 };
 
+/// The venv's Python when it has pyserial.
+fn python_with_pyserial() -> Option<PathBuf> {
+    let py = std::env::var_os("VESSELNAV_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../venv/bin/python"))
+        });
+    let ok = Command::new(&py)
+        .args(["-c", "import serial"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        eprintln!(
+            "skipped: {} with pyserial not found (run tools/setup.sh or set VESSELNAV_PYTHON)",
+            py.display()
+        );
+    }
+    ok.then_some(py)
+}
+
 #[test]
 fn the_python_controller_understands_vesselnav() {
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../tools/controller_client.py");
-    if Command::new("python3").arg("--version").output().is_err() {
-        eprintln!("skipped: python3 not found");
+    let Some(python) = python_with_pyserial() else {
         return;
-    }
+    };
     let (mut master, slave) = serialport::TTYPort::pair().expect("pseudo-terminal pair");
     master.set_timeout(Duration::from_secs(10)).unwrap();
     let path = slave.name().expect("slave name");
-    let child = Command::new("python3")
+    let child = Command::new(python)
         .args([script, &path, "--frames", "2"])
         .stdout(Stdio::piped())
         .spawn()
@@ -46,6 +67,8 @@ fn the_python_controller_understands_vesselnav() {
     link.send(&Message::Status(idle)).unwrap();
     let arm = link.recv().unwrap();
     assert_eq!((arm.seq, arm.message), (1, Message::Arm { frames: 2 }));
+    link.send(&Message::Status(Status { state: 2, ..idle }))
+        .unwrap();
     let points: Vec<CenterlinePoint> = (0..20)
         .map(|i| CenterlinePoint {
             branch: i / 8,
@@ -89,6 +112,7 @@ fn the_python_controller_understands_vesselnav() {
         types,
         [
             "Status",
+            "Status",
             "FrameDone",
             "Result",
             "Result",
@@ -98,10 +122,10 @@ fn the_python_controller_understands_vesselnav() {
         ]
     );
     let seqs: Vec<u64> = lines.iter().map(|m| m["seq"].as_u64().unwrap()).collect();
-    assert_eq!(seqs, [0, 1, 2, 3, 4, 5, 6]);
-    assert_eq!(lines[1]["latency_us"], 5_150);
+    assert_eq!(seqs, [0, 1, 2, 3, 4, 5, 6, 7]);
+    assert_eq!(lines[2]["latency_us"], 5_150);
     let mut got = Vec::new();
-    for m in &lines[2..4] {
+    for m in &lines[3..5] {
         for p in m["points"].as_array().unwrap() {
             let p: Vec<f64> = p
                 .as_array()
@@ -121,8 +145,8 @@ fn the_python_controller_understands_vesselnav() {
         .collect();
     assert_eq!(got, want);
     assert_eq!(
-        (lines[5]["code"].as_u64(), lines[5]["cycle"].as_u64()),
+        (lines[6]["code"].as_u64(), lines[6]["cycle"].as_u64()),
         (Some(4), Some(1))
     );
-    assert_eq!(lines[6]["ok"], 1);
+    assert_eq!(lines[7]["ok"], 1);
 }
