@@ -8,7 +8,8 @@
 //!   cycle, with typed faults (dropped, corrupt, duplicated, desynchronised, late).
 //! - [`protocol`]: the framed, versioned binary protocol to the X-ray controller (COBS + CRC-16)
 //!   over embedded-io, with its byte framing in [`framing`]; [`link`]: an endpoint over any
-//!   embedded-io stream and (`std`) on a serial port.
+//!   embedded-io stream and (`std`) on a serial port; [`link_async`] (`std`): the same link on
+//!   an async stream and its `tokio-serial` adapter.
 //! - [`calib`] (`std`): the calibration file contract (JSON).
 //! - [`forest_train`] (`std`): training the endoscope appearance cue's random forest, exported
 //!   to the flat arrays the core reads.
@@ -26,5 +27,7 @@ pub mod framing;
 pub mod grabber;
 pub mod heap;
 pub mod link;
+#[cfg(feature = "std")]
+pub mod link_async;
 pub mod protocol;
 pub mod trigger;
