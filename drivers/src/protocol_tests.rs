@@ -342,3 +342,41 @@ proptest! {
         }
     }
 }
+
+/// Good frames, each after a run of arbitrary bytes and a delimiter, in a stream.
+fn noisy_stream(parts: &[(StdVec<u8>, Message)]) -> StdVec<u8> {
+    let mut s = StdVec::new();
+    for (i, (noise, m)) in parts.iter().enumerate() {
+        s.extend_from_slice(noise);
+        s.push(0);
+        s.extend_from_slice(&frame(m, i as u16));
+    }
+    s
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(500))]
+
+    /// Whatever came before, the decoder resynchronises at the next delimiter: every good frame
+    /// after noise is decoded, in order, and the noise yields errors, never a panic.
+    #[test]
+    fn the_decoder_resyncs_after_random_bytes(
+        parts in proptest::collection::vec(
+            (proptest::collection::vec(any::<u8>(), 0..600), arb_message()),
+            1..6,
+        )
+    ) {
+        let got: StdVec<Packet> = decode_all(&noisy_stream(&parts)).into_iter().flatten().collect();
+        // Noise decoding as a valid packet (a CRC-16 collision with a valid header) is allowed;
+        // the sent frames must come out as a subsequence, in order.
+        let mut want = parts.iter().enumerate().peekable();
+        for p in &got {
+            if let Some((i, (_, m))) = want.peek() {
+                if p.seq == *i as u16 && same(&p.message, m) {
+                    want.next();
+                }
+            }
+        }
+        prop_assert!(want.peek().is_none(), "frame {:?} lost", want.peek().map(|w| w.0));
+    }
+}

@@ -1,10 +1,17 @@
 //! The host's biplane reconstructor: the core pipeline with its workspace on the heap, the two
 //! views' 2D chains on two threads, a monotonic clock, and inputs of any size mapped to the
 //! pipeline size (images resampled, intrinsics scaled to match).
+//!
+//! The two threads are made once, with the reconstructor: a two-thread pool whose thread `i`
+//! pins itself to core `i` (when the OS has two cores and allows it; otherwise it runs unpinned,
+//! see [`HostReconstructor::pinned`]) and always runs view `i`'s chain. No thread is spawned per
+//! frame.
 
 use crate::error::{cli_err, CliResult};
 use crate::imageio::GrayImage;
 use nalgebra::Matrix3;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 use vesselnav_core::clock::Clock;
 use vesselnav_core::config::{PIPELINE_HEIGHT, PIPELINE_WIDTH};
@@ -103,6 +110,34 @@ pub struct HostReconstructor {
     /// Run the two views' 2D chains on two threads.
     pub parallel: bool,
     clock: HostClock,
+    pool: Option<ViewPool>,
+}
+
+/// The persistent two-thread pool of the views' chains.
+struct ViewPool {
+    pool: rayon::ThreadPool,
+    pinned: Arc<[AtomicBool; 2]>,
+}
+
+impl ViewPool {
+    /// Two threads, thread `i` pinned to core `i` where possible; `None` if the OS refuses the
+    /// threads (the chains then run one after the other on the caller's thread).
+    fn new() -> Option<Self> {
+        let pinned = Arc::new([AtomicBool::new(false), AtomicBool::new(false)]);
+        let cores = core_affinity::get_core_ids().unwrap_or_default();
+        let flags = Arc::clone(&pinned);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .thread_name(|i| format!("view-{}", if i == 0 { 'A' } else { 'B' }))
+            .start_handler(move |i| {
+                if let Some(&core) = cores.get(i) {
+                    flags[i].store(core_affinity::set_for_current(core), Ordering::SeqCst);
+                }
+            })
+            .build()
+            .ok()?;
+        Some(Self { pool, pinned })
+    }
 }
 
 impl HostReconstructor {
@@ -114,7 +149,16 @@ impl HostReconstructor {
             output: boxed_zeroed(),
             parallel,
             clock: HostClock::new(),
+            pool: if parallel { ViewPool::new() } else { None },
         }
+    }
+
+    /// Whether each view's thread is pinned to its core (`[false; 2]` without the pool, or where
+    /// pinning failed: the chains still run, unpinned). Known once the threads have started.
+    pub fn pinned(&self) -> [bool; 2] {
+        self.pool.as_ref().map_or([false; 2], |p| {
+            [0, 1].map(|i| p.pinned[i].load(Ordering::SeqCst))
+        })
     }
 
     /// Reconstructs from two pipeline-size frames and a geometry for pipeline-size images.
@@ -132,17 +176,29 @@ impl HostReconstructor {
         let t_eq = clock.now_us();
         timings.equalize_us = t_eq - start;
         let [va, vb] = &mut self.workspace.views;
-        let (ra, rb) = if self.parallel {
-            std::thread::scope(|s| {
-                let hb = s.spawn(|| rec.run_view(View::B, vb, &clock));
+        let (ra, rb) = match self.pool.as_ref().filter(|_| self.parallel) {
+            Some(pool) => {
+                // Thread i takes view i; the locks are never contended (one taker each).
+                let slots = [
+                    Mutex::new((View::A, va, None)),
+                    Mutex::new((View::B, vb, None)),
+                ];
+                pool.pool.broadcast(|ctx| {
+                    let mut slot = slots[ctx.index()].lock().unwrap_or_else(|e| e.into_inner());
+                    let (view, ws, out) = &mut *slot;
+                    *out = Some(rec.run_view(*view, ws, &clock));
+                });
+                let [a, b] = slots.map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner()).2);
+                // broadcast runs on every thread of the pool before it returns.
+                (
+                    a.expect("view A ran on its thread"),
+                    b.expect("view B ran on its thread"),
+                )
+            }
+            None => {
                 let ra = rec.run_view(View::A, va, &clock);
-                // The core does not panic; should it, the panic goes on in this thread.
-                let rb = hb.join().unwrap_or_else(|p| std::panic::resume_unwind(p));
-                (ra, rb)
-            })
-        } else {
-            let ra = rec.run_view(View::A, va, &clock);
-            (ra, rec.run_view(View::B, vb, &clock))
+                (ra, rec.run_view(View::B, vb, &clock))
+            }
         };
         let (ta, sa) = ra?;
         let (tb, sb) = rb?;

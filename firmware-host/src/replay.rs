@@ -8,10 +8,13 @@
 //! reconstruction produces no file and one [`Event`] at its frame. The outcome counts satisfy
 //! `ok + dropped + desync + corrupt + late + duplicated + errors == frames`.
 //!
-//! Latency of a pair is from its trigger until its centerline is ready: on the simulated clock the
-//! acquisition's part is simulated (detector readout, polling) and the reconstruction's host time
-//! is added to the clock, so that a slow reconstruction also delays the next trigger as it would
-//! on the bench. Two frame buffers are allocated once and reused (memory stays flat).
+//! The loop runs in three stages joined by bounded queues (see [`QUEUE_DEPTH`]): acquisition on
+//! its own thread, reconstruction on the caller's (whose reconstructor runs the two views on two
+//! pinned threads), output on a third. Latency of a pair is from its trigger until its centerline
+//! is ready: on the simulated clock the acquisition's part is simulated (detector readout,
+//! polling) and the reconstruction's host time is added; with `realtime` it is the host clock's,
+//! queueing included. [`FRAME_BUFFERS`] frame-buffer pairs are allocated once and reused (memory
+//! stays flat).
 //!
 //! The reconstruction sees only the good pairs, in order; its midway equalisation keeps a running
 //! target over the sequence, so a pair lost to a fault changes the later centerlines a little. The
@@ -21,9 +24,11 @@
 use crate::centerline::{percentile, to_csv, Branch};
 use crate::error::{cli_err, CliResult};
 use embedded_hal::delay::DelayNs;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::Serialize;
 use std::io::IsTerminal as _;
 use std::path::Path;
+use std::sync::mpsc::sync_channel;
 use std::sync::Arc;
 use std::time::Instant;
 use vesselnav_core::clock::Clock;
@@ -55,7 +60,7 @@ pub struct Options {
     pub rates: FaultRates,
     /// Seed of the fault schedule and of the fault wrappers.
     pub seed: u64,
-    /// Show a progress line on a terminal.
+    /// Show a progress bar on long replays (drawn only when stderr is a terminal).
     pub progress: bool,
 }
 
@@ -246,7 +251,7 @@ pub fn replay<R: Reconstruct<W, H>, const W: usize, const H: usize>(
     let schedule = Arc::new(schedule);
     let latencies = if opts.realtime {
         let clock = WallClock::new();
-        let pace = |t: u64| {
+        let pace = move |t: u64| {
             let now = clock.now_us();
             if t > now {
                 std::thread::sleep(std::time::Duration::from_micros(t - now));
@@ -259,7 +264,6 @@ pub fn replay<R: Reconstruct<W, H>, const W: usize, const H: usize>(
             clock,
             WallDelay,
             pace,
-            |_| {},
             out,
             opts,
             recon,
@@ -267,15 +271,15 @@ pub fn replay<R: Reconstruct<W, H>, const W: usize, const H: usize>(
         )?
     } else {
         let clock = SimClock::new(0);
-        let (c1, c2) = (clock.clone(), clock.clone());
+        let c = clock.clone();
+        let pace = move |t| c.advance_to_us(t);
         run(
             rec,
             deck,
             schedule,
             clock.clone(),
             clock.delay(),
-            move |t| c1.advance_to_us(t),
-            move |us| c2.advance_us(us),
+            pace,
             out,
             opts,
             recon,
@@ -290,8 +294,46 @@ pub fn replay<R: Reconstruct<W, H>, const W: usize, const H: usize>(
     Ok(report)
 }
 
-/// The loop proper, on clock `C`: `pace(t)` waits for recording time `t`, `charge(us)` accounts
-/// host processing time on a simulated clock.
+/// Pairs in flight between two stages: the depth of each queue.
+pub const QUEUE_DEPTH: usize = 2;
+/// Frame-buffer pairs of the loop: one per queue slot, one being filled, one being processed.
+pub const FRAME_BUFFERS: usize = QUEUE_DEPTH + 2;
+
+type Buffers<const W: usize, const H: usize> = (Box<ImageU16<W, H>>, Box<ImageU16<W, H>>);
+
+/// What the acquisition stage hands to processing.
+enum Acquired<const W: usize, const H: usize> {
+    Pair {
+        frame: u32,
+        frames: Buffers<W, H>,
+        triggered_at_us: u64,
+        acquire_us: u32,
+    },
+    Fault(Event),
+}
+
+/// What processing hands to the output stage.
+enum Output {
+    Centerline {
+        frame: u32,
+        branches: Vec<Branch>,
+        latency_ms: f64,
+    },
+    Event(Event),
+}
+
+/// The loop proper, on clock `C`, in three stages joined by bounded queues ([`QUEUE_DEPTH`]):
+/// - **acquisition** (a thread): `pace(t)` waits for recording time `t`, then one
+///   `BiplaneAcquisition::acquire` into a free buffer pair of the [`FRAME_BUFFERS`] allocated
+///   here; it blocks while every buffer is in flight;
+/// - **processing** (the caller's thread, whose reconstructor runs the two views on its pinned
+///   pool): reconstructs each good pair in order and hands the buffers back;
+/// - **output** (a thread): writes the centerline files, counts the outcomes and draws progress.
+///
+/// A pair's latency runs from its trigger to its centerline: on the host clock (`realtime`) as
+/// measured, queueing included; on the simulated clock, the simulated acquisition time plus the
+/// host time of the reconstruction (the simulated acquisition never waits for the host, so its
+/// outcomes depend only on the recording, the faults and the seed).
 #[allow(clippy::too_many_arguments)]
 fn run<C, D, R, const W: usize, const H: usize>(
     rec: &Recording,
@@ -299,71 +341,149 @@ fn run<C, D, R, const W: usize, const H: usize>(
     schedule: Arc<FaultSchedule>,
     clock: C,
     delay: D,
-    mut pace: impl FnMut(u64),
-    mut charge: impl FnMut(u64),
+    mut pace: impl FnMut(u64) + Send,
     out: &Path,
     opts: &Options,
     recon: &mut R,
     report: &mut Report,
 ) -> CliResult<Vec<f64>>
 where
-    C: Clock + Clone,
-    D: DelayNs,
+    C: Clock + Clone + Send,
+    D: DelayNs + Send,
     R: Reconstruct<W, H>,
 {
     let mut params = RigParams::for_recording(rec);
     params.seed = opts.seed;
     let mut rig = build(deck, schedule, clock.clone(), delay, &params).map_err(cli_err)?;
-    let mut fa = boxed_zeroed::<ImageU16<W, H>>();
-    let mut fb = boxed_zeroed::<ImageU16<W, H>>();
     let t_first = rec.frame_meta(0).map(|m| m.a.timestamp_us).unwrap_or(0);
+    let times: Vec<u64> = (0..rec.len())
+        .map(|k| rec.frame_meta(k).map(|m| m.a.timestamp_us).unwrap_or(0) - t_first)
+        .collect();
+    let (free_tx, free_rx) = sync_channel::<Buffers<W, H>>(FRAME_BUFFERS);
+    for _ in 0..FRAME_BUFFERS {
+        // The channel holds FRAME_BUFFERS, so this never blocks.
+        let _ = free_tx.send((boxed_zeroed(), boxed_zeroed()));
+    }
+    let (acq_tx, acq_rx) = sync_channel::<Acquired<W, H>>(QUEUE_DEPTH);
+    let (out_tx, out_rx) = sync_channel::<Output>(QUEUE_DEPTH);
+    let bar = progress_bar(opts.progress, rec.len());
     let mut latencies = Vec::with_capacity(rec.len());
-    let progress = opts.progress && std::io::stderr().is_terminal() && rec.len() >= 50;
-    for k in 0..rec.len() {
-        let t = rec.frame_meta(k).map(|m| m.a.timestamp_us).unwrap_or(0) - t_first;
-        pace(t);
-        let frame = k as u32;
-        match rig.acquisition.acquire(&mut fa, &mut fb) {
-            Ok(pair) => {
-                let started = Instant::now();
-                let result = recon.reconstruct(&fa, &fb);
-                charge(started.elapsed().as_micros() as u64);
-                match result {
-                    Ok(branches) => {
+    std::thread::scope(|s| {
+        s.spawn(move || {
+            let mut spare: Option<Buffers<W, H>> = None;
+            for (k, &t) in times.iter().enumerate() {
+                let Some((mut fa, mut fb)) = spare.take().or_else(|| free_rx.recv().ok()) else {
+                    return;
+                };
+                pace(t);
+                let frame = k as u32;
+                let msg = match rig.acquisition.acquire(&mut fa, &mut fb) {
+                    Ok(pair) => Acquired::Pair {
+                        frame,
+                        frames: (fa, fb),
+                        triggered_at_us: pair.triggered_at_us,
+                        acquire_us: pair.latency_us,
+                    },
+                    Err(e) => {
+                        spare = Some((fa, fb));
+                        Acquired::Fault(Event {
+                            frame,
+                            outcome: outcome_name(&e),
+                            message: e.to_string(),
+                        })
+                    }
+                };
+                if acq_tx.send(msg).is_err() {
+                    return;
+                }
+            }
+        });
+        let report = &mut *report;
+        let latencies = &mut latencies;
+        let writer = s.spawn(move || -> CliResult {
+            for o in out_rx {
+                match o {
+                    Output::Centerline {
+                        frame,
+                        branches,
+                        latency_ms,
+                    } => {
                         let path = out.join(format!("centerline_{frame:04}.csv"));
                         std::fs::write(&path, to_csv(&branches)).map_err(|e| {
                             cli_err(format!("cannot write {}: {e}", path.display()))
                         })?;
                         report.ok += 1;
-                        let done = clock.now_us().saturating_sub(pair.triggered_at_us);
-                        latencies.push(done as f64 / 1000.0);
+                        latencies.push(latency_ms);
                     }
-                    Err(message) => {
-                        report.count("recon_error");
-                        report.events.push(Event {
+                    Output::Event(e) => {
+                        report.count(e.outcome);
+                        report.events.push(e);
+                    }
+                }
+                bar.inc(1);
+            }
+            bar.finish_and_clear();
+            Ok(())
+        });
+        for msg in acq_rx {
+            let o = match msg {
+                Acquired::Pair {
+                    frame,
+                    frames,
+                    triggered_at_us,
+                    acquire_us,
+                } => {
+                    let started = Instant::now();
+                    let result = recon.reconstruct(&frames.0, &frames.1);
+                    let host_us = started.elapsed().as_micros() as u64;
+                    let done_us = if opts.realtime {
+                        clock.now_us().saturating_sub(triggered_at_us)
+                    } else {
+                        u64::from(acquire_us) + host_us
+                    };
+                    // The acquisition may have stopped; the buffers are then simply dropped.
+                    let _ = free_tx.send(frames);
+                    match result {
+                        Ok(branches) => Output::Centerline {
+                            frame,
+                            branches,
+                            latency_ms: done_us as f64 / 1000.0,
+                        },
+                        Err(message) => Output::Event(Event {
                             frame,
                             outcome: "recon_error",
                             message,
-                        });
+                        }),
                     }
                 }
-            }
-            Err(e) => {
-                let outcome = outcome_name(&e);
-                report.count(outcome);
-                report.events.push(Event {
-                    frame,
-                    outcome,
-                    message: e.to_string(),
-                });
+                Acquired::Fault(e) => Output::Event(e),
+            };
+            if out_tx.send(o).is_err() {
+                break;
             }
         }
-        if progress && (k + 1) % 10 == 0 {
-            eprint!("\rreplay: {}/{} pairs", k + 1, rec.len());
-        }
-    }
-    if progress {
-        eprintln!();
-    }
+        drop(out_tx);
+        writer
+            .join()
+            .unwrap_or_else(|p| std::panic::resume_unwind(p))
+    })?;
     Ok(latencies)
 }
+
+/// A progress bar for replays of at least [`PROGRESS_MIN_PAIRS`] pairs when `show` and stderr is
+/// a terminal; hidden otherwise.
+fn progress_bar(show: bool, pairs: usize) -> ProgressBar {
+    if !show || pairs < PROGRESS_MIN_PAIRS || !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::with_draw_target(Some(pairs as u64), ProgressDrawTarget::stderr());
+    if let Ok(style) =
+        ProgressStyle::with_template("replay {bar:40} {pos}/{len} pairs, {per_sec}, eta {eta}")
+    {
+        bar.set_style(style);
+    }
+    bar
+}
+
+/// Replays shorter than this draw no progress bar.
+pub const PROGRESS_MIN_PAIRS: usize = 50;
