@@ -10,6 +10,8 @@
 //!   over embedded-io, with its byte framing in [`framing`]; [`link`]: an endpoint over any
 //!   embedded-io stream and (`std`) on a serial port; [`link_async`] (`std`): the same link on
 //!   an async stream and its `tokio-serial` adapter.
+//! - [`endoscope`]: the endoscope feed, a source of RGB frames with timestamps and dropped-frame
+//!   detection; (`std`) a folder of PNG frames as a source.
 //! - [`calib`] (`std`): the calibration file contract (JSON).
 //! - [`forest_train`] (`std`): training the endoscope appearance cue's random forest, exported
 //!   to the flat arrays the core reads.
@@ -21,6 +23,7 @@
 pub mod acquisition;
 #[cfg(feature = "std")]
 pub mod calib;
+pub mod endoscope;
 #[cfg(feature = "std")]
 pub mod forest_train;
 pub mod framing;
