@@ -41,6 +41,8 @@ enum Command {
     Skeleton(cmd::skeleton::Args),
     /// Vessel pulsation P_v of an endoscope clip (PNG frames): P_v, L and an overlay.
     EndoPulse(cmd::endo_pulse::Args),
+    /// Simulate a partial-nephrectomy endoscope scene with exact labels, seeds and models.
+    SimulateEndo(cmd::simulate_endo::Args),
 }
 
 fn main() {
@@ -58,6 +60,7 @@ fn main() {
         Command::SimRealism(args) => cmd::sim_realism::run(&args),
         Command::Skeleton(args) => cmd::skeleton::run(&args),
         Command::EndoPulse(args) => cmd::endo_pulse::run(&args),
+        Command::SimulateEndo(args) => cmd::simulate_endo::run(&args),
     };
     if let Err(e) = result {
         eprintln!("vesselnav: {e}");

@@ -15,11 +15,15 @@
 //!   ([`phantom::xray`]), case folders ([`phantom::case`]), sequences written as recordings
 //!   ([`phantom::sequence`]) and the statistics that compare it with real angiograms
 //!   ([`phantom::realism`]).
+//! - [`endo`]: the endoscopic scene simulator (partial nephrectomy: kidney, tumour, fat, hidden
+//!   pulsating vessels, breathing, highlights, smoke, a tool, camera noise) with exact labels,
+//!   visibility, seed patches and pre-operative models ([`endo::scene`]).
 #![deny(missing_docs)]
 // `!(x > 0.0)` is how the simulators reject NaN together with non-positive values.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod clock;
+pub mod endo;
 pub mod faults;
 pub mod grabber;
 pub mod phantom;

@@ -10,5 +10,6 @@ pub mod replay;
 pub mod segment;
 pub mod sim_realism;
 pub mod simulate;
+pub mod simulate_endo;
 pub mod skeleton;
 pub mod xcat_check;
