@@ -4,6 +4,7 @@
 
 pub mod centerline;
 pub mod cmd;
+pub mod endo_scene;
 pub mod error;
 pub mod imageio;
 pub mod plot;

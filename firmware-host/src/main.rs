@@ -43,6 +43,10 @@ enum Command {
     EndoPulse(cmd::endo_pulse::Args),
     /// Simulate a partial-nephrectomy endoscope scene with exact labels, seeds and models.
     SimulateEndo(cmd::simulate_endo::Args),
+    /// Endoscopic cues of a scene folder: P_v (pulsation), P_k and P_t (appearance), overlay.
+    EndoCues(cmd::endo_cues::Args),
+    /// Evaluate the endoscopic cues on simulated scenes: AUC of P_v, forest pixel accuracy.
+    EvalEndo(cmd::eval_endo::Args),
 }
 
 fn main() {
@@ -61,6 +65,8 @@ fn main() {
         Command::Skeleton(args) => cmd::skeleton::run(&args),
         Command::EndoPulse(args) => cmd::endo_pulse::run(&args),
         Command::SimulateEndo(args) => cmd::simulate_endo::run(&args),
+        Command::EndoCues(args) => cmd::endo_cues::run(&args),
+        Command::EvalEndo(args) => cmd::eval_endo::run(&args),
     };
     if let Err(e) = result {
         eprintln!("vesselnav: {e}");

@@ -15,9 +15,13 @@
 //! paper's ideal band-pass over the whole clip: it needs no frame history, and its steep
 //! low side rejects breathing (≈0.2–0.3 Hz), the main rival motion.
 //!
-//! Memory: [`PulsationState`] holds 17 `f32` per pixel of two `W × H` buffers (the pyramid,
+//! A motion gate restarts a pixel's filters where the phase jumps by more than sub-pixel
+//! motion can (a tool passing, an occlusion) and holds its output at zero while they settle,
+//! so a tool that passed leaves no ringing behind.
+//!
+//! Memory: [`PulsationState`] holds 18 `f32` per pixel of two `W × H` buffers (the pyramid,
 //! see [`super::pyramid`]) plus the window's `N` `u16` images and a `u32` sum; for 480×270 and
-//! `N = 60` that is ≈ 17.6 MB + 15.6 MB + 0.5 MB. [`PulsationWorkspace`] adds ≈ 8 MB of scratch.
+//! `N = 60` that is ≈ 18.7 MB + 15.6 MB + 0.5 MB. [`PulsationWorkspace`] adds ≈ 8 MB of scratch.
 //! Both are all-zero valid (`const fn new`), so the host places them with `boxed_zeroed`.
 
 use super::filters::{median_filter, percentile, BandPass};
@@ -38,9 +42,12 @@ pub const L_QUANTUM_PX: f32 = 1.0e-4;
 /// near 0.3. Converts phase to displacement, `d = φ / (2π·0.3)`.
 pub const BAND_PEAK_CYCLES_PER_PX: f32 = 0.3;
 
-/// Per-pixel temporal state: previous Riesz triple (3), accumulated phase (2) and the band-pass
-/// biquads' states (3 biquads × 2 components × 2).
-type PixelState = [f32; 17];
+/// Per-pixel temporal state: previous Riesz triple (3), accumulated phase (2), the band-pass
+/// biquads' states (3 biquads × 2 components × 2) and the motion gate's hold counter (1).
+type PixelState = [f32; 18];
+
+/// Index of the motion gate's hold counter (frames left) in [`PixelState`].
+const HOLD: usize = 17;
 
 /// Parameters of the pulsation cue, defaults from paper B and its reference [2].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -87,6 +94,14 @@ pub struct PulsationParams {
     /// A frame whose luma differs from the previous one by less than this everywhere (8-bit
     /// units) is refused as frozen, i.e. a repeated frame of a stalled feed (default 0.5).
     pub frozen_tolerance: f32,
+    /// Motion gate: a phase step above this (radians per frame, at any level) is no sub-pixel
+    /// pulsation but a tool passing, an occlusion or a cut; the pixel's filters restart and
+    /// its output is held at zero (default 1.2 rad: 0.64 level pixels per frame, twice the
+    /// step of breathing at 1 mm, four times that of a 0.5 px pulse at 100 bpm).
+    pub gate_rad: f32,
+    /// Frames the output of a gated pixel stays at zero while its filters settle (default 15,
+    /// half a second at 30 fps).
+    pub gate_hold_frames: u16,
 }
 
 impl PulsationParams {
@@ -109,6 +124,8 @@ impl PulsationParams {
             max_saturated_fraction: 0.5,
             min_luma_std: 1.0,
             frozen_tolerance: 0.5,
+            gate_rad: 1.2,
+            gate_hold_frames: 15,
         }
     }
 
@@ -127,11 +144,13 @@ impl PulsationParams {
             self.max_saturated_fraction,
             self.min_luma_std,
             self.frozen_tolerance,
+            self.gate_rad,
         ];
         if finite.iter().any(|v| !v.is_finite())
             || self.fps <= 0.0
             || !(self.low_hz > 0.0 && self.low_hz < self.high_hz && self.high_hz < 0.5 * self.fps)
             || self.epsilon <= 0.0
+            || self.gate_rad <= 0.0
             || self.min_norm_px <= 0.0
             || !(0.0..=1.0).contains(&self.norm_percentile)
             || !(0.0..=1.0).contains(&self.phase_leak)
@@ -279,7 +298,7 @@ impl<const W: usize, const H: usize, const N: usize> PulsationState<W, H, N> {
     /// An empty state (no frame seen). Usable in a `static`; all-zero bits are the same value.
     pub const fn new() -> Self {
         Self {
-            px: Pyr::filled([0.0; 17]),
+            px: Pyr::filled([0.0; 18]),
             prev_luma: Image::filled(0.0),
             ring: [const { Image::filled(0) }; N],
             sum: Image::filled(0),
@@ -291,7 +310,7 @@ impl<const W: usize, const H: usize, const N: usize> PulsationState<W, H, N> {
 
     /// Forgets every frame (a new clip).
     pub fn reset(&mut self) {
-        self.px.fill([0.0; 17]);
+        self.px.fill([0.0; 18]);
         for r in self.ring.iter_mut() {
             r.fill(0);
         }
@@ -337,7 +356,7 @@ impl<const W: usize, const H: usize, const N: usize> PulsationState<W, H, N> {
         let first = self.frames == 0;
         ws.lframe.fill(0.0);
         for s in params.first_level..params.first_level + params.levels {
-            self.update_level(s, first, params.phase_leak, &bp, ws);
+            self.update_level(s, first, params, &bp, ws);
             let g = level_geom::<W, H>(s);
             // Amplitude-weighted denoising: low-amplitude pixels carry unreliable phase.
             convolve_sep_in_place(ws.wc.buf_mut(s), ws.tmp.buf_mut(s), g, &kernel[..klen]);
@@ -357,7 +376,7 @@ impl<const W: usize, const H: usize, const N: usize> PulsationState<W, H, N> {
         &mut self,
         s: usize,
         first: bool,
-        leak: f32,
+        params: &PulsationParams,
         bp: &BandPass,
         ws: &mut PulsationWorkspace<W, H>,
     ) {
@@ -367,6 +386,7 @@ impl<const W: usize, const H: usize, const N: usize> PulsationState<W, H, N> {
         let st = self.px.buf_mut(s);
         let (wc, wsn, wa) = (ws.wc.buf_mut(s), ws.ws.buf_mut(s), ws.wa.buf_mut(s));
         let band = |x: usize, y: usize| gauss[g.at(x, y)] - blur[g.at(x, y)];
+        let (leak, gate, hold) = (params.phase_leak, params.gate_rad, params.gate_hold_frames);
         for y in 0..g.h {
             let (ym, yp) = (y.saturating_sub(1), (y + 1).min(g.h - 1));
             for x in 0..g.w {
@@ -377,7 +397,7 @@ impl<const W: usize, const H: usize, const N: usize> PulsationState<W, H, N> {
                 let r1 = 0.5 * (band(xp, y) - band(xm, y));
                 let r2 = 0.5 * (band(x, yp) - band(x, ym));
                 let p = &mut st[i];
-                let (dc, ds) = if first {
+                let (mut dc, mut ds) = if first {
                     (0.0, 0.0)
                 } else {
                     quaternion_phase_step(b, r1, r2, p[0], p[1], p[2])
@@ -385,11 +405,21 @@ impl<const W: usize, const H: usize, const N: usize> PulsationState<W, H, N> {
                 p[0] = b;
                 p[1] = r1;
                 p[2] = r2;
+                if !(dc * dc + ds * ds <= gate * gate) {
+                    // Gross motion: restart the accumulator and the filters, hold the output.
+                    p[3..HOLD].fill(0.0);
+                    p[HOLD] = hold as f32;
+                    (dc, ds) = (0.0, 0.0);
+                }
                 p[3] = leak * p[3] + dc;
                 p[4] = leak * p[4] + ds;
                 let (pc, ps) = (p[3], p[4]);
-                let fc = bp.run(pc, &mut p[5..11]);
-                let fs = bp.run(ps, &mut p[11..17]);
+                let mut fc = bp.run(pc, &mut p[5..11]);
+                let mut fs = bp.run(ps, &mut p[11..17]);
+                if p[HOLD] > 0.0 {
+                    p[HOLD] -= 1.0;
+                    (fc, fs) = (0.0, 0.0);
+                }
                 let a = libm::sqrtf(b * b + r1 * r1 + r2 * r2);
                 wc[i] = a * fc;
                 wsn[i] = a * fs;

@@ -2,7 +2,9 @@
 
 pub mod check_calib;
 pub mod demo;
+pub mod endo_cues;
 pub mod endo_pulse;
+pub mod eval_endo;
 pub mod eval_recon;
 pub mod eval_seg;
 pub mod reconstruct;

@@ -234,14 +234,21 @@ impl EndoScene {
         }
     }
 
-    /// Seed patches on frame 0, as a surgeon would mark them: up to 3 kidney, 2 tumour and 3
-    /// background (other tissue and fat) patches, wholly inside the visible tissue, spread
+    /// Seed patches on frame 0, as a surgeon would mark them: up to 3 kidney, 2 tumour and 4
+    /// background (2 on other tissue, 2 on fat) patches, wholly inside the visible tissue, spread
     /// apart, out of the tool and (but for a few pixels) the specular highlights.
     pub fn seeds(&self, frame0: &Frame, labels0: &[u8]) -> Vec<SeedPatch> {
         let k = &self.intrinsics;
         let step = SEED_PATCH / 5;
         let mut out = Vec::new();
-        for (name, want, count) in [("kidney", 1u8, 3), ("tumour", 2, 2), ("background", 0, 3)] {
+        // Background is marked on other tissue and on fat alike.
+        let kinds = [
+            ("kidney", label::KIDNEY, 3),
+            ("tumour", label::TUMOUR, 2),
+            ("background", label::BACKGROUND, 2),
+            ("background", label::FAT, 2),
+        ];
+        for (name, want, count) in kinds {
             let mut cands = Vec::new();
             for y in (0..k.height.saturating_sub(SEED_PATCH)).step_by(step) {
                 for x in (0..k.width.saturating_sub(SEED_PATCH)).step_by(step) {
@@ -251,13 +258,11 @@ impl EndoScene {
                             let i = yy * k.width + xx;
                             let s = frame0.surface[i];
                             glare += frame0.rgb[i].iter().all(|&v| v >= 235) as usize;
-                            right = if want == 0 {
-                                (s == label::BACKGROUND || s == label::FAT)
-                                    && labels0[i] != label::KIDNEY
-                                    && labels0[i] != label::TUMOUR
-                            } else {
-                                s == want && labels0[i] == want
-                            };
+                            right = s == want
+                                && match want {
+                                    label::FAT => labels0[i] != label::TUMOUR,
+                                    _ => labels0[i] == want,
+                                };
                             if !right {
                                 break 'patch;
                             }
