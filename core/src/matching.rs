@@ -28,6 +28,13 @@
 //!    matches (an end whose triangulated point and pixels in both views lie close to an already
 //!    matched one, [`MatchParams::join_mm`], [`MatchParams::join_px`]): junctions are consistent
 //!    in 3D, so the tree grows from its seeds along its own topology.
+//!    A single wrong first seed must not decide the result: each of the cheapest long pairs also
+//!    starts a search of its own ([`MatchParams::seed_hypotheses`]), and the search that keeps
+//!    the most correspondences wins (a wrong start grows little, as its continuations do not
+//!    attach in 3D). Vessels superposed in one view share its points: an overlap pass offers
+//!    every point of A again to the paths of B left without a partner, where the epipolar line
+//!    of each B point meets A only once, so that the 3D point is unique
+//!    ([`MatchParams::reuse_overlaps`]).
 //! 5. **Per-point refinement**: the B position is the intersection of A's epipolar line with B's
 //!    polyline; where a vessel runs nearly parallel to the epipolar lines (the intersection is
 //!    ill-conditioned) the position is interpolated along B by arc length between well-conditioned
@@ -108,15 +115,16 @@ pub struct MatchParams {
     /// Cost bonus of a pair of paths per consistent anchor (default 0.5: a pair whose tips are
     /// anchored to each other is preferred over any pair that merely covers the same epipolar band).
     pub anchor_bonus: f32,
-    /// After the rounds, run an overlap pass (default `false`): the points of A left unmatched
-    /// are set aside and the matched ones offered again to the paths of B that found no partner,
-    /// every new pair attaching to the tree in 3D and aligning at least
-    /// [`Self::seed_min_points`] points over [`Self::seed_min_coverage`] of its B path. Vessels
-    /// superposed in view A share its points, so each can find its own B partner. On the
-    /// simulated phantoms (seeds 1-3) it raises coverage from 46% to 58% but the mean error from
-    /// 0.30 to 0.49 mm: where several vessels overlap in A, a B branch may align with the wrong
-    /// strand of A in the same epipolar band.
+    /// After the rounds, run an overlap pass (default `true`): every point of A is offered
+    /// again to the paths of B that found no partner, each new pair attaching to the tree in 3D
+    /// and aligning at least [`Self::seed_min_points`] points over [`Self::seed_min_coverage`]
+    /// of its B path. Vessels superposed in view A share its points, so each can find its own B
+    /// partner; a pair is kept only where, for [`Self::overlap_unique_share`] of its B points,
+    /// the epipolar line meets a single point of A (the 3D point is then unique).
     pub reuse_overlaps: bool,
+    /// Least share of a pair's B points with a unique 3D point for the overlap pass to keep
+    /// the pair (default 0.9).
+    pub overlap_unique_share: f32,
     /// Seed hypotheses tried besides the confident seeds (default 4; at most
     /// [`MAX_SEED_HYPOTHESES`], 0 disables): each of the cheapest pairs aligning at least
     /// [`Self::seed_min_points`] points (one per path of A) starts a search of its own, and the
@@ -148,7 +156,8 @@ impl Default for MatchParams {
             ambiguity_sin: 0.2,
             anchor_tol_px: 4.0,
             anchor_bonus: 0.5,
-            reuse_overlaps: false,
+            reuse_overlaps: true,
+            overlap_unique_share: 0.9,
             seed_hypotheses: 4,
             shape_context: ShapeContextParams::default(),
             triangulate: TriangulateParams::DEFAULT,
@@ -177,6 +186,7 @@ impl MatchParams {
             && self.seed_margin.is_finite()
             && (1..=64).contains(&self.max_rounds)
             && self.seed_hypotheses <= MAX_SEED_HYPOTHESES
+            && unit(self.overlap_unique_share)
             && unit(self.ambiguity_sin)
             && pos(self.anchor_tol_px)
             && self.anchor_bonus >= 0.0

@@ -62,3 +62,20 @@ fn seed_hypotheses_recover_from_a_wrong_first_seed() {
     assert!(many.mean_mm < 1.5, "{many:?}");
     assert!(many.coverage > one.coverage + 0.15, "{one:?} vs {many:?}");
 }
+
+/// Phantom seed 5, its tree edge-on to view A: the branches lie on the trunk in A (one path
+/// there, five in B). The overlap pass matches the B branches to the trunk's shared points.
+#[test]
+fn overlap_pass_matches_vessels_superposed_in_view_a() {
+    let c = case(Kind::Phantom, 5);
+    let mut off = ReconstructorParams::default();
+    off.matching.reuse_overlaps = false;
+    let without = with_true_masks(&c, off);
+    let with = with_true_masks(&c, ReconstructorParams::default());
+    assert!(
+        with.coverage > without.coverage + 0.2,
+        "{without:?} vs {with:?}"
+    );
+    assert!(with.coverage > 0.8, "{with:?}");
+    assert!(with.mean_mm < 0.45, "{with:?}");
+}

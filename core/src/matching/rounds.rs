@@ -75,6 +75,13 @@ fn untouched(ws: &MatchWorkspace, c: &PairCache) -> bool {
     !ws.view_a.used[a0..=a1].iter().any(|u| *u) && !ws.view_b.used[b0..b1].iter().any(|u| *u)
 }
 
+/// First and last vertex of B (absolute indices) of pair `(i, j)`'s cached alignment.
+pub(super) fn cached_b_range(ws: &MatchWorkspace, i: usize, j: usize) -> Option<[usize; 2]> {
+    let c = &ws.pair_cache[i][j];
+    c.present
+        .then(|| [usize::from(c.b[0]), usize::from(c.b[1])])
+}
+
 /// The last alignment of a pair of paths, kept between rounds.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct PairCache {

@@ -7,7 +7,9 @@
 //! ([`score`]) is kept. A wrong start grows little, because the pairs that would continue it do
 //! not attach in 3D; so one wrong first seed no longer decides the whole reconstruction.
 
-use super::rounds::{accept_cheapest, accept_round, evaluate_dirty, Ctx, PairCache};
+use super::rounds::{
+    accept_cheapest, accept_round, cached_b_range, evaluate_dirty, Ctx, PairCache,
+};
 use super::FORBIDDEN;
 use super::{align, prepare, MatchError, MatchParams, MatchStats, MatchWorkspace, Matches};
 use crate::config::MAX_SEED_HYPOTHESES;
@@ -73,35 +75,56 @@ impl Search<'_> {
         ws.dirty_b[..nb].fill(true);
     }
 
-    /// Overlap pass: vessels superposed in view A share its points, so A's claims are offered
-    /// again (and its unmatched points set aside); B's claims stay.
+    /// Overlap pass: vessels superposed in view A share its points, so every point of A is
+    /// offered again, to the paths of B that found no partner; B's claims stay. A pair is kept
+    /// only where the 3D point of each of its B points is unique (see [`Self::unique_share`]).
     fn overlap_pass(
         &self,
         ws: &mut MatchWorkspace,
         out: &mut Matches,
         stats: &mut MatchStats,
     ) -> Result<(), MatchError> {
-        let (na, nb) = (self.a.num_paths(), self.b.num_paths());
-        let end_a = ws.view_a.range(na - 1).end;
-        for u in ws.view_a.used[..end_a].iter_mut() {
-            *u = !*u;
-        }
-        for i in 0..na {
-            for j in 0..nb {
-                ws.pair_valid[i][j] = false;
-                ws.pair_deferred[i][j] = false;
-                ws.pair_cache[i][j] = PairCache::EMPTY;
-            }
-        }
+        let na = self.a.num_paths();
         // Only paths of B left wholly unmatched look for a partner among A's shared points.
         for p in out.pairs() {
             for row in ws.pair_candidate[..na].iter_mut() {
                 row[usize::from(p.path_b)] = false;
             }
         }
-        ws.dirty_a[..na].fill(true);
-        ws.dirty_b[..nb].fill(true);
         self.rounds(None, true, ws, out, stats)
+    }
+
+    /// Share of the B points of pair `(i, j)`'s cached alignment whose epipolar line meets no
+    /// path of A but `i`, and `i` only once: their 3D point is then the only one the two views
+    /// allow, whichever vessels overlap in A. 0 without a cached alignment.
+    fn unique_share(&self, ws: &MatchWorkspace, i: usize, j: usize) -> f32 {
+        let Some([b0, b1]) = cached_b_range(ws, i, j) else {
+            return 0.0;
+        };
+        let (va, vb) = (&ws.view_a, &ws.view_b);
+        let m = self.margin;
+        let mut unique = 0usize;
+        for q in b0..=b1 {
+            let phi = vb.phi[q];
+            // Another path whose φ range holds φ crosses the epipolar line (it is connected).
+            let others = (0..self.a.num_paths()).any(|ii| {
+                let [lo, hi] = va.phi_range[ii];
+                ii != i && phi >= lo - m && phi <= hi + m
+            });
+            if others {
+                continue;
+            }
+            // Crossings of path `i` itself: sign changes of φ − φ_b along it.
+            let r = va.range(i);
+            let mut crossings = 0u32;
+            for w in va.phi[r].windows(2) {
+                if (w[0] - phi) * (w[1] - phi) <= 0.0 {
+                    crossings += 1;
+                }
+            }
+            unique += usize::from(crossings <= 1);
+        }
+        unique as f32 / (b1 - b0 + 1) as f32
     }
 
     /// Lists the cheapest valid pairs that align at least [`MatchParams::seed_min_points`]
@@ -149,6 +172,12 @@ impl Search<'_> {
         let (na, nb) = (a.num_paths(), self.b.num_paths());
         for round in 0..params.max_rounds {
             stats.rounds += 1;
+            if overlap {
+                // Every point of A stays on offer: superposed vessels share it.
+                let end_a = ws.view_a.range(na - 1).end;
+                ws.view_a.used[..end_a].fill(false);
+                ws.dirty_a[..na].fill(true);
+            }
             evaluate_dirty(a, self.b, params, self.margin, ws, stats);
             let ctx = Ctx {
                 a,
@@ -175,11 +204,14 @@ impl Search<'_> {
                 self.list_seed_candidates(ws);
             }
             if overlap {
-                // A shared stretch of A must be matched over a seed's length to count.
+                // A shared stretch of A must be matched over a seed's length, where the 3D
+                // point is unique, to count.
                 for i in 0..na {
                     for j in 0..nb {
-                        if usize::from(ws.pair_matched[i][j]) < params.seed_min_points
-                            || ws.pair_cov_b[i][j] < params.seed_min_coverage
+                        if ws.pair_valid[i][j]
+                            && (usize::from(ws.pair_matched[i][j]) < params.seed_min_points
+                                || ws.pair_cov_b[i][j] < params.seed_min_coverage
+                                || self.unique_share(ws, i, j) < params.overlap_unique_share)
                         {
                             ws.pair_valid[i][j] = false;
                         }
