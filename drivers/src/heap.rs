@@ -131,9 +131,29 @@ pub fn boxed_zeroed<T: ZeroInit>() -> Box<T> {
     unsafe { b.assume_init() }
 }
 
+/// Like [`boxed_zeroed`], but writes every byte now, so that the OS maps every page of `T`
+/// before the first frame instead of on first touch during it (a large zeroed allocation is
+/// mapped lazily, and each first write to a page is a page fault inside the timed loop).
+#[cfg(feature = "std")]
+pub fn boxed_zeroed_resident<T: ZeroInit>() -> Box<T> {
+    let mut b = Box::<T>::new_uninit();
+    // SAFETY: the pointer is valid for one `T`; writing zero bytes over it makes an all-zero `T`,
+    // which `T: ZeroInit` promises is valid.
+    unsafe {
+        core::ptr::write_bytes(b.as_mut_ptr(), 0, 1);
+        b.assume_init()
+    }
+}
+
 #[cfg(all(test, feature = "std"))]
 mod tests {
     use super::*;
+
+    #[test]
+    fn resident_buffers_are_zero_too() {
+        let img = boxed_zeroed_resident::<Image<f32, 512, 512>>();
+        assert!(img.as_slice().iter().all(|&v| v == 0.0));
+    }
 
     #[test]
     fn zeroed_matching_buffers_are_empty() {

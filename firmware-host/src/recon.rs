@@ -22,7 +22,7 @@ use vesselnav_core::pipeline::{
     View, ViewSummary,
 };
 use vesselnav_core::reconstruct::Reconstruction;
-use vesselnav_drivers::heap::boxed_zeroed;
+use vesselnav_drivers::heap::boxed_zeroed_resident;
 
 /// The pipeline's frame type.
 pub type Frame = Image<u16, PIPELINE_WIDTH, PIPELINE_HEIGHT>;
@@ -145,8 +145,9 @@ impl HostReconstructor {
     pub fn new(params: ReconstructorParams, parallel: bool) -> Self {
         Self {
             reconstructor: BiplaneReconstructor::new(params),
-            workspace: boxed_zeroed(),
-            output: boxed_zeroed(),
+            // Mapped now, not by page faults during the first frames.
+            workspace: boxed_zeroed_resident(),
+            output: boxed_zeroed_resident(),
             parallel,
             clock: HostClock::new(),
             pool: if parallel { ViewPool::new() } else { None },

@@ -34,7 +34,7 @@ use std::time::Instant;
 use vesselnav_core::clock::Clock;
 use vesselnav_core::image::ImageU16;
 use vesselnav_drivers::acquisition::AcquireError;
-use vesselnav_drivers::heap::boxed_zeroed;
+use vesselnav_drivers::heap::boxed_zeroed_resident;
 use vesselnav_hal_sim::clock::{SimClock, WallClock, WallDelay};
 use vesselnav_hal_sim::faults::{Fault, FaultRates, FaultSchedule};
 use vesselnav_hal_sim::grabber::ReplayDeck;
@@ -169,6 +169,8 @@ pub struct Report {
     pub errors: u32,
     /// Trigger-to-centerline latency of the `ok` pairs.
     pub latency_ms: Latency,
+    /// Each reconstructed pair's latency, ms, as `[frame, latency]`, in frame order.
+    pub pair_latency_ms: Vec<(u32, f64)>,
     /// Whether triggers were paced by the host clock.
     pub realtime: bool,
     /// The fault seed.
@@ -362,7 +364,7 @@ where
     let (free_tx, free_rx) = sync_channel::<Buffers<W, H>>(FRAME_BUFFERS);
     for _ in 0..FRAME_BUFFERS {
         // The channel holds FRAME_BUFFERS, so this never blocks.
-        let _ = free_tx.send((boxed_zeroed(), boxed_zeroed()));
+        let _ = free_tx.send((boxed_zeroed_resident(), boxed_zeroed_resident()));
     }
     let (acq_tx, acq_rx) = sync_channel::<Acquired<W, H>>(QUEUE_DEPTH);
     let (out_tx, out_rx) = sync_channel::<Output>(QUEUE_DEPTH);
@@ -414,6 +416,7 @@ where
                         })?;
                         report.ok += 1;
                         latencies.push(latency_ms);
+                        report.pair_latency_ms.push((frame, latency_ms));
                     }
                     Output::Event(e) => {
                         report.count(e.outcome);
