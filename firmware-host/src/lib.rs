@@ -2,11 +2,16 @@
 //! and the integration tests.
 #![deny(missing_docs)]
 
+pub mod align;
 pub mod centerline;
 pub mod cmd;
 pub mod error;
+pub mod export;
+pub mod export_read;
 pub mod imageio;
 pub mod plot;
 pub mod recon;
 pub mod replay;
+pub mod reproj;
+pub mod xa;
 pub mod xcat;

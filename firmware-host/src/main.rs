@@ -41,6 +41,10 @@ enum Command {
     Skeleton(cmd::skeleton::Args),
     /// Vessel pulsation P_v of an endoscope clip (PNG frames): P_v, L and an overlay.
     EndoPulse(cmd::endo_pulse::Args),
+    /// Calibration of a biplane pair from two XA DICOM files or their header dumps.
+    XaCalib(cmd::xa_calib::Args),
+    /// Distance between a centerline and a reference in another frame, after rigid alignment.
+    CompareCenterlines(cmd::compare_centerlines::Args),
 }
 
 fn main() {
@@ -58,6 +62,8 @@ fn main() {
         Command::SimRealism(args) => cmd::sim_realism::run(&args),
         Command::Skeleton(args) => cmd::skeleton::run(&args),
         Command::EndoPulse(args) => cmd::endo_pulse::run(&args),
+        Command::XaCalib(args) => cmd::xa_calib::run(&args),
+        Command::CompareCenterlines(args) => cmd::compare_centerlines::run(&args),
     };
     if let Err(e) = result {
         eprintln!("vesselnav: {e}");

@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 use vesselnav_firmware_host::centerline::read_csv;
-use vesselnav_firmware_host::cmd::reconstruct::{run, Args, Method};
+use vesselnav_firmware_host::cmd::reconstruct::{run, Args};
 use vesselnav_hal_sim::phantom::case::{generate, CaseParams};
 use vesselnav_hal_sim::phantom::tree::Kind;
 
@@ -19,16 +19,7 @@ fn case_dir(name: &str) -> PathBuf {
 }
 
 fn args(calib: &Path, a: &Path, b: &Path, out: &Path) -> Args {
-    Args {
-        calib: calib.to_path_buf(),
-        view_a: a.to_path_buf(),
-        view_b: b.to_path_buf(),
-        out: out.to_path_buf(),
-        timings: None,
-        overlay: None,
-        method: Method::Dlt,
-        threads: 2,
-    }
+    Args::from_files(calib, a, b, out)
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! One module per `vesselnav` subcommand: its `Args` (clap) and its `run`.
 
 pub mod check_calib;
+pub mod compare_centerlines;
 pub mod demo;
 pub mod endo_pulse;
 pub mod eval_recon;
@@ -11,4 +12,5 @@ pub mod segment;
 pub mod sim_realism;
 pub mod simulate;
 pub mod skeleton;
+pub mod xa_calib;
 pub mod xcat_check;

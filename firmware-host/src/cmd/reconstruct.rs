@@ -1,10 +1,14 @@
 //! `vesselnav reconstruct`: the 3D centerline from a calibrated biplane pair (the contract).
 
-use crate::centerline::{self, Branch};
+use crate::centerline::Branch;
 use crate::error::{cli_err, CliResult};
+use crate::export;
 use crate::imageio::{self, GrayImage};
 use crate::plot;
 use crate::recon::{HostReconstructor, Inputs, RunReport};
+use crate::reproj;
+use crate::xa::geometry::ColumnOrder;
+use crate::xa::pair::load_pair;
 use image::RgbImage;
 use nalgebra::Point3;
 use std::path::{Path, PathBuf};
@@ -27,15 +31,38 @@ pub enum Method {
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Calibration file (JSON contract).
-    #[arg(long)]
-    pub calib: PathBuf,
+    #[arg(long, required_unless_present = "dicom_a", conflicts_with_all = ["dicom_a", "dicom_b"])]
+    pub calib: Option<PathBuf>,
     /// Plane A image (8/16-bit PNG or TIFF, vessels dark).
-    #[arg(long)]
-    pub view_a: PathBuf,
+    #[arg(long, required_unless_present = "dicom_a")]
+    pub view_a: Option<PathBuf>,
     /// Plane B image.
-    #[arg(long)]
-    pub view_b: PathBuf,
-    /// Output centerline CSV (`branch,index,x_mm,y_mm,z_mm`).
+    #[arg(long, required_unless_present = "dicom_a")]
+    pub view_b: Option<PathBuf>,
+    /// Plane A as an X-ray angiography DICOM file (instead of --calib/--view-a/--view-b): the
+    /// calibration is derived from its header (see docs/dicom.md).
+    #[arg(long, requires = "dicom_b", conflicts_with_all = ["view_a", "view_b"])]
+    pub dicom_a: Option<PathBuf>,
+    /// Plane B as an X-ray angiography DICOM file.
+    #[arg(long, requires = "dicom_a")]
+    pub dicom_b: Option<PathBuf>,
+    /// Frame of both DICOM files, 0-based.
+    #[arg(long, default_value_t = 0, requires = "dicom_a")]
+    pub frame: usize,
+    /// Column order of the DICOM images: `dicom` (the standard: seen from the detector), or
+    /// `mirrored` for exports that flipped them left-right.
+    #[arg(long, value_enum, default_value_t = ColumnOrder::Dicom, requires = "dicom_a")]
+    pub dicom_columns: ColumnOrder,
+    /// Write the calibration derived from the DICOM headers (contract format).
+    #[arg(long, value_name = "CALIB.json", requires = "dicom_a")]
+    pub calib_out: Option<PathBuf>,
+    /// Write the two DICOM frames as the calibration sees them (`view_a.png`, `view_b.png`,
+    /// 16-bit) into DIR, so that `--calib CALIB --view-a/--view-b` reproduces the run.
+    #[arg(long, value_name = "DIR", requires = "dicom_a")]
+    pub frames_out: Option<PathBuf>,
+    /// Output centerline; the extension picks the format: `.csv` (contract, the default for any
+    /// other), `.vtk` (legacy VTK polydata), `.vtp` (VTK XML), `.mrk.json` (3D Slicer curves),
+    /// `.ply` (point cloud). Radii estimated from the segmentations go to the non-CSV formats.
     #[arg(long)]
     pub out: PathBuf,
     /// Write per-stage timings as JSON (`{"total_ms": .., "stages": {..}}`).
@@ -50,6 +77,45 @@ pub struct Args {
     /// Threads for the two views' 2D chains (1 or 2).
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(1..=2))]
     pub threads: u8,
+}
+
+impl Args {
+    /// The contract's run: calibration and two images, DLT on two threads, no extra output.
+    pub fn from_files(calib: &Path, view_a: &Path, view_b: &Path, out: &Path) -> Self {
+        Self {
+            calib: Some(calib.to_path_buf()),
+            view_a: Some(view_a.to_path_buf()),
+            view_b: Some(view_b.to_path_buf()),
+            ..Self::from_dicom(Path::new(""), Path::new(""), out)
+        }
+        .without_dicom()
+    }
+
+    /// A run on two XA DICOM files (frame 0, DICOM column order), DLT on two threads.
+    pub fn from_dicom(a: &Path, b: &Path, out: &Path) -> Self {
+        Self {
+            calib: None,
+            view_a: None,
+            view_b: None,
+            dicom_a: Some(a.to_path_buf()),
+            dicom_b: Some(b.to_path_buf()),
+            frame: 0,
+            dicom_columns: ColumnOrder::Dicom,
+            calib_out: None,
+            frames_out: None,
+            out: out.to_path_buf(),
+            timings: None,
+            overlay: None,
+            method: Method::Dlt,
+            threads: 2,
+        }
+    }
+
+    fn without_dicom(mut self) -> Self {
+        self.dicom_a = None;
+        self.dicom_b = None;
+        self
+    }
 }
 
 /// Pipeline parameters for a method choice.
@@ -206,9 +272,70 @@ pub fn write_overlays(
     Ok(())
 }
 
+/// The inputs of a run: from the calibration and images, or from two DICOM files.
+fn inputs_of(args: &Args) -> CliResult<(Inputs, [GrayImage; 2])> {
+    let (Some(a), Some(b)) = (&args.dicom_a, &args.dicom_b) else {
+        let need = |p: &Option<PathBuf>, flag: &str| {
+            p.clone()
+                .ok_or_else(|| cli_err(format!("{flag} is required without --dicom-a")))
+        };
+        return load_inputs(
+            &need(&args.calib, "--calib")?,
+            &need(&args.view_a, "--view-a")?,
+            &need(&args.view_b, "--view-b")?,
+        );
+    };
+    let pair = load_pair(a, b, args.frame, args.dicom_columns)?;
+    if let Some(p) = &args.calib_out {
+        pair.calibration.save(p).map_err(cli_err)?;
+    }
+    if let Some(dir) = &args.frames_out {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| cli_err(format!("cannot create {}: {e}", dir.display())))?;
+        for (img, name) in pair.images.iter().zip(["view_a.png", "view_b.png"]) {
+            imageio::write_png_u16(&dir.join(name), img.width, img.height, &img.pixels)?;
+        }
+    }
+    let c = &pair.calibration;
+    let inputs = Inputs::new(
+        c.to_geometry().map_err(cli_err)?,
+        (c.image_width as usize, c.image_height as usize),
+        &pair.images[0],
+        &pair.images[1],
+    )?;
+    Ok((inputs, pair.images))
+}
+
+/// The centerline with radii estimated from the last run's segmentations (see
+/// [`reproj::radii`]).
+pub fn with_radii(rec: &HostReconstructor, inputs: &Inputs, recon: &[ReconBranch]) -> Vec<Branch> {
+    let cams = [&inputs.geometry.a, &inputs.geometry.b];
+    let masks = [&rec.workspace.views[0].mask, &rec.workspace.views[1].mask];
+    let mut out = to_centerline(recon);
+    for b in &mut out {
+        b.radii = reproj::radii(cams, masks, b);
+    }
+    out
+}
+
+/// Per-view re-projection errors of the last run, input pixels (see [`reproj::per_view`]).
+pub fn reprojection(
+    rec: &HostReconstructor,
+    inputs: &Inputs,
+    centerline: &[Branch],
+) -> [reproj::ReprojStats; 2] {
+    let cams = [&inputs.geometry.a, &inputs.geometry.b];
+    let skel = [
+        &rec.workspace.views[0].skeleton,
+        &rec.workspace.views[1].skeleton,
+    ];
+    let scale = inputs.input_size.0 as f64 / PIPELINE_WIDTH as f64;
+    reproj::per_view(cams, skel, centerline, scale)
+}
+
 /// Runs `reconstruct`.
 pub fn run(args: &Args) -> CliResult {
-    let (inputs, images) = load_inputs(&args.calib, &args.view_a, &args.view_b)?;
+    let (inputs, images) = inputs_of(args)?;
     let mut rec = HostReconstructor::new(params_for(args.method), args.threads == 2);
     let report = rec
         .run(&inputs.a, &inputs.b, &inputs.geometry)
@@ -217,8 +344,8 @@ pub fn run(args: &Args) -> CliResult {
     if recon.is_empty() {
         return Err(cli_err("no centerline: nothing matched between the views"));
     }
-    std::fs::write(&args.out, centerline::to_csv(&to_centerline(&recon)))
-        .map_err(|e| cli_err(format!("cannot write {}: {e}", args.out.display())))?;
+    let centerline = with_radii(&rec, &inputs, &recon);
+    export::write(&args.out, &centerline)?;
     if let Some(t) = &args.timings {
         let text = serde_json::to_string_pretty(&timings_json(&report)).map_err(cli_err)?;
         std::fs::write(t, text)
@@ -232,6 +359,12 @@ pub fn run(args: &Args) -> CliResult {
         "{} branches, {n} points, {:.2} ms",
         recon.len(),
         report.latency_us as f64 / 1000.0
+    );
+    let [a, b] = reprojection(&rec, &inputs, &centerline);
+    eprintln!(
+        "re-projection to the skeletons (input px): A mean {:.2} median {:.2} p95 {:.2}, \
+         B mean {:.2} median {:.2} p95 {:.2}",
+        a.mean_px, a.median_px, a.p95_px, b.mean_px, b.median_px, b.p95_px
     );
     Ok(())
 }

@@ -1,0 +1,246 @@
+//! `vesselnav reconstruct --dicom-a/--dicom-b` end to end: a simulated phantom rendered by the
+//! C-arm simulator, written as two XA DICOM files the way an angiography system stores them
+//! (DICOM column order, angles and distances in the header), reconstructed from the files alone.
+//! The derived calibration must be the simulator's own (the angle conventions agree), the
+//! centerline must lie on the true one, the mirrored column order must fit worse, and
+//! `--calib-out`/`--frames-out` must reproduce the run through the contract's PNG path.
+
+use nalgebra::{Matrix3, Vector3};
+use std::path::{Path, PathBuf};
+use vesselnav_firmware_host::centerline::{self, Branch};
+use vesselnav_firmware_host::cmd::reconstruct::{run, Args};
+use vesselnav_firmware_host::export;
+use vesselnav_firmware_host::xa::geometry::{ColumnOrder, XaGeometry};
+use vesselnav_firmware_host::xa::pair::load_pair;
+use vesselnav_firmware_host::xa::write::{write_xa, XaSpec, EXPLICIT_LE, RLE_LOSSLESS};
+use vesselnav_hal_sim::phantom::carm::PlaneAngles;
+use vesselnav_hal_sim::phantom::case::{generate, Case, CaseParams};
+use vesselnav_hal_sim::phantom::tree::Kind;
+
+const SIZE: usize = 256;
+const SID: f64 = 976.0;
+const SOD: f64 = 720.0;
+const DETECTOR_MM: f64 = 200.0;
+const ANGLES: [(f64, f64); 2] = [(-29.3, 25.5), (30.7, 23.6)];
+
+fn dir(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The simulator's world (x left, y cranial, z anterior) in DICOM patient coordinates (LPS).
+fn sim_to_lps() -> Matrix3<f64> {
+    Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0)
+}
+
+fn case() -> Case {
+    let mut p = CaseParams::new(Kind::Phantom, 3, SIZE);
+    let [(pa, sa), (pb, sb)] = ANGLES;
+    // The simulator's primary angle turns the other way than DICOM's: its positive angle puts
+    // the detector at its −x (the patient's right), DICOM's LAO at the patient's left.
+    p.carm.a = PlaneAngles {
+        primary_deg: -pa,
+        secondary_deg: sa,
+    };
+    p.carm.b = PlaneAngles {
+        primary_deg: -pb,
+        secondary_deg: sb,
+    };
+    p.carm.sid_mm = SID;
+    p.carm.sod_fraction = SOD / SID;
+    p.carm.detector_mm = DETECTOR_MM;
+    p.carm.principal_offset_px = [[0.0; 2]; 2];
+    p.carm.iso_offset_mm = [0.0; 3];
+    generate(&p).expect("case")
+}
+
+/// Writes the case's views as XA files: the simulator renders pinhole images (seen from the
+/// source); the DICOM image is seen from the detector, so its columns are mirrored.
+fn write_dicoms(c: &Case, d: &Path) -> [PathBuf; 2] {
+    core::array::from_fn(|k| {
+        let pinhole = &c.frame.views[k];
+        let stored: Vec<u16> = pinhole
+            .chunks(SIZE)
+            .flat_map(|r| r.iter().rev().copied().collect::<Vec<_>>())
+            .collect();
+        let g = XaGeometry {
+            sid_mm: SID,
+            sod_mm: SOD,
+            primary_deg: ANGLES[k].0,
+            secondary_deg: ANGLES[k].1,
+            spacing_mm: [DETECTOR_MM / SIZE as f64; 2],
+            fov_rotation_deg: 0,
+            fov_flip: false,
+        };
+        let mut spec = XaSpec::new(SIZE, SIZE, vec![vec![0; SIZE * SIZE], stored], g);
+        spec.bits_allocated = 16;
+        spec.bits_stored = 16;
+        spec.transfer_syntax = [EXPLICIT_LE, RLE_LOSSLESS][k].into();
+        let p = d.join(format!("plane_{k}.dcm"));
+        write_xa(&p, &spec).unwrap();
+        p
+    })
+}
+
+fn truth_lps(c: &Case) -> Vec<Branch> {
+    let m = sim_to_lps();
+    c.tree
+        .branches
+        .iter()
+        .map(|b| Branch {
+            points: b
+                .points
+                .iter()
+                .map(|p| {
+                    let q = m * p;
+                    [q.x, q.y, q.z]
+                })
+                .collect(),
+            radii: b.radii.clone(),
+        })
+        .collect()
+}
+
+fn mean_error(recon: &[Branch], truth: &[Branch]) -> f64 {
+    let d = centerline::distances(recon, truth);
+    d.iter().sum::<f64>() / d.len().max(1) as f64
+}
+
+#[test]
+fn dicom_pair_reconstructs_like_the_simulator_geometry() {
+    let d = dir("dicom_cli");
+    let c = case();
+    let [a, b] = write_dicoms(&c, &d);
+
+    // The derived calibration is the simulator's, seen in the LPS frame.
+    let pair = load_pair(&a, &b, 1, ColumnOrder::Dicom).unwrap();
+    let m = sim_to_lps();
+    for (v, sim) in pair
+        .calibration
+        .views
+        .iter()
+        .zip(&c.scene.carm.calibration.views)
+    {
+        let r = Matrix3::from_fn(|i, j| v.r[i][j]);
+        let rs = Matrix3::from_fn(|i, j| sim.r[i][j]);
+        assert!(
+            (r - rs * m.transpose()).abs().max() < 1e-12,
+            "{}: R",
+            v.name
+        );
+        let (t, ts) = (Vector3::from(v.t), Vector3::from(sim.t));
+        assert!((t - ts).norm() < 1e-9, "{}: t {t:?} vs {ts:?}", v.name);
+        for i in 0..3 {
+            for j in 0..3 {
+                assert!((v.k[i][j] - sim.k[i][j]).abs() < 1e-9, "{}: K", v.name);
+            }
+        }
+    }
+    // The frames read back are the simulator's pinhole images.
+    assert_eq!(pair.images[0].pixels, c.frame.views[0]);
+    assert_eq!(pair.images[1].pixels, c.frame.views[1]);
+
+    // Reconstruct frame 1 from the files, as legacy VTK with radii.
+    let out = d.join("centerline.vtk");
+    let mut args = Args::from_dicom(&a, &b, &out);
+    args.frame = 1;
+    args.calib_out = Some(d.join("calib.json"));
+    args.frames_out = Some(d.join("frames"));
+    run(&args).expect("reconstruction from DICOM");
+    let recon = export::read(&out).unwrap();
+    assert!(!recon.is_empty());
+    assert!(recon.iter().all(|b| b.radii.len() == b.points.len()));
+    let truth = truth_lps(&c);
+    let err = mean_error(&recon, &truth);
+    assert!(
+        err < 1.0,
+        "mean distance to the true centerline {err:.3} mm"
+    );
+    // Radii of the phantom's tubes (1.5 to 3 mm) within a factor of two.
+    let radii: Vec<f64> = recon.iter().flat_map(|b| b.radii.iter().copied()).collect();
+    let mean_r = radii.iter().sum::<f64>() / radii.len() as f64;
+    let true_r: Vec<f64> = truth.iter().flat_map(|b| b.radii.iter().copied()).collect();
+    let mean_true = true_r.iter().sum::<f64>() / true_r.len() as f64;
+    assert!(
+        mean_r > 0.5 * mean_true && mean_r < 2.0 * mean_true,
+        "radius {mean_r:.2} vs {mean_true:.2} mm"
+    );
+
+    // The calibration and frames written reproduce the run through the contract's path.
+    let csv_dicom = d.join("dicom.csv");
+    let mut args_csv = Args::from_dicom(&a, &b, &csv_dicom);
+    args_csv.frame = 1;
+    run(&args_csv).unwrap();
+    let csv_png = d.join("png.csv");
+    let frames = d.join("frames");
+    run(&Args::from_files(
+        &d.join("calib.json"),
+        &frames.join("view_a.png"),
+        &frames.join("view_b.png"),
+        &csv_png,
+    ))
+    .unwrap();
+    assert_eq!(
+        std::fs::read_to_string(&csv_dicom).unwrap(),
+        std::fs::read_to_string(&csv_png).unwrap()
+    );
+
+    // Read with the wrong column order, the views no longer fit each other.
+    let mut wrong = Args::from_dicom(&a, &b, &d.join("mirrored.csv"));
+    wrong.frame = 1;
+    wrong.dicom_columns = ColumnOrder::Mirrored;
+    match run(&wrong) {
+        Err(_) => {}
+        Ok(()) => {
+            let r = centerline::read_csv(&d.join("mirrored.csv")).unwrap();
+            let e = mean_error(&r, &truth);
+            assert!(e > 3.0 * err, "mirrored {e:.2} mm vs {err:.2} mm");
+        }
+    }
+}
+
+#[test]
+fn bad_dicom_inputs_fail_with_one_line() {
+    let d = dir("dicom_cli_bad");
+    let c = case();
+    let [a, b] = write_dicoms(&c, &d);
+    let out = d.join("x.vtk");
+    // Frame out of range.
+    let mut args = Args::from_dicom(&a, &b, &out);
+    args.frame = 5;
+    let e = run(&args).unwrap_err().to_string();
+    assert!(e.contains("(0028,0008)") && !e.contains('\n'), "{e}");
+    // Truncated second file.
+    let bytes = std::fs::read(&b).unwrap();
+    let cut = d.join("cut.dcm");
+    std::fs::write(&cut, &bytes[..bytes.len() / 3]).unwrap();
+    let e = run(&Args::from_dicom(&a, &cut, &out))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("cut.dcm") && !e.contains('\n'), "{e}");
+    // A file without geometry.
+    let mut spec = XaSpec::new(
+        SIZE,
+        SIZE,
+        vec![vec![100; SIZE * SIZE]],
+        XaGeometry {
+            sid_mm: SID,
+            sod_mm: SOD,
+            primary_deg: 0.0,
+            secondary_deg: 0.0,
+            spacing_mm: [0.5; 2],
+            fov_rotation_deg: 0,
+            fov_flip: false,
+        },
+    );
+    spec.geometry = None;
+    let bare = d.join("bare.dcm");
+    write_xa(&bare, &spec).unwrap();
+    let e = run(&Args::from_dicom(&a, &bare, &out))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("missing (0018,"), "{e}");
+    assert!(!out.exists());
+}
