@@ -49,6 +49,10 @@ enum Command {
     EndoCues(cmd::endo_cues::Args),
     /// Evaluate the endoscopic cues on simulated scenes: AUC of P_v, forest pixel accuracy.
     EvalEndo(cmd::eval_endo::Args),
+    /// Calibration of a biplane pair from two XA DICOM files or their header dumps.
+    XaCalib(cmd::xa_calib::Args),
+    /// Distance between a centerline and a reference in another frame, after rigid alignment.
+    CompareCenterlines(cmd::compare_centerlines::Args),
 }
 
 fn main() {
@@ -70,6 +74,8 @@ fn main() {
         Command::SimulateEndo(args) => cmd::simulate_endo::run(&args),
         Command::EndoCues(args) => cmd::endo_cues::run(&args),
         Command::EvalEndo(args) => cmd::eval_endo::run(&args),
+        Command::XaCalib(args) => cmd::xa_calib::run(&args),
+        Command::CompareCenterlines(args) => cmd::compare_centerlines::run(&args),
     };
     if let Err(e) = result {
         eprintln!("vesselnav: {e}");
