@@ -16,8 +16,9 @@
 //! low side rejects breathing (≈0.2–0.3 Hz), the main rival motion.
 //!
 //! A motion gate restarts a pixel's filters where the phase jumps by more than sub-pixel
-//! motion can (a tool passing, an occlusion) and holds its output at zero while they settle,
-//! so a tool that passed leaves no ringing behind.
+//! motion can, or the local amplitude changes by more than a factor (a tool passing, an
+//! occlusion), at that pixel or a finer level's pixel under it, and holds its output at zero while they settle,
+//! and restarts them again when the hold ends, so a tool that passed leaves no ringing behind.
 //!
 //! Memory: [`PulsationState`] holds 18 `f32` per pixel of two `W × H` buffers (the pyramid,
 //! see [`super::pyramid`]) plus the window's `N` `u16` images and a `u32` sum; for 480×270 and
@@ -67,7 +68,8 @@ pub struct PulsationParams {
     /// Number of scales combined into `L`, `1..=MAX_PULSE_LEVELS` (default 4: 1, 1/2, 1/4, 1/8).
     pub levels: usize,
     /// Standard deviation of the amplitude-weighted Gaussian that denoises the band-passed
-    /// phase, in level pixels (default 2.0, as in phase-based motion processing).
+    /// phase, in level pixels (default 4.0: its 2σ radius fills `MAX_PULSE_DENOISE_RADIUS`;
+    /// tuned on simulated renal vessels, whose fat footprints are 25–70 px wide at 480×270).
     pub denoise_sigma: f32,
     /// Radius of the spatial median applied to the window-averaged `L`, pixels (default 3:
     /// a 7×7 median), at most `MAX_PULSE_MEDIAN_RADIUS`.
@@ -99,9 +101,15 @@ pub struct PulsationParams {
     /// its output is held at zero (default 1.2 rad: 0.64 level pixels per frame, twice the
     /// step of breathing at 1 mm, four times that of a 0.5 px pulse at 100 bpm).
     pub gate_rad: f32,
-    /// Frames the output of a gated pixel stays at zero while its filters settle (default 15,
-    /// half a second at 30 fps).
+    /// Frames the output of a gated pixel stays at zero while its filters settle (default 30,
+    /// a second at 30 fps: the band-pass's impulse response has decayed by then).
     pub gate_hold_frames: u16,
+    /// Motion gate on the local amplitude: a change by more than this factor from one frame
+    /// to the next (up or down) is an occlusion, not a pulse (default 2.0).
+    pub gate_amplitude_ratio: f32,
+    /// The gate only acts where the local amplitude (now or before) is at least this, in
+    /// 8-bit grey levels (default 3.0): below it the phase is camera noise, not motion.
+    pub gate_min_amplitude: f32,
 }
 
 impl PulsationParams {
@@ -114,7 +122,7 @@ impl PulsationParams {
             window_s: 2.0,
             first_level: 0,
             levels: 4,
-            denoise_sigma: 2.0,
+            denoise_sigma: 4.0,
             median_radius: 3,
             norm_percentile: 0.99,
             min_norm_px: 0.02,
@@ -125,7 +133,9 @@ impl PulsationParams {
             min_luma_std: 1.0,
             frozen_tolerance: 0.5,
             gate_rad: 1.2,
-            gate_hold_frames: 15,
+            gate_hold_frames: 30,
+            gate_amplitude_ratio: 2.0,
+            gate_min_amplitude: 3.0,
         }
     }
 
@@ -145,12 +155,15 @@ impl PulsationParams {
             self.min_luma_std,
             self.frozen_tolerance,
             self.gate_rad,
+            self.gate_amplitude_ratio,
+            self.gate_min_amplitude,
         ];
         if finite.iter().any(|v| !v.is_finite())
             || self.fps <= 0.0
             || !(self.low_hz > 0.0 && self.low_hz < self.high_hz && self.high_hz < 0.5 * self.fps)
             || self.epsilon <= 0.0
             || self.gate_rad <= 0.0
+            || self.gate_amplitude_ratio <= 1.0
             || self.min_norm_px <= 0.0
             || !(0.0..=1.0).contains(&self.norm_percentile)
             || !(0.0..=1.0).contains(&self.phase_leak)
@@ -240,6 +253,10 @@ pub struct PulsationWorkspace<const W: usize, const H: usize> {
     wa: Pyr<f32, W, H>,
     lframe: ImageF32<W, H>,
     lavg: ImageF32<W, H>,
+    // Motion-gate flags of this frame, of the level before (fine) and the current one,
+    // alternating by level parity.
+    gate_even: Image<u8, W, H>,
+    gate_odd: Image<u8, W, H>,
 }
 
 impl<const W: usize, const H: usize> PulsationWorkspace<W, H> {
@@ -255,6 +272,8 @@ impl<const W: usize, const H: usize> PulsationWorkspace<W, H> {
             wa: Pyr::filled(0.0),
             lframe: Image::filled(0.0),
             lavg: Image::filled(0.0),
+            gate_even: Image::filled(0),
+            gate_odd: Image::filled(0),
         }
     }
 
@@ -387,6 +406,16 @@ impl<const W: usize, const H: usize, const N: usize> PulsationState<W, H, N> {
         let (wc, wsn, wa) = (ws.wc.buf_mut(s), ws.ws.buf_mut(s), ws.wa.buf_mut(s));
         let band = |x: usize, y: usize| gauss[g.at(x, y)] - blur[g.at(x, y)];
         let (leak, gate, hold) = (params.phase_leak, params.gate_rad, params.gate_hold_frames);
+        // Flags of the finer level (written by the previous call) and of this one.
+        let (fine, cur) = if s.is_multiple_of(2) {
+            (&ws.gate_odd, &mut ws.gate_even)
+        } else {
+            (&ws.gate_even, &mut ws.gate_odd)
+        };
+        let gf = level_geom::<W, H>(s.saturating_sub(1));
+        let check_fine = s > params.first_level;
+        let ratio2 = params.gate_amplitude_ratio * params.gate_amplitude_ratio;
+        let floor2 = params.gate_min_amplitude * params.gate_min_amplitude;
         for y in 0..g.h {
             let (ym, yp) = (y.saturating_sub(1), (y + 1).min(g.h - 1));
             for x in 0..g.w {
@@ -402,10 +431,28 @@ impl<const W: usize, const H: usize, const N: usize> PulsationState<W, H, N> {
                 } else {
                     quaternion_phase_step(b, r1, r2, p[0], p[1], p[2])
                 };
+                let a2 = b * b + r1 * r1 + r2 * r2;
+                let pa2 = p[0] * p[0] + p[1] * p[1] + p[2] * p[2];
+                let strong = a2.max(pa2) >= floor2;
+                let jump = !first && strong && (a2 > ratio2 * pa2 || pa2 > ratio2 * a2);
                 p[0] = b;
                 p[1] = r1;
                 p[2] = r2;
-                if !(dc * dc + ds * ds <= gate * gate) {
+                let mut trigger = jump || (strong && !(dc * dc + ds * ds <= gate * gate));
+                if check_fine && !trigger {
+                    // A coarse pixel is gated with any finer pixel under or next to it.
+                    let (x0, y0) = ((2 * x).saturating_sub(1), (2 * y).saturating_sub(1));
+                    'fine: for yy in y0..(2 * y + 3).min(gf.h) {
+                        for xx in x0..(2 * x + 3).min(gf.w) {
+                            if fine.as_slice()[gf.at(xx, yy)] != 0 {
+                                trigger = true;
+                                break 'fine;
+                            }
+                        }
+                    }
+                }
+                cur.as_mut_slice()[i] = trigger as u8;
+                if trigger {
                     // Gross motion: restart the accumulator and the filters, hold the output.
                     p[3..HOLD].fill(0.0);
                     p[HOLD] = hold as f32;
@@ -419,8 +466,12 @@ impl<const W: usize, const H: usize, const N: usize> PulsationState<W, H, N> {
                 if p[HOLD] > 0.0 {
                     p[HOLD] -= 1.0;
                     (fc, fs) = (0.0, 0.0);
+                    if p[HOLD] <= 0.0 {
+                        // Forget what the filters saw while the motion died down.
+                        p[3..HOLD].fill(0.0);
+                    }
                 }
-                let a = libm::sqrtf(b * b + r1 * r1 + r2 * r2);
+                let a = libm::sqrtf(a2);
                 wc[i] = a * fc;
                 wsn[i] = a * fs;
                 wa[i] = a;

@@ -83,6 +83,9 @@ fn frame(t: usize, hz: f32, amp_px: f32, noise: f32, rng: &mut Lcg, out: &mut Im
 fn params() -> PulsationParams {
     PulsationParams {
         median_radius: 2,
+        // The synthetic regions are 16-18 px wide: denoise at their scale, not at that of
+        // renal vessels at 480x270 (the default).
+        denoise_sigma: 2.0,
         ..PulsationParams::paper()
     }
 }
@@ -302,4 +305,54 @@ fn faint_pulsation_is_found_across_the_heart_rate_band() {
             assert!(pp > 0.7 && ps < 0.15 && pn < 0.3, "{pp} {ps} {pn}");
         });
     }
+}
+
+#[test]
+fn a_tool_that_passed_before_the_window_leaves_no_pulsation_behind() {
+    // A dark bar (a tool shaft) sweeps over the static region at 2 px per frame during frames
+    // 40-60; the window holds frames 60-119. With the motion gate its wake stays near the
+    // static floor; without it (gate thresholds out of reach) the band-pass rings there.
+    let wake = |gated: bool| -> f32 {
+        let (tx, rx) = std::sync::mpsc::channel();
+        with_big_stack(move || {
+            let mut p = params();
+            if !gated {
+                p.gate_rad = 1.0e9;
+                p.gate_amplitude_ratio = 1.0e9;
+            }
+            let (mut st, mut ws) = (Box::new(State::new()), Box::new(Ws::new()));
+            let mut img = Box::new(Image::<Rgb8, W, H>::filled([0; 3]));
+            let mut rng = Lcg(9);
+            for t in 0..120 {
+                frame(t, HEART_HZ, 0.3, 2.0, &mut rng, &mut img);
+                if (40..60).contains(&t) {
+                    let x0 = 30 + 2 * (t - 40);
+                    for y in 4..30 {
+                        for x in x0..(x0 + 6).min(W) {
+                            img.set(x, y, [40, 40, 44]);
+                        }
+                    }
+                }
+                st.push_frame(&img, &p, &mut ws).expect("frame accepted");
+            }
+            let mut pv = Box::new(ImageF32::<W, H>::filled(0.0));
+            let sum = st.probability(&p, &mut ws, &mut pv).expect("window full");
+            let l = ws.l_normalised();
+            let (s, q) = (
+                region_mean(l, Region::Static, 3),
+                region_mean(l, Region::Pulsating, 3),
+            );
+            std::println!(
+                "static {:.4} px, pulsating {:.4} px",
+                s * sum.norm_px,
+                q * sum.norm_px
+            );
+            tx.send(s / q).expect("send");
+        });
+        rx.recv().expect("result")
+    };
+    let (on, off) = (wake(true), wake(false));
+    std::println!("wake L over pulsation L: gated {on:.3}, ungated {off:.3}");
+    assert!(on < 0.15, "gated wake {on} of the pulsation");
+    assert!(on < 0.5 * off, "gate {on} vs none {off}");
 }

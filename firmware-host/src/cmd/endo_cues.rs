@@ -46,6 +46,58 @@ pub struct Args {
     /// Accept a scene without tumour seeds (P_t is then 0).
     #[arg(long)]
     pub no_tumour: bool,
+    /// Pulsation parameters other than paper B's defaults.
+    #[command(flatten)]
+    pub pulse: PulseArgs,
+}
+
+/// Pulsation parameters that can be changed from the command line (see
+/// `vesselnav_core::endo::pulsation::PulsationParams` for each; unset means the default).
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct PulseArgs {
+    /// Low cut-off of the heart-rate band-pass, Hz (default 0.8).
+    #[arg(long)]
+    pub low_hz: Option<f32>,
+    /// High cut-off, Hz (default 2.0).
+    #[arg(long)]
+    pub high_hz: Option<f32>,
+    /// Pyramid scales combined (default 4).
+    #[arg(long)]
+    pub levels: Option<usize>,
+    /// Finest pyramid level used (default 0).
+    #[arg(long)]
+    pub first_level: Option<usize>,
+    /// Amplitude-weighted denoising, level pixels (default 4.0).
+    #[arg(long)]
+    pub denoise_sigma: Option<f32>,
+    /// Spatial median radius, pixels (default 3).
+    #[arg(long)]
+    pub median_radius: Option<usize>,
+    /// Motion gate, radians per frame (default 1.2).
+    #[arg(long)]
+    pub gate_rad: Option<f32>,
+    /// Frames a gated pixel is held at zero (default 30).
+    #[arg(long)]
+    pub gate_hold: Option<u16>,
+}
+
+impl PulseArgs {
+    /// The pulsation parameters at frame rate `fps`.
+    pub fn params(&self, fps: f32) -> PulsationParams {
+        let d = PulsationParams::paper();
+        PulsationParams {
+            fps,
+            low_hz: self.low_hz.unwrap_or(d.low_hz),
+            high_hz: self.high_hz.unwrap_or(d.high_hz),
+            levels: self.levels.unwrap_or(d.levels),
+            first_level: self.first_level.unwrap_or(d.first_level),
+            denoise_sigma: self.denoise_sigma.unwrap_or(d.denoise_sigma),
+            median_radius: self.median_radius.unwrap_or(d.median_radius),
+            gate_rad: self.gate_rad.unwrap_or(d.gate_rad),
+            gate_hold_frames: self.gate_hold.unwrap_or(d.gate_hold_frames),
+            ..d
+        }
+    }
 }
 
 /// What the cues found in a scene (frame size `W × H`).
@@ -101,10 +153,7 @@ pub fn compute<const W: usize, const H: usize, const N: usize>(
     let mut frame: Box<Image<Rgb8, W, H>> = boxed_zeroed();
     let (mut p_v, mut l_norm, mut pulse, mut pulse_ms) = (None, None, None, 0.0);
     if !args.no_pulsation {
-        let params = PulsationParams {
-            fps: k.fps,
-            ..PulsationParams::paper()
-        };
+        let params = args.pulse.params(k.fps);
         if scene.frames.len() < N {
             return Err(cli_err(format!(
                 "clip shorter than the pulsation window: {} frames ({:.2} s at {} fps), the {} s \

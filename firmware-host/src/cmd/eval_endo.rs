@@ -23,6 +23,9 @@ pub struct Args {
     /// Trees of the random forest.
     #[arg(long, default_value_t = 70)]
     pub trees: usize,
+    /// Pulsation parameters other than the defaults.
+    #[command(flatten)]
+    pub pulse: super::endo_cues::PulseArgs,
     /// Also write each scene's cue images under this folder (one subfolder per scene).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -153,6 +156,7 @@ pub fn run(args: &Args) -> CliResult {
             forest_seed: 1,
             no_pulsation: false,
             no_tumour: false,
+            pulse: args.pulse.clone(),
         };
         let c = compute_endo(&scene, &ca)?;
         if args.out.is_some() {

@@ -3,8 +3,8 @@
 //! highlights on wet, bumpy tissue), sub-pixel pulsation of the fat above the vessels, a tool
 //! passing in front, smoke, and camera noise.
 //!
-//! Pulsation: a point of the fat surface at distance `d` (in the CT x–y plane) from a vessel's
-//! axis shows, at time `t`, the texture of the point `amp·pulse(t)·w(d)` behind it along the
+//! Pulsation: a point of the fat surface whose line of sight passes at distance `d` from a
+//! vessel's axis shows, at time `t`, the texture of the point `amp·pulse(t)·w(d)` behind it along the
 //! vessel's in-plane normal, with `w(d) = cos²(π d / 2 R)` for `d < R = radius + margin`: the
 //! distending vessel lifts and pushes the fat over it, which the oblique endoscope sees as a
 //! sideways shift. `amp` is set in pixels and converted through the depth of the point.
@@ -151,21 +151,20 @@ fn tissue(class: u8, p: V3, seed: u32) -> ([f32; 3], [f32; 2], f32) {
     }
 }
 
-/// Sideways displacement (CT mm) of the fat surface at `p` at time `t`, for a point at camera
-/// depth `z` (see the module docs).
-pub fn pulsation_at(a: &Anatomy, p: V3, z: f32, t: f32, fx: f32) -> V3 {
-    let mut d = [0.0f32; 3];
+/// Sideways displacement (CT mm) of the fat surface seen along the CT-frame ray `o + s·d`
+/// (`d` unit) at time `t`, for a point at camera depth `z` (see the module docs): `d` is the
+/// distance between the ray and the vessel's axis, so the fat that moves is the fat in front
+/// of the vessel as the endoscope sees it, the same pixels its label covers.
+pub fn pulsation_at(a: &Anatomy, o: V3, d: V3, z: f32, t: f32, fx: f32) -> V3 {
+    let mut out = [0.0f32; 3];
     for v in &a.vessels {
         let reach = v.radius + PULSE_MARGIN_MM;
         let mut best = (f32::INFINITY, [0.0f32; 2]);
         for c in v.capsules() {
-            let (ax, ay) = (c.b[0] - c.a[0], c.b[1] - c.a[1]);
-            let l2 = (ax * ax + ay * ay).max(1e-9);
-            let s = (((p[0] - c.a[0]) * ax + (p[1] - c.a[1]) * ay) / l2).clamp(0.0, 1.0);
-            let (qx, qy) = (c.a[0] + s * ax - p[0], c.a[1] + s * ay - p[1]);
-            let dist = (qx * qx + qy * qy).sqrt();
+            let dist = ray_segment_distance(o, d, c.a, c.b);
             if dist < best.0 {
-                let l = l2.sqrt();
+                let (ax, ay) = (c.b[0] - c.a[0], c.b[1] - c.a[1]);
+                let l = (ax * ax + ay * ay).sqrt().max(1e-9);
                 best = (dist, [-ay / l, ax / l]);
             }
         }
@@ -174,11 +173,30 @@ pub fn pulsation_at(a: &Anatomy, p: V3, z: f32, t: f32, fx: f32) -> V3 {
                 .cos()
                 .powi(2);
             let m = v.amp_px * z / fx * a.pulse(v.lag, t) * w;
-            d[0] += m * best.1[0];
-            d[1] += m * best.1[1];
+            out[0] += m * best.1[0];
+            out[1] += m * best.1[1];
         }
     }
-    d
+    out
+}
+
+/// Distance between the ray `o + s·d` (`d` unit, `s` free) and the segment `a`–`b`.
+fn ray_segment_distance(o: V3, d: V3, a: V3, b: V3) -> f32 {
+    let u = sub(b, a);
+    let w = sub(a, o);
+    let (uu, ud, uw, dw) = (dot(u, u), dot(u, d), dot(u, w), dot(d, w));
+    let den = uu - ud * ud;
+    // Segment parameter of the closest approach, clamped to the segment.
+    let t = if den > 1e-9 {
+        ((ud * dw - uw) / den).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let p = add(a, scale(u, t));
+    let q = sub(p, o);
+    let along = dot(q, d);
+    let perp = sub(q, scale(d, along));
+    dot(perp, perp).sqrt()
 }
 
 /// How far beyond a vessel's lumen the fat over it moves, mm.
@@ -257,7 +275,7 @@ fn pixel(
     let z = hit.s * dc[2];
     let mut ptex = hit.p;
     if hit.class == label::FAT {
-        ptex = sub(ptex, pulsation_at(a, hit.p, z, t, k.fx));
+        ptex = sub(ptex, pulsation_at(a, o, d, z, t, k.fx));
     }
     let (alb, bump, spec) = tissue(hit.class, ptex, ev.seed);
     // Normal in the camera frame, tilted by the bump gradient.

@@ -55,9 +55,12 @@ fn fat_over_the_artery_moves_sub_pixel_at_the_heart_rate() {
     let art = &a.vessels[0];
     let mid = art.points[1];
     let z = 120.0;
+    // A ray straight through the axis point.
+    let (o, d) = ([mid[0], mid[1], mid[2] - 50.0], [0.0, 0.0, 1.0]);
     let amp: Vec<f32> = (0..60)
         .map(|k| {
-            let d = super::super::render::pulsation_at(a, mid, z, k as f32 / 60.0, s.intrinsics.fx);
+            let d =
+                super::super::render::pulsation_at(a, o, d, z, k as f32 / 60.0, s.intrinsics.fx);
             (d[0] * d[0] + d[1] * d[1]).sqrt() * s.intrinsics.fx / z
         })
         .collect();
