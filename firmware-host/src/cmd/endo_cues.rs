@@ -364,3 +364,7 @@ pub fn run(args: &Args) -> CliResult {
     );
     Ok(())
 }
+
+#[cfg(test)]
+#[path = "endo_cues_tests.rs"]
+mod tests;
