@@ -77,6 +77,10 @@ pub struct PulsationParams {
     /// Percentile of the window-averaged `L` that normalises it to about `[0, 1]` (the paper's
     /// `C`; default 0.99).
     pub norm_percentile: f32,
+    /// Percentile of the window-averaged `L` taken as the background level and subtracted
+    /// before the normalisation (default 0.5, the median: most of a view does not pulsate, so
+    /// that `L − median` is the excess motion; 0 keeps paper B's plain `L / C`).
+    pub background_percentile: f32,
     /// Smallest normaliser, pixels of displacement (default 0.02): a scene with no pulsation
     /// is not blown up to look like one.
     pub min_norm_px: f32,
@@ -125,6 +129,7 @@ impl PulsationParams {
             denoise_sigma: 4.0,
             median_radius: 3,
             norm_percentile: 0.99,
+            background_percentile: 0.5,
             min_norm_px: 0.02,
             threshold: 0.3,
             epsilon: 0.1,
@@ -147,6 +152,7 @@ impl PulsationParams {
             self.window_s,
             self.denoise_sigma,
             self.norm_percentile,
+            self.background_percentile,
             self.min_norm_px,
             self.threshold,
             self.epsilon,
@@ -166,6 +172,7 @@ impl PulsationParams {
             || self.gate_amplitude_ratio <= 1.0
             || self.min_norm_px <= 0.0
             || !(0.0..=1.0).contains(&self.norm_percentile)
+            || !(0.0..=self.norm_percentile).contains(&self.background_percentile)
             || !(0.0..=1.0).contains(&self.phase_leak)
             || self.median_radius > MAX_PULSE_MEDIAN_RADIUS
         {
@@ -305,8 +312,11 @@ pub struct PulsationState<const W: usize, const H: usize, const N: usize> {
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct PulsationSummary {
-    /// The normaliser `C`: the `norm_percentile` of the window-averaged `L`, pixels.
+    /// The normaliser `C`: the `norm_percentile` of the window-averaged `L` less the
+    /// background, pixels.
     pub norm_px: f32,
+    /// The background level: the `background_percentile` of the window-averaged `L`, pixels.
+    pub background_px: f32,
     /// Largest window-averaged displacement `L`, pixels.
     pub max_px: f32,
     /// Frames pushed since the last reset.
@@ -503,7 +513,8 @@ impl<const W: usize, const H: usize, const N: usize> PulsationState<W, H, N> {
     }
 
     /// `P_v` of the last `N` frames into `out` (eq. 8), in `[0, 1]`: window mean of `L`,
-    /// `(2r+1)²` median, division by the `norm_percentile` value (at least `min_norm_px`), then
+    /// `(2r+1)²` median, less the `background_percentile` value (clamped at 0), divided by
+    /// the `norm_percentile` value less the same (at least `min_norm_px`), then
     /// `1/2 + atan((L − threshold)/ε)/π`. The normalised `L` stays in the workspace
     /// ([`PulsationWorkspace::l_normalised`]). Cost: `W·H·(2r+1)²` comparisons at most.
     pub fn probability(
@@ -524,15 +535,23 @@ impl<const W: usize, const H: usize, const N: usize> PulsationState<W, H, N> {
             *d = s as f32 * scale;
         }
         median_filter(&ws.lframe, &mut ws.lavg, params.median_radius);
-        let (c, max) = percentile(&ws.lavg, params.norm_percentile);
-        let c = c.max(params.min_norm_px);
+        let (top, max) = percentile(&ws.lavg, params.norm_percentile);
+        let bg = if params.background_percentile > 0.0 {
+            percentile(&ws.lavg, params.background_percentile)
+                .0
+                .min(top)
+        } else {
+            0.0
+        };
+        let c = (top - bg).max(params.min_norm_px);
         for (l, o) in ws.lavg.as_mut_slice().iter_mut().zip(out.as_mut_slice()) {
-            *l /= c;
+            *l = ((*l - bg) / c).max(0.0);
             *o =
                 0.5 + libm::atanf((*l - params.threshold) / params.epsilon) / core::f32::consts::PI;
         }
         Ok(PulsationSummary {
             norm_px: c,
+            background_px: bg,
             max_px: max,
             frames: self.frames,
         })

@@ -37,6 +37,10 @@ pub struct Args {
     /// Trees of the random forest (paper B: 70).
     #[arg(long, default_value_t = 70)]
     pub trees: usize,
+    /// Radius of the appearance features' window, pixels (the window is (2r+1)²; 11, tuned on
+    /// simulated scenes, gives steadier histograms than the core's default 7).
+    #[arg(long, default_value_t = 11)]
+    pub radius: usize,
     /// Seed of the forest's bootstrap and feature draws.
     #[arg(long, default_value_t = 1)]
     pub forest_seed: u64,
@@ -187,7 +191,10 @@ pub fn compute<const W: usize, const H: usize, const N: usize>(
     }
 
     // Appearance: features of every seed pixel, on the frame it was marked on.
-    let ap = AppearanceParams::new();
+    let ap = AppearanceParams {
+        radius: args.radius,
+        ..AppearanceParams::new()
+    };
     let (sx, sy) = (W as f32 / k.width as f32, H as f32 / k.height as f32);
     let (mut xs, mut ys): (Vec<Sample>, Vec<u8>) = (Vec::new(), Vec::new());
     let mut marked: Box<Image<Rgb8, W, H>> = boxed_zeroed();

@@ -30,6 +30,7 @@ fn args(dir: &Path) -> Args {
         out: dir.join("cues"),
         trees: 10,
         forest_seed: 1,
+        radius: 11,
         no_pulsation: false,
         no_tumour: false,
         pulse: PulseArgs::default(),

@@ -23,6 +23,10 @@ pub struct Args {
     /// Trees of the random forest.
     #[arg(long, default_value_t = 70)]
     pub trees: usize,
+    /// Radius of the appearance features' window, pixels (the window is (2r+1)²; 11, tuned on
+    /// simulated scenes, gives steadier histograms than the core's default 7).
+    #[arg(long, default_value_t = 11)]
+    pub radius: usize,
     /// Pulsation parameters other than the defaults.
     #[command(flatten)]
     pub pulse: super::endo_cues::PulseArgs,
@@ -154,6 +158,7 @@ pub fn run(args: &Args) -> CliResult {
                 .map_or_else(PathBuf::new, |o| o.join(&name)),
             trees: args.trees,
             forest_seed: 1,
+            radius: args.radius,
             no_pulsation: false,
             no_tumour: false,
             pulse: args.pulse.clone(),

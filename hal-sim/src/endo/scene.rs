@@ -234,17 +234,17 @@ impl EndoScene {
         }
     }
 
-    /// Seed patches on frame 0, as a surgeon would mark them: up to 3 kidney, 2 tumour and 4
-    /// background (2 on other tissue, 2 on fat) patches, wholly inside the visible tissue, spread
-    /// apart, out of the tool and (but for a few pixels) the specular highlights.
+    /// Seed patches on frame 0, as a surgeon would mark them: up to 5 kidney, 3 tumour and 4
+    /// background (2 on other tissue, 2 on fat) patches, wholly inside the visible tissue and
+    /// spread apart, out of the tool and (but for a few pixels) the specular highlights.
     pub fn seeds(&self, frame0: &Frame, labels0: &[u8]) -> Vec<SeedPatch> {
         let k = &self.intrinsics;
         let step = SEED_PATCH / 5;
         let mut out = Vec::new();
         // Background is marked on other tissue and on fat alike.
         let kinds = [
-            ("kidney", label::KIDNEY, 3),
-            ("tumour", label::TUMOUR, 2),
+            ("kidney", label::KIDNEY, 5),
+            ("tumour", label::TUMOUR, 3),
             ("background", label::BACKGROUND, 2),
             ("background", label::FAT, 2),
         ];
@@ -274,11 +274,15 @@ impl EndoScene {
                     }
                 }
             }
-            // Farthest-point picks from the candidate nearest the centre of the candidates.
-            let mut picks: Vec<(usize, usize)> = Vec::new();
-            if let Some(first) = cands.get(cands.len() / 2) {
-                picks.push(*first);
-            }
+            // Start from the most central candidate, then add the one farthest from those
+            // already picked: patches spread over the tissue's range of light and shade.
+            let m = cands.len().max(1) as f64;
+            let (mx, my) = cands.iter().fold((0.0, 0.0), |a, &(x, y)| {
+                (a.0 + x as f64 / m, a.1 + y as f64 / m)
+            });
+            let d2 = |c: &(usize, usize)| (c.0 as f64 - mx).powi(2) + (c.1 as f64 - my).powi(2);
+            cands.sort_by(|a, b| d2(a).total_cmp(&d2(b)));
+            let mut picks: Vec<(usize, usize)> = cands.first().copied().into_iter().collect();
             while picks.len() < count {
                 let far = cands
                     .iter()
