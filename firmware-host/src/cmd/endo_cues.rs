@@ -37,6 +37,10 @@ pub struct Args {
     /// Trees of the random forest (paper B: 70).
     #[arg(long, default_value_t = 70)]
     pub trees: usize,
+    /// Radius of the appearance features' window, pixels (the window is (2r+1)²; 11, tuned on
+    /// simulated scenes, gives steadier histograms than the core's default 7).
+    #[arg(long, default_value_t = 11)]
+    pub radius: usize,
     /// Seed of the forest's bootstrap and feature draws.
     #[arg(long, default_value_t = 1)]
     pub forest_seed: u64,
@@ -46,6 +50,58 @@ pub struct Args {
     /// Accept a scene without tumour seeds (P_t is then 0).
     #[arg(long)]
     pub no_tumour: bool,
+    /// Pulsation parameters other than paper B's defaults.
+    #[command(flatten)]
+    pub pulse: PulseArgs,
+}
+
+/// Pulsation parameters that can be changed from the command line (see
+/// `vesselnav_core::endo::pulsation::PulsationParams` for each; unset means the default).
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct PulseArgs {
+    /// Low cut-off of the heart-rate band-pass, Hz (default 0.8).
+    #[arg(long)]
+    pub low_hz: Option<f32>,
+    /// High cut-off, Hz (default 2.0).
+    #[arg(long)]
+    pub high_hz: Option<f32>,
+    /// Pyramid scales combined (default 4).
+    #[arg(long)]
+    pub levels: Option<usize>,
+    /// Finest pyramid level used (default 0).
+    #[arg(long)]
+    pub first_level: Option<usize>,
+    /// Amplitude-weighted denoising, level pixels (default 4.0).
+    #[arg(long)]
+    pub denoise_sigma: Option<f32>,
+    /// Spatial median radius, pixels (default 3).
+    #[arg(long)]
+    pub median_radius: Option<usize>,
+    /// Motion gate, radians per frame (default 1.2).
+    #[arg(long)]
+    pub gate_rad: Option<f32>,
+    /// Frames a gated pixel is held at zero (default 30).
+    #[arg(long)]
+    pub gate_hold: Option<u16>,
+}
+
+impl PulseArgs {
+    /// The pulsation parameters at frame rate `fps`.
+    pub fn params(&self, fps: f32) -> PulsationParams {
+        let d = PulsationParams::paper();
+        PulsationParams {
+            fps,
+            low_hz: self.low_hz.unwrap_or(d.low_hz),
+            high_hz: self.high_hz.unwrap_or(d.high_hz),
+            levels: self.levels.unwrap_or(d.levels),
+            first_level: self.first_level.unwrap_or(d.first_level),
+            denoise_sigma: self.denoise_sigma.unwrap_or(d.denoise_sigma),
+            median_radius: self.median_radius.unwrap_or(d.median_radius),
+            gate_rad: self.gate_rad.unwrap_or(d.gate_rad),
+            gate_hold_frames: self.gate_hold.unwrap_or(d.gate_hold_frames),
+            ..d
+        }
+    }
 }
 
 /// What the cues found in a scene (frame size `W × H`).
@@ -101,10 +157,7 @@ pub fn compute<const W: usize, const H: usize, const N: usize>(
     let mut frame: Box<Image<Rgb8, W, H>> = boxed_zeroed();
     let (mut p_v, mut l_norm, mut pulse, mut pulse_ms) = (None, None, None, 0.0);
     if !args.no_pulsation {
-        let params = PulsationParams {
-            fps: k.fps,
-            ..PulsationParams::paper()
-        };
+        let params = args.pulse.params(k.fps);
         if scene.frames.len() < N {
             return Err(cli_err(format!(
                 "clip shorter than the pulsation window: {} frames ({:.2} s at {} fps), the {} s \
@@ -138,7 +191,10 @@ pub fn compute<const W: usize, const H: usize, const N: usize>(
     }
 
     // Appearance: features of every seed pixel, on the frame it was marked on.
-    let ap = AppearanceParams::new();
+    let ap = AppearanceParams {
+        radius: args.radius,
+        ..AppearanceParams::new()
+    };
     let (sx, sy) = (W as f32 / k.width as f32, H as f32 / k.height as f32);
     let (mut xs, mut ys): (Vec<Sample>, Vec<u8>) = (Vec::new(), Vec::new());
     let mut marked: Box<Image<Rgb8, W, H>> = boxed_zeroed();
@@ -315,3 +371,7 @@ pub fn run(args: &Args) -> CliResult {
     );
     Ok(())
 }
+
+#[cfg(test)]
+#[path = "endo_cues_tests.rs"]
+mod tests;

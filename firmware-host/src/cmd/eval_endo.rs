@@ -23,6 +23,13 @@ pub struct Args {
     /// Trees of the random forest.
     #[arg(long, default_value_t = 70)]
     pub trees: usize,
+    /// Radius of the appearance features' window, pixels (the window is (2r+1)²; 11, tuned on
+    /// simulated scenes, gives steadier histograms than the core's default 7).
+    #[arg(long, default_value_t = 11)]
+    pub radius: usize,
+    /// Pulsation parameters other than the defaults.
+    #[command(flatten)]
+    pub pulse: super::endo_cues::PulseArgs,
     /// Also write each scene's cue images under this folder (one subfolder per scene).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -151,8 +158,10 @@ pub fn run(args: &Args) -> CliResult {
                 .map_or_else(PathBuf::new, |o| o.join(&name)),
             trees: args.trees,
             forest_seed: 1,
+            radius: args.radius,
             no_pulsation: false,
             no_tumour: false,
+            pulse: args.pulse.clone(),
         };
         let c = compute_endo(&scene, &ca)?;
         if args.out.is_some() {
