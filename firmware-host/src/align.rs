@@ -22,6 +22,8 @@ pub struct IcpParams {
     pub coarse_points: usize,
     /// Starts refined on all points (default 4).
     pub refine_starts: usize,
+    /// Iteration cap per start in the coarse stage (default 15).
+    pub coarse_iterations: usize,
 }
 
 impl Default for IcpParams {
@@ -32,6 +34,7 @@ impl Default for IcpParams {
             tolerance_mm: 1e-6,
             coarse_points: 150,
             refine_starts: 4,
+            coarse_iterations: 15,
         }
     }
 }
@@ -112,15 +115,23 @@ pub fn start_rotations() -> Vec<Matrix3<f64>> {
     out
 }
 
-fn nearest(q: &Vector3<f64>, set: &[Vector3<f64>]) -> (usize, f64) {
+/// Index of and distance to the point of `set` nearest `q` (plain arrays: this is the hot loop,
+/// and it stays fast in unoptimised builds).
+fn nearest(q: [f64; 3], set: &[[f64; 3]]) -> (usize, f64) {
     let mut best = (0, f64::INFINITY);
     for (i, p) in set.iter().enumerate() {
-        let d = (p - q).norm_squared();
+        let (dx, dy, dz) = (p[0] - q[0], p[1] - q[1], p[2] - q[2]);
+        let d = dx * dx + dy * dy + dz * dz;
         if d < best.1 {
             best = (i, d);
         }
     }
     (best.0, best.1.sqrt())
+}
+
+fn apply_plain(tf: &Rigid, m: &Vector3<f64>) -> [f64; 3] {
+    let (r, t) = (&tf.r, &tf.t);
+    core::array::from_fn(|i| r[(i, 0)] * m.x + r[(i, 1)] * m.y + r[(i, 2)] * m.z + t[i])
 }
 
 fn subsample(p: &[Vector3<f64>], n: usize) -> Vec<Vector3<f64>> {
@@ -139,14 +150,14 @@ fn run(
 ) -> (Rigid, f64, usize) {
     let mut tf = init;
     let mut last = f64::INFINITY;
+    let plain: Vec<[f64; 3]> = fixed.iter().map(|p| [p.x, p.y, p.z]).collect();
     let keep =
         ((moving.len() as f64 * p.trim).ceil() as usize).clamp(3.min(moving.len()), moving.len());
     for it in 1..=p.max_iterations {
         let mut pairs: Vec<(f64, Vector3<f64>, Vector3<f64>)> = moving
             .iter()
             .map(|m| {
-                let x = tf.apply(m);
-                let (j, d) = nearest(&x, fixed);
+                let (j, d) = nearest(apply_plain(&tf, m), &plain);
                 (d, *m, fixed[j])
             })
             .collect();

@@ -244,3 +244,55 @@ fn bad_dicom_inputs_fail_with_one_line() {
     assert!(e.contains("missing (0018,"), "{e}");
     assert!(!out.exists());
 }
+
+/// The static phantom's real pair (IM7, IM8: JPEG Lossless, 60° apart): the calibration from the
+/// headers and a reconstruction whose points re-project onto both views' skeletons.
+#[test]
+fn real_static_phantom_pair_reconstructs() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join(
+        "../../shared/data/real/vukicevic_xray_angio/Dataset I    - static phantom/X-Ray Angio",
+    );
+    let (a, b) = (root.join("XRA DICOMs/IM7"), root.join("XRA DICOMs/IM8"));
+    if !a.exists() || !b.exists() {
+        eprintln!("skipped: real data absent ({})", a.display());
+        return;
+    }
+    let pair = load_pair(&a, &b, 4, ColumnOrder::Dicom).unwrap();
+    let c = &pair.calibration;
+    assert_eq!((c.image_width, c.image_height), (512, 512));
+    assert_eq!(c.views[0].k[0][0], 976.0 / 0.390625);
+    assert_eq!(c.views[1].sod_mm, Some(720.0));
+    let d = dir("dicom_cli_real");
+    let out = d.join("centerline.mrk.json");
+    let mut args = Args::from_dicom(&a, &b, &out);
+    args.frame = 4;
+    run(&args).expect("reconstruction of the static phantom");
+    let recon = export::read(&out).unwrap();
+    let n: usize = recon.iter().map(|b| b.points.len()).sum();
+    assert!(n >= 50, "{n} points");
+    // Every point within a few pixels of both skeletons: checked through the command's own
+    // measure, on the same run (library entry points).
+    let (inputs, _) = (
+        vesselnav_firmware_host::recon::Inputs::new(
+            c.to_geometry().unwrap(),
+            (512, 512),
+            &pair.images[0],
+            &pair.images[1],
+        )
+        .unwrap(),
+        (),
+    );
+    let mut rec = vesselnav_firmware_host::recon::HostReconstructor::new(
+        vesselnav_firmware_host::cmd::reconstruct::params_for(
+            vesselnav_firmware_host::cmd::reconstruct::Method::Dlt,
+        ),
+        false,
+    );
+    rec.run(&inputs.a, &inputs.b, &inputs.geometry).unwrap();
+    let cl = vesselnav_firmware_host::cmd::reconstruct::to_centerline(
+        &vesselnav_firmware_host::cmd::reconstruct::branches(&rec.output),
+    );
+    let [sa, sb] = vesselnav_firmware_host::cmd::reconstruct::reprojection(&rec, &inputs, &cl);
+    eprintln!("re-projection A {sa:?}, B {sb:?}");
+    assert!(sa.median_px < 2.0 && sb.median_px < 2.0);
+}

@@ -202,3 +202,56 @@ pub fn run(args: &Args) -> CliResult {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tree() -> Vec<Branch> {
+        let a: Vec<[f64; 3]> = (0..60)
+            .map(|i| {
+                let s = i as f64 * 0.1;
+                [30.0 * s.cos(), 20.0 * s.sin(), 3.0 * s * s]
+            })
+            .collect();
+        let b: Vec<[f64; 3]> = (0..25)
+            .map(|i| [20.0 + i as f64, 10.0, -2.0 + 0.3 * i as f64])
+            .collect();
+        vec![
+            Branch {
+                points: a,
+                radii: vec![],
+            },
+            Branch {
+                points: b,
+                radii: vec![],
+            },
+        ]
+    }
+
+    #[test]
+    fn a_moved_copy_aligns_to_zero_distance() {
+        let reference = tree();
+        let r = nalgebra::Rotation3::from_euler_angles(1.0, -0.4, 2.6);
+        let t = Vector3::new(40.0, 90.0, -580.0);
+        let moved = transformed(&reference, |p| r * p + t);
+        let (c, back) = compare(&reference, &moved, true, false).unwrap();
+        // The reference is sampled every 0.5 mm for the alignment: sub-millimetre, not exact.
+        assert!(c.to_reference.mean_mm < 0.5, "{:?}", c.to_reference);
+        assert!(c.from_reference.p95_mm < 1.5, "{:?}", c.from_reference);
+        assert_eq!(back.len(), 2);
+        // Without alignment the distance is the displacement.
+        let (raw, _) = compare(&reference, &moved, false, false).unwrap();
+        assert!(raw.to_reference.mean_mm > 100.0);
+        // A mirrored copy aligns only with the mirror allowed.
+        let mirrored = transformed(&moved, |p| Vector3::new(-p.x, p.y, p.z));
+        let (m, _) = compare(&reference, &mirrored, true, false).unwrap();
+        let (mm, _) = compare(&reference, &mirrored, true, true).unwrap();
+        assert!(
+            m.alignment_rms_mm > 2.0 * mm.alignment_rms_mm,
+            "{} vs {}",
+            m.alignment_rms_mm,
+            mm.alignment_rms_mm
+        );
+    }
+}
