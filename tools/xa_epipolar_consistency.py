@@ -6,6 +6,8 @@ both views. So, for a calibration whose views fit each other, the set of epipola
 cross the vessel mask of view A is the set that crosses the mask of view B. This script bins the
 planes by their angle about the baseline, marks the bins each mask occupies and prints the
 Jaccard index of the two sets (1 = consistent). A mirrored view or wrong angles lower it.
+A margin along the image border is left out (--margin, default 15 px): the edge of the field of
+view segments as a long line that would cross every plane.
 
 Usage:
   venv/bin/python tools/xa_epipolar_consistency.py --calib CALIB.json --mask-a A.png --mask-b B.png
@@ -52,9 +54,16 @@ def main():
     ap.add_argument("--calib", required=True)
     ap.add_argument("--mask-a", required=True)
     ap.add_argument("--mask-b", required=True)
+    ap.add_argument("--margin", type=int, default=15)
     a = ap.parse_args()
     views = json.load(open(a.calib))["views"]
     masks = [cv2.imread(p, cv2.IMREAD_GRAYSCALE) > 127 for p in (a.mask_a, a.mask_b)]
+    if a.margin > 0:
+        for m in masks:
+            m[: a.margin] = False
+            m[-a.margin:] = False
+            m[:, : a.margin] = False
+            m[:, -a.margin:] = False
     print(json.dumps({"epipolar_jaccard": round(consistency(views, masks), 4)}))
 
 

@@ -145,10 +145,15 @@ def main():
     ap.add_argument("--centerline")
     ap.add_argument("--json")
     ap.add_argument("--overlay")
+    ap.add_argument("--margin", type=int, default=15, help="border left out of the masks (px)")
     a = ap.parse_args()
     calib = json.load(open(a.calib))
     views = calib["views"]
     masks = [cv2.imread(m, cv2.IMREAD_GRAYSCALE) > 127 for m in (a.mask_a, a.mask_b)]
+    for m in masks:  # the edge of the field of view segments as a line
+        if a.margin > 0:
+            m[: a.margin] = m[-a.margin:] = False
+            m[:, : a.margin] = m[:, -a.margin:] = False
     dists = [ndimage.distance_transform_edt(~m).astype(np.float64) for m in masks]
     if a.reference.lower().endswith(".stl"):
         pts, lines = read_stl_points(a.reference)

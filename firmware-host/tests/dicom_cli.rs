@@ -154,6 +154,7 @@ fn dicom_pair_reconstructs_like_the_simulator_geometry() {
     assert!(recon.iter().all(|b| b.radii.len() == b.points.len()));
     let truth = truth_lps(&c);
     let err = mean_error(&recon, &truth);
+    eprintln!("DICOM pair: mean distance to the true centerline {err:.3} mm");
     assert!(
         err < 1.0,
         "mean distance to the true centerline {err:.3} mm"
@@ -192,10 +193,11 @@ fn dicom_pair_reconstructs_like_the_simulator_geometry() {
     wrong.frame = 1;
     wrong.dicom_columns = ColumnOrder::Mirrored;
     match run(&wrong) {
-        Err(_) => {}
+        Err(e) => eprintln!("mirrored column order: {e}"),
         Ok(()) => {
             let r = centerline::read_csv(&d.join("mirrored.csv")).unwrap();
             let e = mean_error(&r, &truth);
+            eprintln!("mirrored column order: mean distance {e:.3} mm");
             assert!(e > 3.0 * err, "mirrored {e:.2} mm vs {err:.2} mm");
         }
     }
