@@ -298,3 +298,57 @@ fn real_static_phantom_pair_reconstructs() {
     eprintln!("re-projection A {sa:?}, B {sb:?}");
     assert!(sa.median_px < 2.0 && sb.median_px < 2.0);
 }
+
+/// Through the binary: one line on stderr naming the tag or transfer syntax, non-zero exit.
+#[test]
+fn the_binary_reports_bad_dicom_in_one_line() {
+    let d = dir("dicom_cli_binary");
+    let g = XaGeometry {
+        sid_mm: SID,
+        sod_mm: SOD,
+        primary_deg: 0.0,
+        secondary_deg: 0.0,
+        spacing_mm: [0.5; 2],
+        fov_rotation_deg: 0,
+        fov_flip: false,
+    };
+    let good = d.join("good.dcm");
+    write_xa(&good, &XaSpec::new(16, 16, vec![vec![100; 256]], g)).unwrap();
+    let mut j2k = XaSpec::new(16, 16, vec![vec![100; 256]], g);
+    j2k.transfer_syntax = "1.2.840.10008.1.2.4.91".into();
+    let j2k_path = d.join("j2k.dcm");
+    write_xa(&j2k_path, &j2k).unwrap();
+    let mut ct = XaSpec::new(16, 16, vec![vec![100; 256]], g);
+    ct.modality = "CT".into();
+    ct.omit.push(dicom_dictionary_std::tags::SOP_CLASS_UID);
+    let ct_path = d.join("ct.dcm");
+    write_xa(&ct_path, &ct).unwrap();
+    let mut nospacing = XaSpec::new(16, 16, vec![vec![100; 256]], g);
+    nospacing
+        .omit
+        .push(dicom_dictionary_std::tags::IMAGER_PIXEL_SPACING);
+    let ns_path = d.join("nospacing.dcm");
+    write_xa(&ns_path, &nospacing).unwrap();
+    for (bad, want) in [
+        (
+            &j2k_path,
+            "unsupported transfer syntax 1.2.840.10008.1.2.4.91",
+        ),
+        (&ct_path, "(0008,0060) Modality is CT"),
+        (&ns_path, "missing (0018,1164) Imager Pixel Spacing"),
+    ] {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_vesselnav"))
+            .args(["reconstruct", "--dicom-a"])
+            .arg(&good)
+            .arg("--dicom-b")
+            .arg(bad)
+            .arg("--out")
+            .arg(d.join("x.csv"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.contains(want), "{err}");
+    }
+}
