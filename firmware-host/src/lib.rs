@@ -5,6 +5,7 @@
 pub mod align;
 pub mod centerline;
 pub mod cmd;
+pub mod endo_scene;
 pub mod error;
 pub mod export;
 pub mod export_read;
@@ -13,5 +14,6 @@ pub mod plot;
 pub mod recon;
 pub mod replay;
 pub mod reproj;
+pub mod serve;
 pub mod xa;
 pub mod xcat;

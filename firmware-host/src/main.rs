@@ -31,6 +31,8 @@ enum Command {
     EvalRecon(cmd::eval_recon::Args),
     /// Replay a recording through the simulated HAL (faults optional): centerlines and a report.
     Replay(cmd::replay::Args),
+    /// Serve the X-ray controller on a serial port: acquisition and reconstruction on its commands.
+    Serve(cmd::serve::Args),
     /// Segment the vessels of one view: an 8-bit mask (255 vessel) of the input's size.
     Segment(cmd::segment::Args),
     /// Evaluate the segmentation (Dice, ACC, JS) on real angiograms and simulated cases.
@@ -41,6 +43,12 @@ enum Command {
     Skeleton(cmd::skeleton::Args),
     /// Vessel pulsation P_v of an endoscope clip (PNG frames): P_v, L and an overlay.
     EndoPulse(cmd::endo_pulse::Args),
+    /// Simulate a partial-nephrectomy endoscope scene with exact labels, seeds and models.
+    SimulateEndo(cmd::simulate_endo::Args),
+    /// Endoscopic cues of a scene folder: P_v (pulsation), P_k and P_t (appearance), overlay.
+    EndoCues(cmd::endo_cues::Args),
+    /// Evaluate the endoscopic cues on simulated scenes: AUC of P_v, forest pixel accuracy.
+    EvalEndo(cmd::eval_endo::Args),
     /// Calibration of a biplane pair from two XA DICOM files or their header dumps.
     XaCalib(cmd::xa_calib::Args),
     /// Distance between a centerline and a reference in another frame, after rigid alignment.
@@ -57,11 +65,15 @@ fn main() {
         Command::Reconstruct(args) => cmd::reconstruct::run(&args),
         Command::EvalRecon(args) => cmd::eval_recon::run(&args),
         Command::Replay(args) => cmd::replay::run(&args),
+        Command::Serve(args) => cmd::serve::run(&args),
         Command::Segment(args) => cmd::segment::run(&args),
         Command::EvalSeg(args) => cmd::eval_seg::run(&args),
         Command::SimRealism(args) => cmd::sim_realism::run(&args),
         Command::Skeleton(args) => cmd::skeleton::run(&args),
         Command::EndoPulse(args) => cmd::endo_pulse::run(&args),
+        Command::SimulateEndo(args) => cmd::simulate_endo::run(&args),
+        Command::EndoCues(args) => cmd::endo_cues::run(&args),
+        Command::EvalEndo(args) => cmd::eval_endo::run(&args),
         Command::XaCalib(args) => cmd::xa_calib::run(&args),
         Command::CompareCenterlines(args) => cmd::compare_centerlines::run(&args),
     };

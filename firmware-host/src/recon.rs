@@ -1,21 +1,29 @@
 //! The host's biplane reconstructor: the core pipeline with its workspace on the heap, the two
 //! views' 2D chains on two threads, a monotonic clock, and inputs of any size mapped to the
 //! pipeline size (images resampled, intrinsics scaled to match).
+//!
+//! The two threads are made once, with the reconstructor: a two-thread pool whose thread `i`
+//! pins itself to core `i` (when the OS has two cores and allows it; otherwise it runs unpinned,
+//! see [`HostReconstructor::pinned`]) and always runs view `i`'s chain. No thread is spawned per
+//! frame.
 
 use crate::error::{cli_err, CliResult};
 use crate::imageio::GrayImage;
 use nalgebra::Matrix3;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 use vesselnav_core::clock::Clock;
 use vesselnav_core::config::{PIPELINE_HEIGHT, PIPELINE_WIDTH};
 use vesselnav_core::geometry::{BiplaneGeometry, Camera};
-use vesselnav_core::image::Image;
+use vesselnav_core::image::{Image, ImageF32, Mask};
 use vesselnav_core::pipeline::{
     BiplaneReconstructor, PipelineError, ReconstructorParams, ReconstructorWorkspace, StageTimings,
-    View, ViewSummary,
+    View, ViewSummary, ViewWorkspace,
 };
 use vesselnav_core::reconstruct::Reconstruction;
-use vesselnav_drivers::heap::boxed_zeroed;
+use vesselnav_core::segment::{SegmentError, Segmenter};
+use vesselnav_drivers::heap::boxed_zeroed_resident;
 
 /// The pipeline's frame type.
 pub type Frame = Image<u16, PIPELINE_WIDTH, PIPELINE_HEIGHT>;
@@ -103,6 +111,34 @@ pub struct HostReconstructor {
     /// Run the two views' 2D chains on two threads.
     pub parallel: bool,
     clock: HostClock,
+    pool: Option<ViewPool>,
+}
+
+/// The persistent two-thread pool of the views' chains.
+struct ViewPool {
+    pool: rayon::ThreadPool,
+    pinned: Arc<[AtomicBool; 2]>,
+}
+
+impl ViewPool {
+    /// Two threads, thread `i` pinned to core `i` where possible; `None` if the OS refuses the
+    /// threads (the chains then run one after the other on the caller's thread).
+    fn new() -> Option<Self> {
+        let pinned = Arc::new([AtomicBool::new(false), AtomicBool::new(false)]);
+        let cores = core_affinity::get_core_ids().unwrap_or_default();
+        let flags = Arc::clone(&pinned);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .thread_name(|i| format!("view-{}", if i == 0 { 'A' } else { 'B' }))
+            .start_handler(move |i| {
+                if let Some(&core) = cores.get(i) {
+                    flags[i].store(core_affinity::set_for_current(core), Ordering::SeqCst);
+                }
+            })
+            .build()
+            .ok()?;
+        Some(Self { pool, pinned })
+    }
 }
 
 impl HostReconstructor {
@@ -110,11 +146,21 @@ impl HostReconstructor {
     pub fn new(params: ReconstructorParams, parallel: bool) -> Self {
         Self {
             reconstructor: BiplaneReconstructor::new(params),
-            workspace: boxed_zeroed(),
-            output: boxed_zeroed(),
+            // Mapped now, not by page faults during the first frames.
+            workspace: boxed_zeroed_resident(),
+            output: boxed_zeroed_resident(),
             parallel,
             clock: HostClock::new(),
+            pool: if parallel { ViewPool::new() } else { None },
         }
+    }
+
+    /// Whether each view's thread is pinned to its core (`[false; 2]` without the pool, or where
+    /// pinning failed: the chains still run, unpinned). Known once the threads have started.
+    pub fn pinned(&self) -> [bool; 2] {
+        self.pool.as_ref().map_or([false; 2], |p| {
+            [0, 1].map(|i| p.pinned[i].load(Ordering::SeqCst))
+        })
     }
 
     /// Reconstructs from two pipeline-size frames and a geometry for pipeline-size images.
@@ -124,6 +170,29 @@ impl HostReconstructor {
         b: &Frame,
         geometry: &BiplaneGeometry,
     ) -> Result<RunReport, PipelineError> {
+        self.run_inner(a, b, geometry, None)
+    }
+
+    /// Like [`Self::run`], but with the given vessel masks of views A and B in place of the
+    /// segmentation (a diagnostic: with true masks, what remains is the error of the skeleton,
+    /// matching and triangulation stages).
+    pub fn run_with_masks(
+        &mut self,
+        a: &Frame,
+        b: &Frame,
+        geometry: &BiplaneGeometry,
+        masks: [&PipelineMask; 2],
+    ) -> Result<RunReport, PipelineError> {
+        self.run_inner(a, b, geometry, Some(masks))
+    }
+
+    fn run_inner(
+        &mut self,
+        a: &Frame,
+        b: &Frame,
+        geometry: &BiplaneGeometry,
+        masks: Option<[&PipelineMask; 2]>,
+    ) -> Result<RunReport, PipelineError> {
         let clock = self.clock;
         let rec = self.reconstructor;
         let start = clock.now_us();
@@ -132,17 +201,37 @@ impl HostReconstructor {
         let t_eq = clock.now_us();
         timings.equalize_us = t_eq - start;
         let [va, vb] = &mut self.workspace.views;
-        let (ra, rb) = if self.parallel {
-            std::thread::scope(|s| {
-                let hb = s.spawn(|| rec.run_view(View::B, vb, &clock));
-                let ra = rec.run_view(View::A, va, &clock);
-                // The core does not panic; should it, the panic goes on in this thread.
-                let rb = hb.join().unwrap_or_else(|p| std::panic::resume_unwind(p));
-                (ra, rb)
-            })
-        } else {
-            let ra = rec.run_view(View::A, va, &clock);
-            (ra, rec.run_view(View::B, vb, &clock))
+        let one = |view: View, vw: &mut ViewWorkspace<PIPELINE_WIDTH, PIPELINE_HEIGHT>| match masks
+        {
+            Some(m) => {
+                let mut seg = GivenMask(m[view as usize]);
+                rec.run_view_with_segmenter(view, vw, &mut seg, &clock)
+            }
+            None => rec.run_view(view, vw, &clock),
+        };
+        let (ra, rb) = match self.pool.as_ref().filter(|_| self.parallel) {
+            Some(pool) => {
+                // Thread i takes view i; the locks are never contended (one taker each).
+                let slots = [
+                    Mutex::new((View::A, va, None)),
+                    Mutex::new((View::B, vb, None)),
+                ];
+                pool.pool.broadcast(|ctx| {
+                    let mut slot = slots[ctx.index()].lock().unwrap_or_else(|e| e.into_inner());
+                    let (view, ws, out) = &mut *slot;
+                    *out = Some(one(*view, ws));
+                });
+                let [a, b] = slots.map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner()).2);
+                // broadcast runs on every thread of the pool before it returns.
+                (
+                    a.expect("view A ran on its thread"),
+                    b.expect("view B ran on its thread"),
+                )
+            }
+            None => {
+                let ra = one(View::A, va);
+                (ra, one(View::B, vb))
+            }
         };
         let (ta, sa) = ra?;
         let (tb, sb) = rb?;
@@ -161,6 +250,23 @@ impl HostReconstructor {
             latency_us: end - start,
             summaries: [sa, sb],
         })
+    }
+}
+
+/// A pipeline-size vessel mask.
+pub type PipelineMask = Mask<PIPELINE_WIDTH, PIPELINE_HEIGHT>;
+
+/// A [`Segmenter`] that returns a mask given in advance, whatever the frame.
+struct GivenMask<'a>(&'a PipelineMask);
+
+impl Segmenter<PIPELINE_WIDTH, PIPELINE_HEIGHT> for GivenMask<'_> {
+    fn segment(
+        &mut self,
+        _enhanced: &ImageF32<PIPELINE_WIDTH, PIPELINE_HEIGHT>,
+        mask: &mut PipelineMask,
+    ) -> Result<(), SegmentError> {
+        mask.copy_from(self.0);
+        Ok(())
     }
 }
 
