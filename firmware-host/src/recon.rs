@@ -16,12 +16,13 @@ use std::time::Instant;
 use vesselnav_core::clock::Clock;
 use vesselnav_core::config::{PIPELINE_HEIGHT, PIPELINE_WIDTH};
 use vesselnav_core::geometry::{BiplaneGeometry, Camera};
-use vesselnav_core::image::Image;
+use vesselnav_core::image::{Image, ImageF32, Mask};
 use vesselnav_core::pipeline::{
     BiplaneReconstructor, PipelineError, ReconstructorParams, ReconstructorWorkspace, StageTimings,
-    View, ViewSummary,
+    View, ViewSummary, ViewWorkspace,
 };
 use vesselnav_core::reconstruct::Reconstruction;
+use vesselnav_core::segment::{SegmentError, Segmenter};
 use vesselnav_drivers::heap::boxed_zeroed_resident;
 
 /// The pipeline's frame type.
@@ -169,6 +170,29 @@ impl HostReconstructor {
         b: &Frame,
         geometry: &BiplaneGeometry,
     ) -> Result<RunReport, PipelineError> {
+        self.run_inner(a, b, geometry, None)
+    }
+
+    /// Like [`Self::run`], but with the given vessel masks of views A and B in place of the
+    /// segmentation (a diagnostic: with true masks, what remains is the error of the skeleton,
+    /// matching and triangulation stages).
+    pub fn run_with_masks(
+        &mut self,
+        a: &Frame,
+        b: &Frame,
+        geometry: &BiplaneGeometry,
+        masks: [&PipelineMask; 2],
+    ) -> Result<RunReport, PipelineError> {
+        self.run_inner(a, b, geometry, Some(masks))
+    }
+
+    fn run_inner(
+        &mut self,
+        a: &Frame,
+        b: &Frame,
+        geometry: &BiplaneGeometry,
+        masks: Option<[&PipelineMask; 2]>,
+    ) -> Result<RunReport, PipelineError> {
         let clock = self.clock;
         let rec = self.reconstructor;
         let start = clock.now_us();
@@ -177,6 +201,14 @@ impl HostReconstructor {
         let t_eq = clock.now_us();
         timings.equalize_us = t_eq - start;
         let [va, vb] = &mut self.workspace.views;
+        let one = |view: View, vw: &mut ViewWorkspace<PIPELINE_WIDTH, PIPELINE_HEIGHT>| match masks
+        {
+            Some(m) => {
+                let mut seg = GivenMask(m[view as usize]);
+                rec.run_view_with_segmenter(view, vw, &mut seg, &clock)
+            }
+            None => rec.run_view(view, vw, &clock),
+        };
         let (ra, rb) = match self.pool.as_ref().filter(|_| self.parallel) {
             Some(pool) => {
                 // Thread i takes view i; the locks are never contended (one taker each).
@@ -187,7 +219,7 @@ impl HostReconstructor {
                 pool.pool.broadcast(|ctx| {
                     let mut slot = slots[ctx.index()].lock().unwrap_or_else(|e| e.into_inner());
                     let (view, ws, out) = &mut *slot;
-                    *out = Some(rec.run_view(*view, ws, &clock));
+                    *out = Some(one(*view, ws));
                 });
                 let [a, b] = slots.map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner()).2);
                 // broadcast runs on every thread of the pool before it returns.
@@ -197,8 +229,8 @@ impl HostReconstructor {
                 )
             }
             None => {
-                let ra = rec.run_view(View::A, va, &clock);
-                (ra, rec.run_view(View::B, vb, &clock))
+                let ra = one(View::A, va);
+                (ra, one(View::B, vb))
             }
         };
         let (ta, sa) = ra?;
@@ -218,6 +250,23 @@ impl HostReconstructor {
             latency_us: end - start,
             summaries: [sa, sb],
         })
+    }
+}
+
+/// A pipeline-size vessel mask.
+pub type PipelineMask = Mask<PIPELINE_WIDTH, PIPELINE_HEIGHT>;
+
+/// A [`Segmenter`] that returns a mask given in advance, whatever the frame.
+struct GivenMask<'a>(&'a PipelineMask);
+
+impl Segmenter<PIPELINE_WIDTH, PIPELINE_HEIGHT> for GivenMask<'_> {
+    fn segment(
+        &mut self,
+        _enhanced: &ImageF32<PIPELINE_WIDTH, PIPELINE_HEIGHT>,
+        mask: &mut PipelineMask,
+    ) -> Result<(), SegmentError> {
+        mask.copy_from(self.0);
+        Ok(())
     }
 }
 
