@@ -414,3 +414,71 @@ where
     run.state = state::IDLE;
     Ok(run)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: Configure = Configure {
+        frame_period_us: 66_667,
+        pulse_width_us: 100,
+        timeout_us: 50_000,
+        max_skew_us: 700,
+    };
+
+    #[test]
+    fn a_configuration_maps_onto_the_acquisition_or_is_refused() {
+        let p = acquisition_params(&GOOD).unwrap();
+        assert_eq!(
+            (
+                p.pulse_width_us,
+                p.timeout_us,
+                p.late_after_us,
+                p.max_skew_us
+            ),
+            (100, 50_000, 25_000, 700)
+        );
+        for bad in [
+            Configure {
+                frame_period_us: 0,
+                ..GOOD
+            },
+            Configure {
+                pulse_width_us: 0,
+                ..GOOD
+            },
+            Configure {
+                timeout_us: 0,
+                ..GOOD
+            },
+            Configure {
+                pulse_width_us: 66_667,
+                ..GOOD
+            },
+        ] {
+            assert!(acquisition_params(&bad).is_err(), "{bad:?} accepted");
+        }
+        // A timeout shorter than the default poll interval still polls at least once.
+        let short = acquisition_params(&Configure {
+            timeout_us: 40,
+            ..GOOD
+        })
+        .unwrap();
+        assert!(short.poll_interval_us <= short.timeout_us && short.poll_interval_us >= 1);
+    }
+
+    #[test]
+    fn centerlines_become_protocol_points_or_none_when_too_long() {
+        let b = |n: usize| Branch {
+            points: (0..n).map(|i| [i as f64, 0.5, -1.0]).collect(),
+            radii: vec![],
+        };
+        let p = to_points(&[b(2), b(3)]).unwrap();
+        assert_eq!(p.len(), 5);
+        assert_eq!(
+            (p[4].branch, p[4].index, p[4].xyz_mm),
+            (1, 2, [2.0, 0.5, -1.0])
+        );
+        assert!(to_points(&[b(usize::from(u16::MAX) + 2)]).is_none());
+    }
+}
