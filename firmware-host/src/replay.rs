@@ -169,6 +169,9 @@ pub struct Report {
     pub errors: u32,
     /// Trigger-to-centerline latency of the `ok` pairs.
     pub latency_ms: Latency,
+    /// Host time of the reconstruction alone (no simulated acquisition, no queueing) of the
+    /// `ok` pairs, ms.
+    pub reconstruct_ms: Latency,
     /// Each reconstructed pair's latency, ms, as `[frame, latency]`, in frame order.
     pub pair_latency_ms: Vec<(u32, f64)>,
     /// Whether triggers were paced by the host clock.
@@ -320,6 +323,7 @@ enum Output {
         frame: u32,
         branches: Vec<Branch>,
         latency_ms: f64,
+        host_ms: f64,
     },
     Event(Event),
 }
@@ -370,6 +374,7 @@ where
     let (out_tx, out_rx) = sync_channel::<Output>(QUEUE_DEPTH);
     let bar = progress_bar(opts.progress, rec.len());
     let mut latencies = Vec::with_capacity(rec.len());
+    let mut host = Vec::with_capacity(rec.len());
     std::thread::scope(|s| {
         s.spawn(move || {
             let mut spare: Option<Buffers<W, H>> = None;
@@ -402,6 +407,7 @@ where
         });
         let report = &mut *report;
         let latencies = &mut latencies;
+        let host = &mut host;
         let writer = s.spawn(move || -> CliResult {
             for o in out_rx {
                 match o {
@@ -409,6 +415,7 @@ where
                         frame,
                         branches,
                         latency_ms,
+                        host_ms,
                     } => {
                         let path = out.join(format!("centerline_{frame:04}.csv"));
                         std::fs::write(&path, to_csv(&branches)).map_err(|e| {
@@ -417,6 +424,7 @@ where
                         report.ok += 1;
                         latencies.push(latency_ms);
                         report.pair_latency_ms.push((frame, latency_ms));
+                        host.push(host_ms);
                     }
                     Output::Event(e) => {
                         report.count(e.outcome);
@@ -451,6 +459,7 @@ where
                             frame,
                             branches,
                             latency_ms: done_us as f64 / 1000.0,
+                            host_ms: host_us as f64 / 1000.0,
                         },
                         Err(message) => Output::Event(Event {
                             frame,
@@ -470,6 +479,7 @@ where
             .join()
             .unwrap_or_else(|p| std::panic::resume_unwind(p))
     })?;
+    report.reconstruct_ms = Latency::of(&host);
     Ok(latencies)
 }
 
