@@ -323,6 +323,15 @@ impl Matches {
         }
     }
 
+    /// Makes `self` a copy of `other` (only the used slots are copied).
+    pub fn copy_from(&mut self, other: &Self) {
+        let (np, nc) = (other.num_pairs(), other.num_correspondences());
+        self.pairs[..np].copy_from_slice(&other.pairs[..np]);
+        self.corr[..nc].copy_from_slice(&other.corr[..nc]);
+        self.n_pairs = other.n_pairs;
+        self.n_corr = other.n_corr;
+    }
+
     /// Removes everything.
     pub fn clear(&mut self) {
         self.n_pairs = 0;
@@ -439,6 +448,10 @@ pub struct MatchWorkspace {
     /// Starting pairs of the seed hypotheses, cheapest first.
     pub(crate) seed_pairs: [(u16, u16); MAX_SEED_HYPOTHESES],
     pub(crate) seed_count: usize,
+    /// The best search so far while another one runs.
+    pub(crate) best: Matches,
+    /// Per point of B, the only path of A that its epipolar line meets (overlap pass).
+    pub(crate) unique_a: [u16; MAX_PATH_POINTS],
 }
 
 impl Default for MatchWorkspace {
@@ -475,6 +488,8 @@ impl MatchWorkspace {
             tmp_cond: [0.0; MAX_PATH_POINTS],
             seed_pairs: [(0, 0); MAX_SEED_HYPOTHESES],
             seed_count: 0,
+            best: Matches::new(),
+            unique_a: [0; MAX_PATH_POINTS],
         }
     }
 }
@@ -527,32 +542,40 @@ pub fn match_views(
     search.run(None, ws, out, &mut stats)?;
     let n_cand = ws.seed_count.min(params.seed_hypotheses);
     let mut evaluations = stats.pair_evaluations;
-    let mut best: (usize, Option<usize>) = (search::score(out), None);
-    let mut last = None;
-    let first = out.pairs().first().map(|p| (p.path_a, p.path_b));
+    let mut best_score = search::score(out);
+    // Where the best search so far is: `out`, or `ws.best` while a trial fills `out`.
+    let mut best_in_out = true;
+    let mut tried = 0u32;
     for h in 0..n_cand {
-        if Some(ws.seed_pairs[h]) == first {
+        let (si, sj) = ws.seed_pairs[h];
+        let best = if best_in_out { &*out } else { &ws.best };
+        // A start that the best search already matched would grow the same tree again.
+        if best
+            .pairs()
+            .iter()
+            .any(|p| p.path_a == si && p.path_b == sj)
+        {
             continue;
         }
+        if best_in_out {
+            ws.best.copy_from(out);
+        }
         let mut s = base;
-        search.run(Some(ws.seed_pairs[h]), ws, out, &mut s)?;
+        search.run(Some((si, sj)), ws, out, &mut s)?;
         evaluations += s.pair_evaluations;
-        last = Some(h);
+        tried += 1;
         let score = search::score(out);
-        if score > best.0 {
-            best = (score, Some(h));
+        best_in_out = score > best_score;
+        if best_in_out {
+            best_score = score;
             stats = s;
         }
     }
-    if last != best.1 {
-        // The best hypothesis was not the last one run: run it again into `out`.
-        let mut s = base;
-        search.run(best.1.map(|h| ws.seed_pairs[h]), ws, out, &mut s)?;
-        evaluations += s.pair_evaluations;
-        stats = s;
+    if !best_in_out {
+        out.copy_from(&ws.best);
     }
     stats.pair_evaluations = evaluations;
-    stats.hypotheses = 1 + n_cand as u32;
+    stats.hypotheses = 1 + tried;
     finish_stats(a, b, out, &mut stats);
     Ok(stats)
 }

@@ -15,6 +15,9 @@ use super::{align, prepare, MatchError, MatchParams, MatchStats, MatchWorkspace,
 use crate::config::MAX_SEED_HYPOTHESES;
 use crate::paths::PathSet;
 
+/// No path, in [`MatchWorkspace::unique_a`].
+pub(super) const NO_PATH: u16 = u16::MAX;
+
 /// What every search of one [`super::match_views`] call shares.
 pub(super) struct Search<'a> {
     pub a: &'a PathSet,
@@ -91,40 +94,59 @@ impl Search<'_> {
                 row[usize::from(p.path_b)] = false;
             }
         }
+        self.fill_unique(ws);
         self.rounds(None, true, ws, out, stats)
     }
 
-    /// Share of the B points of pair `(i, j)`'s cached alignment whose epipolar line meets no
-    /// path of A but `i`, and `i` only once: their 3D point is then the only one the two views
-    /// allow, whichever vessels overlap in A. 0 without a cached alignment.
+    /// For every point of B, the only path of A its epipolar line meets, and meets once
+    /// (`ws.unique_a`, [`NO_PATH`] where there is none or several): the 3D point of that B point
+    /// is then the only one the two views allow, whichever vessels overlap in A. Work:
+    /// `points_B · (paths_A + points of that path)`.
+    fn fill_unique(&self, ws: &mut MatchWorkspace) {
+        let (na, nb) = (self.a.num_paths(), self.b.num_paths());
+        let m = self.margin;
+        let end_b = ws.view_b.range(nb - 1).end;
+        for q in 0..end_b {
+            let phi = ws.view_b.phi[q];
+            let va = &ws.view_a;
+            let mut only = NO_PATH;
+            for ii in 0..na {
+                // A path whose φ range holds φ crosses the epipolar line (it is connected).
+                let [lo, hi] = va.phi_range[ii];
+                if phi >= lo - m && phi <= hi + m {
+                    if only != NO_PATH {
+                        only = NO_PATH;
+                        break;
+                    }
+                    only = ii as u16;
+                }
+            }
+            if only != NO_PATH {
+                // Crossings of that path: sign changes of φ − φ_b along it.
+                let r = va.range(usize::from(only));
+                let crossings = va.phi[r]
+                    .windows(2)
+                    .filter(|w| (w[0] - phi) * (w[1] - phi) <= 0.0)
+                    .count();
+                if crossings > 1 {
+                    only = NO_PATH;
+                }
+            }
+            ws.unique_a[q] = only;
+        }
+    }
+
+    /// Share of the B points of pair `(i, j)`'s cached alignment whose 3D point is unique and
+    /// on path `i` of A (from [`Self::fill_unique`]); 0 without a cached alignment.
     fn unique_share(&self, ws: &MatchWorkspace, i: usize, j: usize) -> f32 {
         let Some([b0, b1]) = cached_b_range(ws, i, j) else {
             return 0.0;
         };
-        let (va, vb) = (&ws.view_a, &ws.view_b);
-        let m = self.margin;
-        let mut unique = 0usize;
-        for q in b0..=b1 {
-            let phi = vb.phi[q];
-            // Another path whose φ range holds φ crosses the epipolar line (it is connected).
-            let others = (0..self.a.num_paths()).any(|ii| {
-                let [lo, hi] = va.phi_range[ii];
-                ii != i && phi >= lo - m && phi <= hi + m
-            });
-            if others {
-                continue;
-            }
-            // Crossings of path `i` itself: sign changes of φ − φ_b along it.
-            let r = va.range(i);
-            let mut crossings = 0u32;
-            for w in va.phi[r].windows(2) {
-                if (w[0] - phi) * (w[1] - phi) <= 0.0 {
-                    crossings += 1;
-                }
-            }
-            unique += usize::from(crossings <= 1);
-        }
-        unique as f32 / (b1 - b0 + 1) as f32
+        let n = ws.unique_a[b0..=b1]
+            .iter()
+            .filter(|u| usize::from(**u) == i)
+            .count();
+        n as f32 / (b1 - b0 + 1) as f32
     }
 
     /// Lists the cheapest valid pairs that align at least [`MatchParams::seed_min_points`]

@@ -64,6 +64,8 @@ pub struct CaseResult {
     pub reproj_px: f64,
     /// Wall-clock latency of the reconstruction, ms.
     pub latency_ms: f64,
+    /// Time of the matching stage alone, ms.
+    pub matching_ms: f64,
     /// Reconstructed points.
     pub points: usize,
     /// Per reconstructed branch: its matched pair and the branch's mean distance to the truth
@@ -169,6 +171,7 @@ pub fn eval_case(
         coverage: 0.0,
         reproj_px: f64::NAN,
         latency_ms: f64::NAN,
+        matching_ms: f64::NAN,
         points: 0,
         branch_errors: Vec::new(),
     };
@@ -189,6 +192,7 @@ pub fn eval_case(
         }
     };
     result.latency_ms = report.latency_us as f64 / 1000.0;
+    result.matching_ms = report.timings.matching_us as f64 / 1000.0;
     let recon = branches(&rec.output);
     let cl = to_centerline(&recon);
     if let Some(o) = out {
@@ -268,7 +272,7 @@ pub fn summarise(results: &[CaseResult]) -> String {
         by_kind.entry(&r.kind).or_default().push(r);
     }
     let mut s = String::from(
-        "kind        cases failed  mean_mm   p95_mm  coverage  reproj_px  latency_ms(median)\n",
+        "kind        cases failed  mean_mm   p95_mm  coverage  reproj_px  latency_ms  matching_ms  (medians)\n",
     );
     for (kind, rs) in by_kind {
         let ok: Vec<&&CaseResult> = rs.iter().filter(|r| r.error.is_none()).collect();
@@ -283,15 +287,18 @@ pub fn summarise(results: &[CaseResult]) -> String {
         let rp = ok.iter().map(|r| r.reproj_px).sum::<f64>() / ok.len().max(1) as f64;
         let mut lat: Vec<f64> = ok.iter().map(|r| r.latency_ms).collect();
         lat.sort_by(f64::total_cmp);
+        let mut mat: Vec<f64> = ok.iter().map(|r| r.matching_ms).collect();
+        mat.sort_by(f64::total_cmp);
         s.push_str(&format!(
-            "{kind:<10} {:>6} {:>6} {:>8.3} {:>8.3} {:>8.1}% {:>10.2} {:>10.2}\n",
+            "{kind:<10} {:>6} {:>6} {:>8.3} {:>8.3} {:>8.1}% {:>10.2} {:>11.2} {:>12.3}\n",
             rs.len(),
             rs.len() - ok.len(),
             mean,
             percentile(&d, 0.95),
             100.0 * cov,
             rp,
-            percentile(&lat, 0.5)
+            percentile(&lat, 0.5),
+            percentile(&mat, 0.5)
         ));
     }
     s
