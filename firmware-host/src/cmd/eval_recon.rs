@@ -38,6 +38,10 @@ pub struct Args {
     /// `MatchParams::reuse_overlaps`).
     #[arg(long, value_name = "BOOL")]
     pub reuse_overlaps: Option<bool>,
+    /// Override the number of seed hypotheses the matching tries (default: the core's
+    /// default, `MatchParams::seed_hypotheses`; 0 grows from the confident seeds alone).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(0..=8))]
+    pub seed_hypotheses: Option<u8>,
 }
 
 /// Figures of one case.
@@ -345,6 +349,9 @@ pub fn run(args: &Args) -> CliResult {
     let mut params = params_for(args.method);
     if let Some(r) = args.reuse_overlaps {
         params.matching.reuse_overlaps = r;
+    }
+    if let Some(n) = args.seed_hypotheses {
+        params.matching.seed_hypotheses = usize::from(n);
     }
     let mut rec = HostReconstructor::new(params, args.threads == 2);
     let mut results = Vec::new();
