@@ -2,6 +2,7 @@
 //! figures measure the skeleton, matching and triangulation stages alone. Floors are regression
 //! guards below what the pipeline measures today (`vesselnav eval-recon --gt-masks`).
 
+use nalgebra::Rotation3;
 use vesselnav_core::config::{PIPELINE_HEIGHT as H, PIPELINE_WIDTH as W};
 use vesselnav_core::geometry::BiplaneGeometry;
 use vesselnav_core::image::{Image, Mask};
@@ -63,19 +64,46 @@ fn seed_hypotheses_recover_from_a_wrong_first_seed() {
     assert!(many.coverage > one.coverage + 0.15, "{one:?} vs {many:?}");
 }
 
-/// Phantom seed 5, its tree edge-on to view A: the branches lie on the trunk in A (one path
-/// there, five in B). The overlap pass matches the B branches to the trunk's shared points.
+/// The phantom of `seed` with its branches turned about the trunk into the plane that holds the
+/// trunk and view A's optical axis, and rendered again: the tree is edge-on to view A, whose
+/// branches then lie on the trunk (paper A's phantom placed that way on the table).
+fn edge_on_phantom(seed: u64) -> Case {
+    let mut c = case(Kind::Phantom, seed);
+    let axis_a = c.cameras()[0].r().row(2).transpose();
+    let trunk = &c.tree.branches[0].points;
+    let d = (trunk[trunk.len() - 1] - trunk[0]).normalize();
+    // The in-plane direction across the trunk that view A looks along.
+    let across = (axis_a - d * axis_a.dot(&d)).normalize();
+    for b in c.tree.branches.iter_mut().skip(1) {
+        let j = b.points[0];
+        let tip = b.points[b.points.len() - 1] - j;
+        let off = (tip - d * tip.dot(&d)).normalize();
+        let rot = Rotation3::rotation_between(&off, &across).expect("branch leaves the trunk");
+        for p in b.points.iter_mut() {
+            *p = j + rot * (*p - j);
+        }
+    }
+    c.frame = c.scene.render(&c.tree, None, 0, 1.0);
+    c
+}
+
+/// An edge-on phantom: the branches lie on the trunk in view A (one or two paths there, five in
+/// B). The overlap pass matches the B branches to the trunk's shared points: more of the tree,
+/// at a larger error.
 #[test]
 fn overlap_pass_matches_vessels_superposed_in_view_a() {
-    let c = case(Kind::Phantom, 5);
-    let mut off = ReconstructorParams::default();
-    off.matching.reuse_overlaps = false;
-    let without = with_true_masks(&c, off);
-    let with = with_true_masks(&c, ReconstructorParams::default());
-    assert!(
-        with.coverage > without.coverage + 0.2,
-        "{without:?} vs {with:?}"
-    );
-    assert!(with.coverage > 0.8, "{with:?}");
-    assert!(with.mean_mm < 0.45, "{with:?}");
+    for seed in [3, 5] {
+        let c = edge_on_phantom(seed);
+        let mut off = ReconstructorParams::default();
+        off.matching.reuse_overlaps = false;
+        let without = with_true_masks(&c, off);
+        let with = with_true_masks(&c, ReconstructorParams::default());
+        // Measured: seed 3 coverage 0.50 -> 0.61, mean 0.32 -> 0.85 mm; seed 5 0.46 -> 0.78,
+        // 0.24 -> 0.40 mm (A's skeleton runs along the middle of the superposed vessels).
+        assert!(
+            with.coverage > without.coverage + 0.1,
+            "{without:?} vs {with:?}"
+        );
+        assert!(with.mean_mm < 1.0, "{with:?}");
+    }
 }
