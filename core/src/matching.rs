@@ -28,10 +28,9 @@
 //!    matches (an end whose triangulated point and pixels in both views lie close to an already
 //!    matched one, [`MatchParams::join_mm`], [`MatchParams::join_px`]): junctions are consistent
 //!    in 3D, so the tree grows from its seeds along its own topology.
-//!    A single wrong first seed must not decide the result: each of the cheapest long pairs also
-//!    starts a search of its own ([`MatchParams::seed_hypotheses`]), and the search that keeps
-//!    the most correspondences wins (a wrong start grows little, as its continuations do not
-//!    attach in 3D). Vessels superposed in one view share its points: an overlap pass offers
+//!    Optionally ([`MatchParams::seed_hypotheses`]) each of the cheapest long pairs also starts a
+//!    search of its own, and the search that keeps the most correspondences wins (a wrong start
+//!    grows little where its continuations do not attach in 3D). Vessels superposed in one view share its points: an overlap pass offers
 //!    every point of A again to the paths of B left without a partner, where the epipolar line
 //!    of each B point meets A only once, so that the 3D point is unique
 //!    ([`MatchParams::reuse_overlaps`]).
@@ -125,10 +124,13 @@ pub struct MatchParams {
     /// Least share of a pair's B points with a unique 3D point for the overlap pass to keep
     /// the pair (default 0.9).
     pub overlap_unique_share: f32,
-    /// Seed hypotheses tried besides the confident seeds (default 4; at most
-    /// [`MAX_SEED_HYPOTHESES`], 0 disables): each of the cheapest pairs aligning at least
+    /// Seed hypotheses tried besides the confident seeds (default 0, off; at most
+    /// [`MAX_SEED_HYPOTHESES`]): each of the cheapest pairs aligning at least
     /// [`Self::seed_min_points`] points (one per path of A) starts a search of its own, and the
-    /// search keeping the most correspondences wins. Each costs about one more matching.
+    /// search keeping the most correspondences wins. Each costs about one more matching. With 4,
+    /// simulated coronary trees gain coverage (true masks, seeds 1-5: 30% to 53%, mean 2.2 to
+    /// 1.5 mm), but phantoms whose two branches share an epipolar band of both views lose: a
+    /// ghost tree there keeps more correspondences than the true one (mean 0.5 to 1.4 mm).
     pub seed_hypotheses: usize,
     /// Shape context of the tips (default: 5 radial × 12 angular bins, paper A).
     pub shape_context: ShapeContextParams,
@@ -158,7 +160,7 @@ impl Default for MatchParams {
             anchor_bonus: 0.5,
             reuse_overlaps: true,
             overlap_unique_share: 0.9,
-            seed_hypotheses: 4,
+            seed_hypotheses: 0,
             shape_context: ShapeContextParams::default(),
             triangulate: TriangulateParams::DEFAULT,
         }

@@ -58,7 +58,9 @@ fn seed_hypotheses_recover_from_a_wrong_first_seed() {
     let mut single = ReconstructorParams::default();
     single.matching.seed_hypotheses = 0;
     let one = with_true_masks(&c, single);
-    let many = with_true_masks(&c, ReconstructorParams::default());
+    let mut several = ReconstructorParams::default();
+    several.matching.seed_hypotheses = 4;
+    let many = with_true_masks(&c, several);
     assert!(many.coverage > 0.45, "{many:?}");
     assert!(many.mean_mm < 1.5, "{many:?}");
     assert!(many.coverage > one.coverage + 0.15, "{one:?} vs {many:?}");
