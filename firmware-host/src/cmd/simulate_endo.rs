@@ -37,7 +37,7 @@ pub struct Args {
     #[arg(long, default_value_t = 2.0)]
     pub noise: f32,
     /// When the tool is in view, as fractions of the clip: FROM,TO (e.g. 0.05,0.3).
-    #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = [0.05f32, 0.3])]
+    #[arg(long, value_delimiter = ',', default_values_t = [0.05f32, 0.3])]
     pub tool_window: Vec<f32>,
     /// No tool.
     #[arg(long)]
@@ -52,8 +52,11 @@ pub struct Args {
 
 impl Args {
     /// The scene parameters these arguments ask for.
-    pub fn params(&self) -> EndoSceneParams {
-        EndoSceneParams {
+    pub fn params(&self) -> CliResult<EndoSceneParams> {
+        let [from, to] = self.tool_window[..] else {
+            return Err(cli_err("--tool-window takes two fractions: FROM,TO"));
+        };
+        Ok(EndoSceneParams {
             width: self.width,
             height: self.height,
             fps: self.fps,
@@ -62,17 +65,17 @@ impl Args {
             vein_px: self.vein_px,
             noise_sigma: self.noise,
             tool: !self.no_tool,
-            tool_window: [self.tool_window[0], self.tool_window[1]],
+            tool_window: [from, to],
             smoke_from: (!self.no_smoke).then_some(0.5),
             ..EndoSceneParams::new(self.seed, self.seconds)
-        }
+        })
     }
 }
 
 /// Runs the command.
 pub fn run(args: &Args) -> CliResult {
     let t0 = std::time::Instant::now();
-    let scene = EndoScene::new(args.params()).map_err(cli_err)?;
+    let scene = EndoScene::new(args.params()?).map_err(cli_err)?;
     let info = scene.write(&args.out).map_err(cli_err)?;
     println!(
         "{}: {} frames {}x{} at {} fps, heart {:.0} bpm, breathing {:.0}/min, artery {:.2} px, \
