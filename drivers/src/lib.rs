@@ -8,7 +8,10 @@
 //!   cycle, with typed faults (dropped, corrupt, duplicated, desynchronised, late).
 //! - [`protocol`]: the framed, versioned binary protocol to the X-ray controller (COBS + CRC-16)
 //!   over embedded-io, with its byte framing in [`framing`]; [`link`]: an endpoint over any
-//!   embedded-io stream and (`std`) on a serial port.
+//!   embedded-io stream and (`std`) on a serial port; [`link_async`] (`std`): the same link on
+//!   an async stream and its `tokio-serial` adapter.
+//! - [`endoscope`]: the endoscope feed, a source of RGB frames with timestamps and dropped-frame
+//!   detection; (`std`) a folder of PNG frames as a source.
 //! - [`calib`] (`std`): the calibration file contract (JSON).
 //! - [`forest_train`] (`std`): training the endoscope appearance cue's random forest, exported
 //!   to the flat arrays the core reads.
@@ -20,11 +23,14 @@
 pub mod acquisition;
 #[cfg(feature = "std")]
 pub mod calib;
+pub mod endoscope;
 #[cfg(feature = "std")]
 pub mod forest_train;
 pub mod framing;
 pub mod grabber;
 pub mod heap;
 pub mod link;
+#[cfg(feature = "std")]
+pub mod link_async;
 pub mod protocol;
 pub mod trigger;

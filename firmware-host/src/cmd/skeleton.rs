@@ -13,7 +13,7 @@
 
 use crate::cmd::segment::Chain2d;
 use crate::error::{cli_err, CliResult};
-use crate::imageio::{mask_to_size, read_mask, resample, write_png_rgb, write_png_u8, GrayImage};
+use crate::imageio::{mask_to_size, read_pipeline_mask, write_png_rgb, write_png_u8, GrayImage};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use vesselnav_core::config::{PIPELINE_HEIGHT as PH, PIPELINE_WIDTH as PW};
@@ -44,6 +44,9 @@ pub struct Args {
     /// Mask holes of at most this many pixels are filled before thinning (0: none).
     #[arg(long, default_value_t = SkeletonParams::DEFAULT.max_hole_area)]
     pub max_hole: usize,
+    /// Segmentation overrides, among them the expected vessel widths (defaults: the library's).
+    #[command(flatten)]
+    pub tune: crate::cmd::eval_seg::Tune,
 }
 
 /// The skeleton of one view at the pipeline size, with its graph and paths.
@@ -84,21 +87,6 @@ pub fn skeleton_of(mask: Box<Mask<PW, PH>>, params: &SkeletonParams) -> CliResul
         skeleton_stats,
         graph_stats,
     })
-}
-
-/// Reads a mask file of any size and resamples it to the pipeline size (threshold one half).
-fn read_pipeline_mask(path: &std::path::Path) -> CliResult<(usize, usize, Box<Mask<PW, PH>>)> {
-    let (w, h, m) = read_mask(path)?;
-    let src: Vec<f32> = m.iter().map(|&v| f32::from(u8::from(v))).collect();
-    let mut mask = boxed_zeroed::<Mask<PW, PH>>();
-    for (d, v) in mask
-        .as_mut_slice()
-        .iter_mut()
-        .zip(resample(&src, w, h, PW, PH))
-    {
-        *d = v >= 0.5;
-    }
-    Ok((w, h, mask))
 }
 
 /// Maps a pipeline pixel centre to the input's pixel coordinates.
@@ -224,6 +212,7 @@ pub fn run(args: &Args) -> CliResult {
         (Some(img), _) => {
             let view = GrayImage::read(img)?;
             let mut chain = Chain2d::new();
+            args.tune.apply(&mut chain);
             chain.run(&view)?;
             let mut mask = boxed_zeroed::<Mask<PW, PH>>();
             mask.copy_from(&chain.mask);
