@@ -215,6 +215,21 @@ pub fn eval_case(
     }
     result.distances = centerline::distances(&cl, &truth);
     let acc = centerline::accuracy_with_distances(&result.distances, &cl, &truth, &both, 1.0);
+    for (view, ws) in ["A", "B"].iter().zip(&rec.workspace.views) {
+        for i in 0..ws.paths.num_paths() {
+            let pts = ws.paths.path(i);
+            if let (Some(first), Some(last)) = (pts.first(), pts.last()) {
+                result.branch_errors.push(format!(
+                    "path {view}{i}: {} px, ({:.0}, {:.0}) to ({:.0}, {:.0})",
+                    pts.len(),
+                    first[0],
+                    first[1],
+                    last[0],
+                    last[1]
+                ));
+            }
+        }
+    }
     let mut at = 0;
     for (bi, b) in cl.iter().enumerate() {
         let d = &result.distances[at..at + b.points.len()];
