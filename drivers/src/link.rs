@@ -42,10 +42,10 @@ impl<E: fmt::Debug> fmt::Display for LinkError<E> {
 
 impl<E: fmt::Debug> core::error::Error for LinkError<E> {}
 
-/// One end of the controller link.
+/// The I/O-free state of one link end, shared by [`Link`] and the async link: the sequence
+/// number of the next packet, the receive buffer and the [`Decoder`].
 #[derive(Debug)]
-pub struct Link<IO> {
-    io: IO,
+pub(crate) struct LinkCore {
     decoder: Decoder,
     seq: u16,
     rx: [u8; RX_CHUNK],
@@ -53,16 +53,97 @@ pub struct Link<IO> {
     rx_len: usize,
 }
 
-impl<IO: Read + Write> Link<IO> {
-    /// A link over `io`; its first packet carries sequence number 0.
-    pub fn new(io: IO) -> Self {
+impl LinkCore {
+    /// A fresh end: its first packet carries sequence number 0.
+    pub(crate) const fn new() -> Self {
         Self {
-            io,
             decoder: Decoder::new(),
             seq: 0,
             rx: [0; RX_CHUNK],
             rx_at: 0,
             rx_len: 0,
+        }
+    }
+
+    /// Frames `message` with the next sequence number into `frame`; returns the frame's length
+    /// and that number. Call [`Self::sent`] once the frame is written.
+    pub(crate) fn encode(
+        &self,
+        message: &Message,
+        frame: &mut [u8; MAX_FRAME],
+    ) -> Result<(usize, u16), ProtocolError> {
+        Ok((encode(message, self.seq, frame)?, self.seq))
+    }
+
+    /// The frame of [`Self::encode`] went out: the next packet takes the next number.
+    pub(crate) fn sent(&mut self) {
+        self.seq = self.seq.wrapping_add(1);
+    }
+
+    /// Feeds the buffered bytes to the decoder until a frame ends; `None` when the buffer ran
+    /// out first (read more into [`Self::rx_buf`]).
+    pub(crate) fn decode_buffered(&mut self) -> Option<Result<Packet, ProtocolError>> {
+        while self.rx_at < self.rx_len {
+            let b = self.rx[self.rx_at];
+            self.rx_at += 1;
+            match self.decoder.push(b) {
+                Ok(Some(p)) => return Some(Ok(p)),
+                Ok(None) => {}
+                Err(e) => return Some(Err(e)),
+            }
+        }
+        None
+    }
+
+    /// The buffer to read the next bytes into; then call [`Self::received`].
+    pub(crate) fn rx_buf(&mut self) -> &mut [u8] {
+        &mut self.rx
+    }
+
+    /// `n` bytes were read into [`Self::rx_buf`].
+    pub(crate) fn received(&mut self, n: usize) {
+        self.rx_at = 0;
+        self.rx_len = n.min(RX_CHUNK);
+    }
+}
+
+/// The [`Message::Result`] chunks of cycle `cycle`'s centerline: `ceil(len / POINTS_PER_CHUNK)`
+/// of them (one empty chunk for an empty centerline), with their count; `None` when that count
+/// exceeds `u16::MAX`.
+pub(crate) fn result_chunks(
+    cycle: u32,
+    points: &[CenterlinePoint],
+) -> Option<(u16, impl Iterator<Item = Message> + '_)> {
+    let chunks = u16::try_from(points.len().div_ceil(POINTS_PER_CHUNK).max(1)).ok()?;
+    let messages = (0..chunks).map(move |chunk| {
+        let start = usize::from(chunk) * POINTS_PER_CHUNK;
+        let end = (start + POINTS_PER_CHUNK).min(points.len());
+        let mut part = heapless::Vec::new();
+        // `end - start <= POINTS_PER_CHUNK`, so this never overflows.
+        let _ = part.extend_from_slice(&points[start..end]);
+        Message::Result(ResultChunk {
+            cycle,
+            chunk,
+            chunks,
+            points: part,
+        })
+    });
+    Some((chunks, messages))
+}
+
+/// One end of the controller link.
+#[derive(Debug)]
+pub struct Link<IO> {
+    io: IO,
+    core: LinkCore,
+}
+
+impl<IO: Read + Write> Link<IO> {
+    /// A link over `io`; its first packet carries sequence number 0.
+    pub fn new(io: IO) -> Self {
+        Self {
+            io,
+            core: LinkCore::new(),
         }
     }
 
@@ -79,11 +160,13 @@ impl<IO: Read + Write> Link<IO> {
     /// Sends one message and flushes; returns the sequence number it carried.
     pub fn send(&mut self, message: &Message) -> Result<u16, LinkError<IO::Error>> {
         let mut frame = [0u8; MAX_FRAME];
-        let seq = self.seq;
-        let n = encode(message, seq, &mut frame).map_err(LinkError::Protocol)?;
+        let (n, seq) = self
+            .core
+            .encode(message, &mut frame)
+            .map_err(LinkError::Protocol)?;
         self.io.write_all(&frame[..n]).map_err(LinkError::Io)?;
         self.io.flush().map_err(LinkError::Io)?;
-        self.seq = self.seq.wrapping_add(1);
+        self.core.sent();
         Ok(seq)
     }
 
@@ -94,20 +177,9 @@ impl<IO: Read + Write> Link<IO> {
         cycle: u32,
         points: &[CenterlinePoint],
     ) -> Result<u16, LinkError<IO::Error>> {
-        let chunks = points.len().div_ceil(POINTS_PER_CHUNK).max(1);
-        let chunks = u16::try_from(chunks).map_err(|_| LinkError::TooManyPoints)?;
-        for chunk in 0..chunks {
-            let start = usize::from(chunk) * POINTS_PER_CHUNK;
-            let end = (start + POINTS_PER_CHUNK).min(points.len());
-            let mut part = heapless::Vec::new();
-            // `end - start <= POINTS_PER_CHUNK`, so this never overflows.
-            let _ = part.extend_from_slice(&points[start..end]);
-            self.send(&Message::Result(ResultChunk {
-                cycle,
-                chunk,
-                chunks,
-                points: part,
-            }))?;
+        let (chunks, messages) = result_chunks(cycle, points).ok_or(LinkError::TooManyPoints)?;
+        for message in messages {
+            self.send(&message)?;
         }
         Ok(chunks)
     }
@@ -116,21 +188,14 @@ impl<IO: Read + Write> Link<IO> {
     /// after it ends; call again for the next.
     pub fn recv(&mut self) -> Result<Packet, LinkError<IO::Error>> {
         loop {
-            while self.rx_at < self.rx_len {
-                let b = self.rx[self.rx_at];
-                self.rx_at += 1;
-                match self.decoder.push(b) {
-                    Ok(Some(p)) => return Ok(p),
-                    Ok(None) => {}
-                    Err(e) => return Err(LinkError::Protocol(e)),
-                }
+            if let Some(r) = self.core.decode_buffered() {
+                return r.map_err(LinkError::Protocol);
             }
-            let n = self.io.read(&mut self.rx).map_err(LinkError::Io)?;
+            let n = self.io.read(self.core.rx_buf()).map_err(LinkError::Io)?;
             if n == 0 {
                 return Err(LinkError::Closed);
             }
-            self.rx_at = 0;
-            self.rx_len = n;
+            self.core.received(n);
         }
     }
 }
@@ -141,24 +206,17 @@ impl<IO: Read + ReadReady + Write> Link<IO> {
     /// ready, so a controller can be polled between acquisition cycles.
     pub fn try_recv(&mut self) -> Result<Option<Packet>, LinkError<IO::Error>> {
         loop {
-            while self.rx_at < self.rx_len {
-                let b = self.rx[self.rx_at];
-                self.rx_at += 1;
-                match self.decoder.push(b) {
-                    Ok(Some(p)) => return Ok(Some(p)),
-                    Ok(None) => {}
-                    Err(e) => return Err(LinkError::Protocol(e)),
-                }
+            if let Some(r) = self.core.decode_buffered() {
+                return r.map(Some).map_err(LinkError::Protocol);
             }
             if !self.io.read_ready().map_err(LinkError::Io)? {
                 return Ok(None);
             }
-            let n = self.io.read(&mut self.rx).map_err(LinkError::Io)?;
+            let n = self.io.read(self.core.rx_buf()).map_err(LinkError::Io)?;
             if n == 0 {
                 return Err(LinkError::Closed);
             }
-            self.rx_at = 0;
-            self.rx_len = n;
+            self.core.received(n);
         }
     }
 }
