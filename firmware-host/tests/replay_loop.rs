@@ -1,70 +1,13 @@
 //! The replay loop over the simulated HAL: faults at their frames, one centerline per good pair,
 //! each holding its own frame's result, and counts that add up.
 
+mod common;
+
+use common::{tagged_recording, tmp, TagReader};
 use std::collections::BTreeSet;
-use std::path::PathBuf;
 use vesselnav_core::image::ImageU16;
 use vesselnav_firmware_host::centerline::{read_csv, Branch};
 use vesselnav_firmware_host::replay::{parse_faults, replay, Latency, Options, Reconstruct};
-use vesselnav_hal_sim::phantom::carm::CArmParams;
-use vesselnav_hal_sim::recording::{PlaneMeta, Recording, RecordingWriter};
-
-const N: usize = 16;
-
-fn tmp(name: &str) -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
-
-/// Plane A pixels equal the frame index, plane B's the index plus 30 000.
-fn tagged_recording(name: &str, frames: usize) -> Recording {
-    let dir = tmp(name);
-    let calib = CArmParams::default().build(N).unwrap().calibration;
-    let mut w = RecordingWriter::create(&dir, calib).unwrap();
-    for i in 0..frames {
-        let t = i as u64 * 66_667;
-        w.push_frame(
-            (
-                PlaneMeta {
-                    seq: i as u32 + 1,
-                    timestamp_us: t,
-                },
-                PlaneMeta {
-                    seq: i as u32 + 1,
-                    timestamp_us: t + 2_000,
-                },
-            ),
-            (&vec![i as u16; N * N], &vec![i as u16 + 30_000; N * N]),
-            None,
-        )
-        .unwrap();
-    }
-    w.finish().unwrap()
-}
-
-/// Reads the frame tags back as a one-point centerline `[tag A, tag B, 0]`; fails on frames
-/// listed in `fail`.
-struct TagReader {
-    fail: Vec<u16>,
-}
-
-impl Reconstruct<N, N> for TagReader {
-    fn reconstruct(
-        &mut self,
-        a: &ImageU16<N, N>,
-        b: &ImageU16<N, N>,
-    ) -> Result<Vec<Branch>, String> {
-        let (ta, tb) = (a.as_slice()[0], b.as_slice()[0]);
-        if self.fail.contains(&ta) {
-            return Err(format!("no vessel found in frame {ta}"));
-        }
-        Ok(vec![Branch {
-            points: vec![[f64::from(ta), f64::from(tb) - 30_000.0, 0.0]],
-            radii: vec![],
-        }])
-    }
-}
 
 fn opts(spec: &str, seed: u64) -> Options {
     Options {
@@ -81,6 +24,7 @@ fn every_frame_is_a_centerline_or_one_event_at_its_frame() {
     let out = tmp("replay_out_300");
     let mut recon = TagReader {
         fail: vec![17, 250],
+        points: 1,
     };
     let o = opts("drop=0.03,desync=0.03,corrupt=0.03,late=0.02,dup=0.02", 11);
     let r = replay(&rec, &out, &o, &mut recon).unwrap();
@@ -167,8 +111,26 @@ fn the_same_seed_gives_the_same_outputs() {
     let rec = tagged_recording("replay_rec_60", 60);
     let o = opts("drop=0.1,desync=0.1,corrupt=0.1", 5);
     let (o1, o2) = (tmp("replay_out_60a"), tmp("replay_out_60b"));
-    let r1 = replay(&rec, &o1, &o, &mut TagReader { fail: vec![] }).unwrap();
-    let r2 = replay(&rec, &o2, &o, &mut TagReader { fail: vec![] }).unwrap();
+    let r1 = replay(
+        &rec,
+        &o1,
+        &o,
+        &mut TagReader {
+            fail: vec![],
+            points: 1,
+        },
+    )
+    .unwrap();
+    let r2 = replay(
+        &rec,
+        &o2,
+        &o,
+        &mut TagReader {
+            fail: vec![],
+            points: 1,
+        },
+    )
+    .unwrap();
     assert_eq!(r1.events, r2.events);
     assert_eq!(
         (r1.ok, r1.dropped, r1.desync, r1.corrupt),
@@ -186,7 +148,10 @@ fn the_same_seed_gives_the_same_outputs() {
         &rec,
         &tmp("replay_out_60c"),
         &opts("drop=0.1,desync=0.1,corrupt=0.1", 6),
-        &mut TagReader { fail: vec![] },
+        &mut TagReader {
+            fail: vec![],
+            points: 1,
+        },
     )
     .unwrap();
     assert_ne!(r1.events, r3.events, "another seed, other faults");
@@ -240,7 +205,10 @@ fn a_realtime_replay_takes_the_recording_time_and_sees_the_same_faults() {
         &rec,
         &tmp("replay_out_rt_sim"),
         &o,
-        &mut TagReader { fail: vec![] },
+        &mut TagReader {
+            fail: vec![],
+            points: 1,
+        },
     )
     .unwrap();
     o.realtime = true;
@@ -249,7 +217,10 @@ fn a_realtime_replay_takes_the_recording_time_and_sees_the_same_faults() {
         &rec,
         &tmp("replay_out_rt"),
         &o,
-        &mut TagReader { fail: vec![] },
+        &mut TagReader {
+            fail: vec![],
+            points: 1,
+        },
     )
     .unwrap();
     let took = t0.elapsed().as_secs_f64();
