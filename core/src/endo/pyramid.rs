@@ -106,10 +106,25 @@ pub const BINOMIAL5: [f32; 5] = [0.0625, 0.25, 0.375, 0.25, 0.0625];
 /// (`r ≤ MAX_PULSE_DENOISE_RADIUS`), replicate borders. `src` and `dst` may be the same level
 /// of different buffers; `tmp` is a scratch buffer with the same geometry. `W·H·(2r+1)·2` taps.
 pub fn convolve_sep(src: &[f32], dst: &mut [f32], tmp: &mut [f32], g: Geom, k: &[f32]) {
-    let r = k.len() / 2;
     if g.w == 0 || g.h == 0 || k.is_empty() {
         return;
     }
+    convolve_rows(src, tmp, g, k);
+    convolve_columns(tmp, dst, g, k);
+}
+
+/// Like [`convolve_sep`] but in place: `buf` is filtered through `tmp` and back.
+pub fn convolve_sep_in_place(buf: &mut [f32], tmp: &mut [f32], g: Geom, k: &[f32]) {
+    if g.w == 0 || g.h == 0 || k.is_empty() {
+        return;
+    }
+    convolve_rows(buf, tmp, g, k);
+    convolve_columns(tmp, buf, g, k);
+}
+
+/// The horizontal pass of [`convolve_sep`]: `dst = src ⊛ k` along rows, replicate borders.
+fn convolve_rows(src: &[f32], dst: &mut [f32], g: Geom, k: &[f32]) {
+    let r = k.len() / 2;
     for y in 0..g.h {
         let row = g.at(0, y);
         for x in 0..g.w {
@@ -118,9 +133,14 @@ pub fn convolve_sep(src: &[f32], dst: &mut [f32], tmp: &mut [f32], g: Geom, k: &
                 let xx = (x + j).saturating_sub(r).min(g.w - 1);
                 acc += kj * src[row + xx];
             }
-            tmp[row + x] = acc;
+            dst[row + x] = acc;
         }
     }
+}
+
+/// The vertical pass of [`convolve_sep`]: `dst = src ⊛ k` along columns, replicate borders.
+fn convolve_columns(src: &[f32], dst: &mut [f32], g: Geom, k: &[f32]) {
+    let r = k.len() / 2;
     for y in 0..g.h {
         let row = g.at(0, y);
         for x in 0..g.w {
@@ -130,39 +150,7 @@ pub fn convolve_sep(src: &[f32], dst: &mut [f32], tmp: &mut [f32], g: Geom, k: &
             let yy = (y + j).saturating_sub(r).min(g.h - 1);
             let srow = g.at(0, yy);
             for x in 0..g.w {
-                dst[row + x] += kj * tmp[srow + x];
-            }
-        }
-    }
-}
-
-/// Like [`convolve_sep`] but in place: `buf` is filtered through `tmp` and back.
-pub fn convolve_sep_in_place(buf: &mut [f32], tmp: &mut [f32], g: Geom, k: &[f32]) {
-    let r = k.len() / 2;
-    if g.w == 0 || g.h == 0 || k.is_empty() {
-        return;
-    }
-    for y in 0..g.h {
-        let row = g.at(0, y);
-        for x in 0..g.w {
-            let mut acc = 0.0f32;
-            for (j, &kj) in k.iter().enumerate() {
-                let xx = (x + j).saturating_sub(r).min(g.w - 1);
-                acc += kj * buf[row + xx];
-            }
-            tmp[row + x] = acc;
-        }
-    }
-    for y in 0..g.h {
-        let row = g.at(0, y);
-        for x in 0..g.w {
-            buf[row + x] = 0.0;
-        }
-        for (j, &kj) in k.iter().enumerate() {
-            let yy = (y + j).saturating_sub(r).min(g.h - 1);
-            let srow = g.at(0, yy);
-            for x in 0..g.w {
-                buf[row + x] += kj * tmp[srow + x];
+                dst[row + x] += kj * src[srow + x];
             }
         }
     }
