@@ -128,9 +128,10 @@ pub struct MatchParams {
     /// [`MAX_SEED_HYPOTHESES`]): each of the cheapest pairs aligning at least
     /// [`Self::seed_min_points`] points (one per path of A) starts a search of its own, and the
     /// search keeping the most correspondences wins. Each costs about one more matching. With 4,
-    /// simulated coronary trees gain coverage (true masks, seeds 1-5: 30% to 53%, mean 2.2 to
-    /// 1.5 mm), but phantoms whose two branches share an epipolar band of both views lose: a
-    /// ghost tree there keeps more correspondences than the true one (mean 0.5 to 1.4 mm).
+    /// simulated coronary trees gain (true masks, seeds 1-5: coverage 50% to 55%, mean 1.3 to
+    /// 1.0 mm), but phantoms whose two branches share an epipolar band of both views lose: a
+    /// ghost tree there keeps more correspondences than the true one (seeds 11-15: mean 1.4 to
+    /// 2.0 mm).
     pub seed_hypotheses: usize,
     /// Shape context of the tips (default: 5 radial × 12 angular bins, paper A).
     pub shape_context: ShapeContextParams,

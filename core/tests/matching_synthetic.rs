@@ -171,6 +171,49 @@ fn noisy_truncated_trees() {
     });
 }
 
+/// A single vessel, one path in each view: the pair found first must cover the whole vessel.
+/// (The alignment's trace-back once stopped after about two thirds of a long pair, so vessels
+/// were matched in pieces, and a side branch whose first piece missed its junction never
+/// attached.)
+#[test]
+fn one_vessel_is_matched_whole_in_one_pair() {
+    big_stack(|| {
+        let mut buf = Buffers::new();
+        let mut tested = 0;
+        for seed in 1..9 {
+            let mut rng = Rng(seed);
+            let tree = synth::random_tree(&mut rng, 0, 22.0);
+            let geom = synth::biplane(&mut rng, 90.0);
+            let a = synth::view_paths(&tree, &geom.a, &CLEAN, false, &mut rng);
+            let b = synth::view_paths(&tree, &geom.b, &CLEAN, true, &mut rng);
+            if a.num_paths() != 1 || b.num_paths() != 1 {
+                continue; // the vessel crosses itself in a view
+            }
+            let params = MatchParams::default();
+            match_views(&a, &b, &geom, &params, &mut buf.ws, &mut buf.m).unwrap();
+            let first = buf.m.pair(0).expect("a matched pair");
+            let n = a.path(0).len();
+            let cs = buf.m.correspondences(0);
+            let share = cs.len() as f64 / n as f64;
+            assert_eq!(first.round, 0, "seed {seed}");
+            assert!(share > 0.95, "seed {seed}: {} of {n} points", cs.len());
+            // And from one end to the other (smoothing keeps the ends).
+            assert!(
+                cs[0].index_a <= 2,
+                "seed {seed}: starts at {}",
+                cs[0].index_a
+            );
+            assert!(
+                cs[cs.len() - 1].index_a as usize + 3 >= n,
+                "seed {seed}: ends at {} of {n}",
+                cs[cs.len() - 1].index_a
+            );
+            tested += 1;
+        }
+        assert!(tested >= 5, "only {tested} single-path vessels");
+    });
+}
+
 #[test]
 fn nothing_in_common_is_an_empty_result_with_a_reason() {
     big_stack(|| {

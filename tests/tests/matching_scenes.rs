@@ -50,11 +50,12 @@ fn with_true_masks(c: &Case, params: ReconstructorParams) -> Accuracy {
     accuracy(&recon, &truth(c), &[], 1.0)
 }
 
-/// Coronary seed 2: the cheapest first pair is a wrong one, and the tree grown from it stays
-/// small; a search from another seed hypothesis explains more of both views.
+/// Coronary seed 4: the tree grown from the confident seeds alone stays small and partly wrong
+/// (measured: coverage 27%, mean 3.0 mm); a search from another seed hypothesis explains more of
+/// both views (50%, 0.76 mm).
 #[test]
 fn seed_hypotheses_recover_from_a_wrong_first_seed() {
-    let c = case(Kind::Coronary, 2);
+    let c = case(Kind::Coronary, 4);
     let mut single = ReconstructorParams::default();
     single.matching.seed_hypotheses = 0;
     let one = with_true_masks(&c, single);

@@ -275,11 +275,12 @@ fn run(s: &mut AlignScratch, reversed: bool, margin: f64, gap: f32) -> f32 {
     if best <= 0.0 {
         return 0.0;
     }
-    // Trace back from the best match; every step lowers k or m, so k + m + 2 steps suffice.
+    // Trace back from the best match. A step lowers k or m, except the step onto a match cell,
+    // which the next step leaves by lowering k; so 2·(k + m) + 2 steps suffice.
     let (mut k, mut m) = end;
     let mut at_match = true;
     let mut n = 0usize;
-    for _ in 0..(kc + sc + 2) {
+    for _ in 0..2 * (kc + sc) + 2 {
         let t = s.trace[k * N + m];
         if at_match {
             s.path_k[n] = k as u16;
