@@ -5,6 +5,7 @@
 pub mod align;
 pub mod centerline;
 pub mod cmd;
+pub mod endo_models;
 pub mod endo_scene;
 pub mod error;
 pub mod export;
