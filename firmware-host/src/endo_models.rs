@@ -179,12 +179,8 @@ pub fn read_mesh(path: &Path) -> CliResult<Mesh> {
             let mut mesh = Mesh::default();
             for m in models {
                 let base = mesh.vertices.len() as u32;
-                mesh.vertices.extend(
-                    m.mesh
-                        .positions
-                        .chunks_exact(3)
-                        .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]),
-                );
+                mesh.vertices
+                    .extend(m.mesh.positions.chunks_exact(3).map(|p| [p[0], p[1], p[2]]));
                 mesh.faces.extend(
                     m.mesh
                         .indices
