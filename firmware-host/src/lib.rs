@@ -6,6 +6,7 @@ pub mod align;
 pub mod centerline;
 pub mod cmd;
 pub mod endo_models;
+pub mod endo_modes;
 pub mod endo_scene;
 pub mod error;
 pub mod export;

@@ -49,6 +49,8 @@ enum Command {
     EndoCues(cmd::endo_cues::Args),
     /// Evaluate the endoscopic cues on simulated scenes: AUC of P_v, forest pixel accuracy.
     EvalEndo(cmd::eval_endo::Args),
+    /// Vibration modes of pre-operative models (mass-spring, stiffness from HU): modes.json.
+    EndoModes(cmd::endo_modes::Args),
     /// Calibration of a biplane pair from two XA DICOM files or their header dumps.
     XaCalib(cmd::xa_calib::Args),
     /// Distance between a centerline and a reference in another frame, after rigid alignment.
@@ -74,6 +76,7 @@ fn main() {
         Command::SimulateEndo(args) => cmd::simulate_endo::run(&args),
         Command::EndoCues(args) => cmd::endo_cues::run(&args),
         Command::EvalEndo(args) => cmd::eval_endo::run(&args),
+        Command::EndoModes(args) => cmd::endo_modes::run(&args),
         Command::XaCalib(args) => cmd::xa_calib::run(&args),
         Command::CompareCenterlines(args) => cmd::compare_centerlines::run(&args),
     };

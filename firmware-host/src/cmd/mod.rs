@@ -4,6 +4,7 @@ pub mod check_calib;
 pub mod compare_centerlines;
 pub mod demo;
 pub mod endo_cues;
+pub mod endo_modes;
 pub mod endo_pulse;
 pub mod eval_endo;
 pub mod eval_recon;

@@ -77,6 +77,8 @@ pub fn run(args: &Args) -> CliResult {
     let t0 = std::time::Instant::now();
     let scene = EndoScene::new(args.params()?).map_err(cli_err)?;
     let info = scene.write(&args.out).map_err(cli_err)?;
+    // The pre-operative models' vibration modes, saved with them.
+    super::endo_modes::solve(&args.out.join("models"), &Default::default())?;
     println!(
         "{}: {} frames {}x{} at {} fps, heart {:.0} bpm, breathing {:.0}/min, artery {:.2} px, \
          vein {:.2} px ({:.1} s)",
