@@ -232,7 +232,7 @@ pub fn vibration_modes(s: &Structure, p: &ModeParams) -> CliResult<StructureMode
             }
         }
         let rms = (disp.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
-        if !(rms > 0.0) {
+        if rms.is_nan() || rms <= 0.0 {
             continue;
         }
         // Deterministic sign: the largest component positive.
