@@ -81,3 +81,18 @@ pub const MAX_APPEARANCE_RADIUS: usize = 15;
 /// Deepest decision tree the appearance forest accepts (root at depth 0); inference visits at
 /// most this many nodes per tree.
 pub const MAX_TREE_DEPTH: usize = 24;
+
+/// Structures the endoscopic alignment holds: kidney, tumour, artery, vein.
+pub const ALIGN_MAX_STRUCTURES: usize = 4;
+/// Most vertices of one structure's pre-operative mesh (the host refuses or decimates more).
+pub const ALIGN_MAX_VERTICES: usize = 4096;
+/// Most faces of one structure's mesh (indices are 16-bit).
+pub const ALIGN_MAX_FACES: usize = 8192;
+/// Most vibration modes per structure (paper B uses 6).
+pub const ALIGN_MAX_MODES: usize = 8;
+/// Most camera views the alignment sums over (stereo: 2).
+pub const ALIGN_MAX_VIEWS: usize = 2;
+/// Most coarse-to-fine levels of the alignment.
+pub const ALIGN_MAX_LEVELS: usize = 4;
+/// Unknowns of the alignment: 3 rotation, 3 translation and every structure's mode weights.
+pub const ALIGN_PARAMS: usize = 6 + ALIGN_MAX_STRUCTURES * ALIGN_MAX_MODES;

@@ -84,6 +84,21 @@ unsafe impl ZeroInit for SkeletonGraph {}
 // SAFETY: arrays of integers, floats and `(f32, u32)` pairs; all-zero is the empty path.
 unsafe impl ZeroInit for GraphPath {}
 
+// SAFETY: `u8` labels, `usize` counts, `f32` vertices, modes and σ, `u16` faces; all-zero is
+// the empty set of models `new()` builds.
+unsafe impl ZeroInit for vesselnav_core::endo::models::AlignModels {}
+// SAFETY: float images, a silhouette (float and `u32` images, `usize` box and area) and float
+// vertex arrays; all-zero is what `new()` builds.
+unsafe impl<const W: usize, const H: usize> ZeroInit
+    for vesselnav_core::endo::alignment::AlignWorkspace<W, H>
+{
+}
+// SAFETY: as above.
+unsafe impl<const W: usize, const H: usize> ZeroInit
+    for vesselnav_core::endo::labels::LabelWorkspace<W, H>
+{
+}
+
 // SAFETY: plain arrays of floats, integers and `bool`s (path points, shape-context counts,
 // assignment matrices, alignment tables) and structs of them; all-zero is the empty workspace.
 unsafe impl ZeroInit for vesselnav_core::matching::MatchWorkspace {}

@@ -7,11 +7,20 @@
 //! - [`filters`]: the pulsation cue's temporal band-pass, spatial median and percentile.
 //! - [`pulsation`]: `P_v`, vessels found by their sub-pixel pulsation at the heart rate
 //!   (local phase, temporal band-pass, 2 s window), streaming with fixed memory.
+//! - [`models`]: the pre-operative models (meshes, vibration modes, σ) and the pose.
+//! - [`raster`]: projection, z-buffered silhouettes and their signed distance maps.
+//! - [`alignment`]: paper B's energy over structures and views, its gradient in pose and mode
+//!   weights, and the bounded gradient descent that aligns the models.
+//! - [`labels`]: the label image of the aligned models, visible or occluded, and the front one.
 
+pub mod alignment;
 pub mod appearance;
 pub mod filters;
+pub mod labels;
+pub mod models;
 pub mod pulsation;
 pub mod pyramid;
+pub mod raster;
 
 /// One RGB pixel, 8 bits per channel, in the order red, green, blue.
 pub type Rgb8 = [u8; 3];

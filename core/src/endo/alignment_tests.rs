@@ -1,0 +1,245 @@
+use super::*;
+use crate::endo::labels::{render_labels, LabelWorkspace};
+use crate::endo::models::{rotation_angle_between, rotation_exp, StructureModel};
+use crate::image::ImageU8;
+use std::boxed::Box;
+use std::vec::Vec;
+
+/// Runs `f` on a thread with a stack large enough for the models built in place.
+fn big(f: impl FnOnce() + Send + 'static) {
+    std::thread::Builder::new()
+        .stack_size(256 << 20)
+        .spawn(f)
+        .unwrap()
+        .join()
+        .unwrap();
+}
+
+const W: usize = 192;
+const H: usize = 144;
+const AXES: [f32; 3] = [15.0, 25.0, 10.0];
+
+fn ellipsoid(centre: [f32; 3], axes: [f32; 3]) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
+    let (rings, seg) = (12u32, 18u32);
+    let mut v = Vec::new();
+    for i in 0..=rings {
+        let th = core::f32::consts::PI * i as f32 / rings as f32;
+        for j in 0..seg {
+            let ph = core::f32::consts::TAU * j as f32 / seg as f32;
+            v.push([
+                centre[0] + axes[0] * th.sin() * ph.cos(),
+                centre[1] + axes[1] * th.sin() * ph.sin(),
+                centre[2] + axes[2] * th.cos(),
+            ]);
+        }
+    }
+    let mut f = Vec::new();
+    for i in 0..rings {
+        for j in 0..seg {
+            let (a, b) = (i * seg + j, i * seg + (j + 1) % seg);
+            f.push([a, a + seg, b]);
+            f.push([b, a + seg, b + seg]);
+        }
+    }
+    (v, f)
+}
+
+fn models(with_tumour: bool) -> Box<AlignModels> {
+    let mut m: Box<AlignModels> = Box::default();
+    let (v, f) = ellipsoid([0.0; 3], AXES);
+    let k: &mut StructureModel = m.push().unwrap();
+    k.set_mesh(1, &v, &f).unwrap();
+    // A stretch along x as the one mode.
+    let flat: Vec<f32> = v.iter().flat_map(|p| [p[0] / AXES[0], 0.0, 0.0]).collect();
+    k.push_mode(&flat, 1.0).unwrap();
+    if with_tumour {
+        let (v, f) = ellipsoid([8.0, 10.0, -8.0], [6.0, 6.0, 6.0]);
+        m.push().unwrap().set_mesh(2, &v, &f).unwrap();
+    }
+    m
+}
+
+fn camera() -> Camera {
+    Camera::reference(220.0, 220.0, 95.5, 71.5)
+}
+
+fn truth() -> AlignState {
+    let mut s = AlignState::rigid(Pose {
+        r: rotation_exp([0.2, -0.1, 0.3]),
+        t: [2.0, -1.0, 160.0],
+    });
+    s.weights[0][0] = 1.5;
+    s
+}
+
+/// Probability images of the true labels: 0.9 inside each structure, 0.1 outside.
+fn cues(m: &AlignModels) -> [Box<ImageF32<W, H>>; 2] {
+    let mut lw: Box<LabelWorkspace<W, H>> = Box::default();
+    let mut labels: Box<ImageU8<W, H>> = Box::new(ImageU8::filled(0));
+    let mut front: Box<ImageU8<W, H>> = Box::new(ImageU8::filled(0));
+    render_labels(m, &truth(), &camera(), &mut lw, &mut labels, &mut front).unwrap();
+    let mut k = Box::new(ImageF32::filled(0.0));
+    let mut t = Box::new(ImageF32::filled(0.0));
+    k.map_from(&labels, |l| if l == 1 || l == 2 { 0.9 } else { 0.1 });
+    t.map_from(&labels, |l| if l == 2 { 0.9 } else { 0.1 });
+    [k, t]
+}
+
+#[test]
+fn the_gradient_matches_finite_differences() {
+    big(|| {
+        let m = models(false);
+        let [pk, _] = cues(&m);
+        let views = [AlignView {
+            camera: camera(),
+            probability: [Some(&*pk), None, None, None],
+        }];
+        let mut ws: Box<AlignWorkspace<W, H>> = Box::default();
+        prepare_costs(&views, 1, 3, &AlignParams::new(), &mut ws);
+        let mut st = truth();
+        st.pose.t[0] += 3.0;
+        st.pose.t[2] += 6.0;
+        st.pose.t[1] += 3.0;
+        st.weights[0][0] = 0.0;
+        st.pose.r = rotation_exp([0.25, -0.1, 0.4]);
+        let c = st.pose.apply(m.structures[0].centroid());
+        let mut g = [0.0f32; ALIGN_PARAMS];
+        evaluate(&m, &views, &st, c, 1.5, &mut ws, Some(&mut g)).unwrap();
+        for (idx, h) in [
+            (0usize, 0.04f32),
+            (1, 0.04),
+            (2, 0.04),
+            (3, 1.0),
+            (4, 1.0),
+            (5, 3.0),
+            (6, 0.6),
+        ] {
+            let mut d = [0.0f32; ALIGN_PARAMS];
+            d[idx] = h;
+            let e_plus = evaluate(
+                &m,
+                &views,
+                &step(&m, &st, &d, c, 10.0),
+                c,
+                1.5,
+                &mut ws,
+                None,
+            )
+            .unwrap()
+            .energy;
+            d[idx] = -h;
+            let e_minus = evaluate(
+                &m,
+                &views,
+                &step(&m, &st, &d, c, 10.0),
+                c,
+                1.5,
+                &mut ws,
+                None,
+            )
+            .unwrap()
+            .energy;
+            let fd = (e_plus - e_minus) / (2.0 * h);
+            // Relative to the largest component: the energy is quantised by pixel flips, so a
+            // small component's finite difference is mostly noise.
+            let rel = (g[idx] - fd).abs() / 500.0;
+            if idx == 1 {
+                // The turn out of the image plane moves the silhouette least: its sign only.
+                assert!(g[idx] * fd > 0.0, "parameter 1: {} vs {fd}", g[idx]);
+                continue;
+            }
+            assert!(
+                rel < 0.2,
+                "parameter {idx}: analytic {} vs finite difference {fd}",
+                g[idx]
+            );
+        }
+    });
+}
+
+#[test]
+fn alignment_recovers_pose_and_mode_from_an_offset_start() {
+    big(|| {
+        let m = models(true);
+        let [pk, pt] = cues(&m);
+        let views = [AlignView {
+            camera: camera(),
+            probability: [Some(&*pk), Some(&*pt), None, None],
+        }];
+        let mut ws: Box<AlignWorkspace<W, H>> = Box::default();
+        let t = truth();
+        let mut init = AlignState::rigid(Pose {
+            r: mat_mul(&rotation_exp([0.0, 0.12, -0.1]), &t.pose.r),
+            t: [t.pose.t[0] + 4.0, t.pose.t[1] - 3.0, t.pose.t[2] + 8.0],
+        });
+        init.weights[0][0] = 0.0;
+        let p = AlignParams {
+            max_iterations: 150,
+            ..AlignParams::new()
+        };
+        let (st, rep) = align(&m, &views, &init, &p, &mut ws).unwrap();
+        let ang = rotation_angle_between(&st.pose.r, &t.pose.r).to_degrees();
+        let dt: f32 = (0..3)
+            .map(|i| (st.pose.t[i] - t.pose.t[i]).powi(2))
+            .sum::<f32>()
+            .sqrt();
+        assert!(rep.energy < rep.initial_energy);
+        // From 8.9° and 9.4 mm off; what is left is the ellipsoid's own ambiguity (a turn about
+        // its long axis, the stretch mode traded against depth) on a 192×144 grid.
+        assert!(
+            ang < 8.0 && dt < 7.0 && rep.converged,
+            "rotation {ang} deg, translation {dt} mm, {rep:?}"
+        );
+        assert!(rep.kidney_mean_cost < 0.0);
+        // The deformation moves towards the true stretch.
+        assert!(st.weights[0][0] > 0.5, "mode weight {}", st.weights[0][0]);
+        assert!(ang < 8.9 && rep.converged);
+        assert!(st.weights[0][0].abs() <= 3.0 + 1e-6);
+    });
+}
+
+#[test]
+fn out_of_view_and_bad_input_are_errors() {
+    big(|| {
+        let m = models(false);
+        let [pk, _] = cues(&m);
+        let views = [AlignView {
+            camera: camera(),
+            probability: [Some(&*pk), None, None, None],
+        }];
+        let mut ws: Box<AlignWorkspace<W, H>> = Box::default();
+        let mut far = truth();
+        far.pose.t[0] += 400.0;
+        let p = AlignParams::new();
+        assert_eq!(
+            align(&m, &views, &far, &p, &mut ws).unwrap_err(),
+            AlignError::OutOfView
+        );
+        let mut behind = truth();
+        behind.pose.t[2] = -50.0;
+        assert_eq!(
+            align(&m, &views, &behind, &p, &mut ws).unwrap_err(),
+            AlignError::OutOfView
+        );
+        let mut nan = truth();
+        nan.pose.t[1] = f32::NAN;
+        assert_eq!(
+            align(&m, &views, &nan, &p, &mut ws).unwrap_err(),
+            AlignError::NonFinite
+        );
+        let none: [AlignView<'_, W, H>; 0] = [];
+        assert_eq!(
+            align(&m, &none, &truth(), &p, &mut ws).unwrap_err(),
+            AlignError::NoViews
+        );
+        // A capped run reports that it did not converge.
+        let mut off = truth();
+        off.pose.t[0] += 6.0;
+        let capped = AlignParams {
+            max_iterations: 2,
+            ..AlignParams::new()
+        };
+        let (_, rep) = align(&m, &views, &off, &capped, &mut ws).unwrap();
+        assert!(!rep.converged);
+    });
+}

@@ -1,0 +1,350 @@
+//! Projection of a triangle mesh through a pinhole view, its silhouette (z-buffered, with the
+//! front face of every pixel) and the silhouette's signed distance map: the level set `φ` of
+//! paper B's eq. 1–2 (positive inside, negative outside, zero on the boundary), in pixels.
+//!
+//! Work is confined to the silhouette's bounding box (plus a margin for the outside band), so a
+//! small structure costs little whatever the frame size: rasterising visits each face's pixel
+//! box once, the distance map two passes over the box.
+
+use crate::image::{Image, ImageF32};
+
+/// A view: pinhole intrinsics and the transform from the reference camera to this view
+/// (`x_view = R·x_ref + t`, millimetres; identity for the reference view itself). Pixels follow
+/// the calibration contract: `u = fx·x/z + cx`, `v = fy·y/z + cy`, pixel centres at integers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Camera {
+    /// Focal length along x, pixels.
+    pub fx: f32,
+    /// Focal length along y, pixels.
+    pub fy: f32,
+    /// Principal point column.
+    pub cx: f32,
+    /// Principal point row.
+    pub cy: f32,
+    /// Rotation reference camera → this view (row-major).
+    pub r: [[f32; 3]; 3],
+    /// Translation reference camera → this view, mm.
+    pub t: [f32; 3],
+}
+
+impl Camera {
+    /// A reference view (no extrinsic offset) with these intrinsics.
+    pub const fn reference(fx: f32, fy: f32, cx: f32, cy: f32) -> Self {
+        Self {
+            fx,
+            fy,
+            cx,
+            cy,
+            r: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            t: [0.0; 3],
+        }
+    }
+
+    /// The same view on a grid scaled by `s` (pixel centres kept: `u' = (u + 0.5)·s − 0.5`).
+    pub fn scaled(&self, s: f32) -> Self {
+        Self {
+            fx: self.fx * s,
+            fy: self.fy * s,
+            cx: (self.cx + 0.5) * s - 0.5,
+            cy: (self.cy + 0.5) * s - 0.5,
+            ..*self
+        }
+    }
+
+    /// Reference-camera point → this view's camera frame.
+    #[inline]
+    pub fn to_view(&self, p: [f32; 3]) -> [f32; 3] {
+        let r = &self.r;
+        [
+            r[0][0] * p[0] + r[0][1] * p[1] + r[0][2] * p[2] + self.t[0],
+            r[1][0] * p[0] + r[1][1] * p[1] + r[1][2] * p[2] + self.t[1],
+            r[2][0] * p[0] + r[2][1] * p[1] + r[2][2] * p[2] + self.t[2],
+        ]
+    }
+}
+
+/// Nearest depth a vertex may have in front of the camera, mm.
+pub const NEAR_MM: f32 = 1.0;
+
+/// Why a mesh could not be rasterised.
+#[non_exhaustive]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum RasterError {
+    /// A vertex lies behind the camera or closer than [`NEAR_MM`].
+    BehindCamera,
+    /// A projected coordinate is not finite.
+    NonFinite,
+}
+
+impl core::fmt::Display for RasterError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::BehindCamera => f.write_str("model vertex behind the camera"),
+            Self::NonFinite => f.write_str("model projection not finite"),
+        }
+    }
+}
+
+impl core::error::Error for RasterError {}
+
+/// A pixel box `x0 ≤ x < x1`, `y0 ≤ y < y1`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct PixelBox {
+    /// First column.
+    pub x0: usize,
+    /// First row.
+    pub y0: usize,
+    /// One past the last column.
+    pub x1: usize,
+    /// One past the last row.
+    pub y1: usize,
+}
+
+impl PixelBox {
+    /// No pixel.
+    pub fn is_empty(&self) -> bool {
+        self.x1 <= self.x0 || self.y1 <= self.y0
+    }
+}
+
+/// One structure's silhouette in one view: depth and front face per pixel, and `φ`.
+pub struct Silhouette<const W: usize, const H: usize> {
+    /// Camera depth of the front surface, mm (valid where `face` is non-zero).
+    pub depth: ImageF32<W, H>,
+    /// Front face index + 1; 0 outside the silhouette.
+    pub face: Image<u32, W, H>,
+    /// Signed distance to the silhouette's boundary, pixels (valid inside `bbox`; outside it the
+    /// pixel is outside the silhouette by more than the margin).
+    pub sdm: ImageF32<W, H>,
+    /// Where `face` and `sdm` are valid.
+    pub bbox: PixelBox,
+    /// Pixels inside the silhouette.
+    pub area: usize,
+}
+
+impl<const W: usize, const H: usize> Silhouette<W, H> {
+    /// An empty silhouette (all zeros).
+    pub const fn new() -> Self {
+        Self {
+            depth: Image::filled(0.0),
+            face: Image::filled(0),
+            sdm: Image::filled(0.0),
+            bbox: PixelBox {
+                x0: 0,
+                y0: 0,
+                x1: 0,
+                y1: 0,
+            },
+            area: 0,
+        }
+    }
+
+    /// Is pixel `(x, y)` inside the silhouette?
+    #[inline]
+    pub fn inside(&self, x: usize, y: usize) -> bool {
+        self.face.row(y)[x] != 0
+    }
+
+    fn clear(&mut self) {
+        let b = self.bbox;
+        for y in b.y0..b.y1 {
+            self.face.row_mut(y)[b.x0..b.x1].fill(0);
+        }
+        self.bbox = PixelBox::default();
+        self.area = 0;
+    }
+
+    /// Rasterises the faces of `pix` (per vertex: column, row, camera depth in mm) with a
+    /// z-buffer, then builds `φ` over the silhouette's box grown by `margin` pixels. Runs in
+    /// `O(Σ face boxes + box area)`.
+    pub fn render(
+        &mut self,
+        pix: &[[f32; 3]],
+        faces: &[[u16; 3]],
+        margin: usize,
+    ) -> Result<(), RasterError> {
+        self.clear();
+        let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+        for p in pix {
+            if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) {
+                return Err(RasterError::NonFinite);
+            }
+            if p[2] < NEAR_MM {
+                return Err(RasterError::BehindCamera);
+            }
+            lo = [lo[0].min(p[0]), lo[1].min(p[1])];
+            hi = [hi[0].max(p[0]), hi[1].max(p[1])];
+        }
+        let clampi = |v: f32, n: usize| -> usize { v.clamp(0.0, n as f32) as usize };
+        let m = margin as f32;
+        let b = PixelBox {
+            x0: clampi(libm::floorf(lo[0] - m), W),
+            y0: clampi(libm::floorf(lo[1] - m), H),
+            x1: clampi(libm::ceilf(hi[0] + m) + 1.0, W),
+            y1: clampi(libm::ceilf(hi[1] + m) + 1.0, H),
+        };
+        if b.is_empty() {
+            return Ok(());
+        }
+        self.bbox = b;
+        for (fi, f) in faces.iter().enumerate() {
+            let (a, bb, c) = (pix[f[0] as usize], pix[f[1] as usize], pix[f[2] as usize]);
+            let area = (bb[0] - a[0]) * (c[1] - a[1]) - (bb[1] - a[1]) * (c[0] - a[0]);
+            if area.abs() < 1e-9 {
+                continue;
+            }
+            let inv = 1.0 / area;
+            let x0 = clampi(libm::ceilf(a[0].min(bb[0]).min(c[0])), W).max(b.x0);
+            let x1 = clampi(libm::floorf(a[0].max(bb[0]).max(c[0])) + 1.0, W).min(b.x1);
+            let y0 = clampi(libm::ceilf(a[1].min(bb[1]).min(c[1])), H).max(b.y0);
+            let y1 = clampi(libm::floorf(a[1].max(bb[1]).max(c[1])) + 1.0, H).min(b.y1);
+            for y in y0..y1 {
+                let py = y as f32;
+                for x in x0..x1 {
+                    let px = x as f32;
+                    let w1 = ((px - a[0]) * (c[1] - a[1]) - (py - a[1]) * (c[0] - a[0])) * inv;
+                    let w2 = ((bb[0] - a[0]) * (py - a[1]) - (bb[1] - a[1]) * (px - a[0])) * inv;
+                    let w0 = 1.0 - w1 - w2;
+                    if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
+                        continue;
+                    }
+                    let z = w0 * a[2] + w1 * bb[2] + w2 * c[2];
+                    let cur = self.face.row(y)[x];
+                    if cur == 0 || z < self.depth.row(y)[x] {
+                        self.face.row_mut(y)[x] = fi as u32 + 1;
+                        self.depth.row_mut(y)[x] = z;
+                    }
+                }
+            }
+        }
+        self.distance_map();
+        Ok(())
+    }
+
+    /// `φ` over the box: boundary pixels (inside with an outside 4-neighbour in the box, or the
+    /// reverse) start at ±½ px, then a two-pass chamfer (weights 1 and √2) spreads the distance;
+    /// the sign is + inside. Neighbours beyond the box are ignored, so where the box is cut by
+    /// the frame the frame's edge is no boundary.
+    fn distance_map(&mut self) {
+        const DIAG: f32 = core::f32::consts::SQRT_2;
+        const FAR: f32 = 1e9;
+        let b = self.bbox;
+        let mut area = 0;
+        for y in b.y0..b.y1 {
+            for x in b.x0..b.x1 {
+                let inn = self.inside(x, y);
+                area += inn as usize;
+                let mut edge = false;
+                if x > b.x0 && self.inside(x - 1, y) != inn
+                    || x + 1 < b.x1 && self.inside(x + 1, y) != inn
+                    || y > b.y0 && self.inside(x, y - 1) != inn
+                    || y + 1 < b.y1 && self.inside(x, y + 1) != inn
+                {
+                    edge = true;
+                }
+                self.sdm.row_mut(y)[x] = if edge { 0.5 } else { FAR };
+            }
+        }
+        self.area = area;
+        for y in b.y0..b.y1 {
+            for x in b.x0..b.x1 {
+                let mut d = self.sdm.row(y)[x];
+                if x > b.x0 {
+                    d = d.min(self.sdm.row(y)[x - 1] + 1.0);
+                }
+                if y > b.y0 {
+                    let up = self.sdm.row(y - 1);
+                    d = d.min(up[x] + 1.0);
+                    if x > b.x0 {
+                        d = d.min(up[x - 1] + DIAG);
+                    }
+                    if x + 1 < b.x1 {
+                        d = d.min(up[x + 1] + DIAG);
+                    }
+                }
+                self.sdm.row_mut(y)[x] = d;
+            }
+        }
+        for y in (b.y0..b.y1).rev() {
+            for x in (b.x0..b.x1).rev() {
+                let mut d = self.sdm.row(y)[x];
+                if x + 1 < b.x1 {
+                    d = d.min(self.sdm.row(y)[x + 1] + 1.0);
+                }
+                if y + 1 < b.y1 {
+                    let dn = self.sdm.row(y + 1);
+                    d = d.min(dn[x] + 1.0);
+                    if x > b.x0 {
+                        d = d.min(dn[x - 1] + DIAG);
+                    }
+                    if x + 1 < b.x1 {
+                        d = d.min(dn[x + 1] + DIAG);
+                    }
+                }
+                self.sdm.row_mut(y)[x] = d;
+            }
+        }
+        for y in b.y0..b.y1 {
+            for x in b.x0..b.x1 {
+                if !self.inside(x, y) {
+                    let d = self.sdm.row(y)[x];
+                    self.sdm.row_mut(y)[x] = -d;
+                }
+            }
+        }
+    }
+}
+
+impl<const W: usize, const H: usize> Default for Silhouette<W, H> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_square_fills_its_pixels_and_its_distance_map_is_signed() {
+        let mut s: Silhouette<32, 32> = Silhouette::new();
+        let pix = [
+            [7.6, 7.6, 10.0],
+            [20.4, 7.6, 10.0],
+            [20.4, 20.4, 12.0],
+            [7.6, 20.4, 12.0],
+        ];
+        s.render(&pix, &[[0, 1, 2], [0, 2, 3]], 3).unwrap();
+        assert_eq!(s.area, 13 * 13);
+        assert!(s.inside(8, 8) && s.inside(20, 20) && !s.inside(7, 8) && !s.inside(21, 14));
+        assert!((s.sdm.row(14)[14] - 6.5).abs() < 1e-4);
+        assert!((s.sdm.row(14)[8] - 0.5).abs() < 1e-4);
+        assert!((s.sdm.row(14)[6] + 1.5).abs() < 1e-4);
+        // Depth interpolates between the rows' depths.
+        assert!((s.depth.row(14)[14] - 11.0).abs() < 0.05);
+        // Behind the camera: refused.
+        let back = [[1.0, 1.0, -5.0], [2.0, 1.0, 5.0], [1.0, 2.0, 5.0]];
+        assert_eq!(
+            s.render(&back, &[[0, 1, 2]], 1),
+            Err(RasterError::BehindCamera)
+        );
+    }
+
+    #[test]
+    fn the_frame_edge_is_no_boundary() {
+        let mut s: Silhouette<16, 16> = Silhouette::new();
+        let pix = [
+            [-10.0, -10.0, 5.0],
+            [30.0, -10.0, 5.0],
+            [-10.0, 8.0, 5.0],
+            [30.0, 8.0, 5.0],
+        ];
+        s.render(&pix, &[[0, 1, 2], [1, 3, 2]], 2).unwrap();
+        // Row 0 is far from the silhouette's only boundary (row 8/9), not half a pixel.
+        assert!(s.sdm.row(0)[0] > 7.0);
+        assert!((s.sdm.row(8)[5] - 0.5).abs() < 1e-4);
+    }
+}
