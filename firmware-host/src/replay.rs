@@ -253,6 +253,7 @@ pub fn replay<R: Reconstruct<W, H>, const W: usize, const H: usize>(
         ..Report::default()
     };
     let deck = ReplayDeck::new(rec.clone());
+    let frames_deck = Arc::clone(&deck);
     let schedule = Arc::new(schedule);
     let latencies = if opts.realtime {
         let clock = WallClock::new();
@@ -296,6 +297,14 @@ pub fn replay<R: Reconstruct<W, H>, const W: usize, const H: usize>(
     let text = serde_json::to_string_pretty(&report).map_err(cli_err)?;
     std::fs::write(&path, text + "\n")
         .map_err(|e| cli_err(format!("cannot write {}: {e}", path.display())))?;
+    // A frame file that does not decode is a broken recording, not a fault of the rig: the
+    // report counts it among the errors, and the replay fails.
+    if let (n @ 1.., Some(first)) = frames_deck.decode_failures() {
+        return Err(cli_err(format!(
+            "{n} recording frame(s) could not be decoded, first {first} (report: {})",
+            path.display()
+        )));
+    }
     Ok(report)
 }
 

@@ -49,6 +49,9 @@ struct Cached {
     a: Vec<u16>,
     b: Vec<u16>,
     decodes: usize,
+    failed: Option<usize>,
+    failed_frames: usize,
+    first_failure: Option<String>,
 }
 
 /// A recording shared by the two planes' grabbers; decodes the last requested pair once.
@@ -77,6 +80,13 @@ impl ReplayDeck {
         self.cache.lock().unwrap_or_else(|e| e.into_inner()).decodes
     }
 
+    /// Frames of the recording that could not be decoded so far, and the first one's error: a
+    /// broken recording, as opposed to an injected fault.
+    pub fn decode_failures(&self) -> (usize, Option<String>) {
+        let c = self.cache.lock().unwrap_or_else(|e| e.into_inner());
+        (c.failed_frames, c.first_failure.clone())
+    }
+
     /// The recording's timestamp of `plane` minus that of plane A in frame `index` (0 for A), or
     /// `None` past the end.
     pub fn plane_offset_us(&self, index: usize, plane: Plane) -> Option<i64> {
@@ -96,8 +106,20 @@ impl ReplayDeck {
     ) -> Result<(), RecordingError> {
         let mut c = self.cache.lock().unwrap_or_else(|e| e.into_inner());
         if c.index != Some(index) {
-            c.index = None;
-            let (a, b) = self.recording.load_frame_vec(index)?;
+            let (a, b) = match self.recording.load_frame_vec(index) {
+                Ok(pair) => pair,
+                Err(e) => {
+                    c.index = None;
+                    // Both planes ask for the same frame: count it once.
+                    if c.failed != Some(index) {
+                        c.failed = Some(index);
+                        c.failed_frames += 1;
+                        c.first_failure
+                            .get_or_insert_with(|| format!("frame {index}: {e}"));
+                    }
+                    return Err(e);
+                }
+            };
             c.a = a;
             c.b = b;
             c.index = Some(index);

@@ -384,11 +384,24 @@ pub fn run(args: &Args) -> CliResult {
     args.tune.apply(&mut chain);
     if let Some(dir) = &args.real {
         let s = evaluate_real(&mut chain, dir, args.verbose)?;
+        if s.n == 0 {
+            return Err(cli_err(format!(
+                "no angiogram N.png with its mask N_gt.png in {}",
+                dir.display()
+            )));
+        }
         print_summary("real", &s);
     }
     if let Some(dir) = &args.cases {
         let fixed = args.tune.min_width.is_some() || args.tune.max_width.is_some();
-        for (kind, s) in evaluate_cases(&mut chain, dir, args.verbose, fixed)? {
+        let by_kind = evaluate_cases(&mut chain, dir, args.verbose, fixed)?;
+        if by_kind.is_empty() {
+            return Err(cli_err(format!(
+                "no simulated case folders in {}",
+                dir.display()
+            )));
+        }
+        for (kind, s) in by_kind {
             print_summary(&kind, &s);
         }
     }

@@ -119,6 +119,11 @@ fn from_dumps(args: &Args) -> CliResult<(CalibrationFile, Option<[GrayImage; 2]>
 
 /// Runs `xa-calib`.
 pub fn run(args: &Args) -> CliResult {
+    for p in [&args.a, &args.b] {
+        if let Err(e) = std::fs::metadata(p) {
+            return Err(cli_err(format!("cannot read {}: {e}", p.display())));
+        }
+    }
     let (calib, images) = match (is_dicom(&args.a), is_dicom(&args.b)) {
         (true, true) => {
             let pair = load_pair(&args.a, &args.b, args.frame, args.columns)?;
@@ -127,7 +132,8 @@ pub fn run(args: &Args) -> CliResult {
         (false, false) => from_dumps(args)?,
         _ => {
             return Err(cli_err(
-                "give two DICOM files or two header dumps, not one of each",
+                "give two DICOM files or two header dumps, not one of each (a DICOM file has \
+                 `DICM` at byte 128)",
             ))
         }
     };
