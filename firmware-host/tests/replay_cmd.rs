@@ -21,6 +21,7 @@ fn args(rec: &Path, out: &Path, seed: u64) -> Args {
         realtime: false,
         faults: "drop=0.2,desync=0.2,corrupt=0.1".into(),
         seed,
+        threads: 2,
     }
 }
 

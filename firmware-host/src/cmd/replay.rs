@@ -21,8 +21,14 @@ pub struct HostRecon {
 impl HostRecon {
     /// DLT triangulation, the two views on two threads, for pipeline-size frames of `geometry`.
     pub fn new(geometry: BiplaneGeometry) -> Self {
+        Self::with_threads(geometry, 2)
+    }
+
+    /// Like [`HostRecon::new`], the two views on `threads` threads (1: one after the other on
+    /// the caller's thread; 2: the persistent two-thread pool).
+    pub fn with_threads(geometry: BiplaneGeometry, threads: u8) -> Self {
         Self {
-            rec: HostReconstructor::new(params_for(Method::Dlt), true),
+            rec: HostReconstructor::new(params_for(Method::Dlt), threads == 2),
             geometry,
         }
     }
@@ -58,6 +64,9 @@ pub struct Args {
     /// Seed of the injected faults: the same seed gives the same faults and the same centerlines.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Threads for the two views' 2D chains (1 or 2); the centerlines are the same either way.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(1..=2))]
+    pub threads: u8,
 }
 
 /// Runs `replay`.
@@ -76,7 +85,7 @@ pub fn run(args: &Args) -> CliResult {
         progress: true,
     };
     let geometry = rec.calibration().to_geometry().map_err(cli_err)?;
-    let mut recon = HostRecon::new(geometry);
+    let mut recon = HostRecon::with_threads(geometry, args.threads);
     let r = replay::<_, W, H>(&rec, &args.out, &opts, &mut recon)?;
     println!(
         "{} frames: {} ok, {} dropped, {} desync, {} corrupt, {} late, {} duplicated, {} errors; \
