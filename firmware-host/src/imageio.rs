@@ -80,6 +80,18 @@ impl GrayImage {
         Self::from_dynamic(&img)
     }
 
+    /// Decodes a PNG or TIFF held in memory (format from its content) as grayscale, like
+    /// [`GrayImage::read`] does with a file's bytes.
+    pub fn decode(bytes: &[u8]) -> Result<Self, ImageIoError> {
+        let reader = image::ImageReader::new(std::io::Cursor::new(bytes))
+            .with_guessed_format()
+            .map_err(|e| ImageIoError::Io(format!("cannot read image bytes: {e}")))?;
+        let img = reader
+            .decode()
+            .map_err(|e| ImageIoError::Decode(e.to_string()))?;
+        Self::from_dynamic(&img)
+    }
+
     /// Converts a decoded image to grayscale (luma of RGB; alpha is dropped).
     pub fn from_dynamic(img: &image::DynamicImage) -> Result<Self, ImageIoError> {
         let (width, height) = (img.width() as usize, img.height() as usize);

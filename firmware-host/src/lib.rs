@@ -9,6 +9,7 @@ pub mod endo_scene;
 pub mod error;
 pub mod export;
 pub mod export_read;
+pub mod fuzzing;
 pub mod imageio;
 pub mod plot;
 pub mod recon;
