@@ -31,6 +31,8 @@ pub enum SegmentError {
     NonFinite,
     /// The field of view is empty (the whole view is surround).
     EmptyFieldOfView,
+    /// The segmenter's inference backend failed on this view.
+    Backend,
 }
 
 impl fmt::Display for SegmentError {
@@ -40,6 +42,7 @@ impl fmt::Display for SegmentError {
             Self::BadParams => f.write_str("segmentation parameter out of range"),
             Self::NonFinite => f.write_str("input has a NaN or infinite pixel"),
             Self::EmptyFieldOfView => f.write_str("the field of view is empty"),
+            Self::Backend => f.write_str("the segmenter's inference backend failed"),
         }
     }
 }

@@ -15,6 +15,8 @@
 //! - [`calib`] (`std`): the calibration file contract (JSON).
 //! - [`forest_train`] (`std`): training the endoscope appearance cue's random forest, exported
 //!   to the flat arrays the core reads.
+//! - [`net_segment`] (`std`): the network segmenter, a trained ONNX model run through ONNX
+//!   Runtime (loaded at run time) behind core's `Segmenter` trait.
 //! - [`heap`]: which core workspaces are valid all-zero ([`heap::ZeroInit`]), and (`std`) allocating
 //!   them on the heap without building them on the stack.
 #![cfg_attr(not(feature = "std"), no_std)]
@@ -32,5 +34,7 @@ pub mod heap;
 pub mod link;
 #[cfg(feature = "std")]
 pub mod link_async;
+#[cfg(feature = "std")]
+pub mod net_segment;
 pub mod protocol;
 pub mod trigger;

@@ -10,6 +10,7 @@ pub mod error;
 pub mod export;
 pub mod export_read;
 pub mod imageio;
+pub mod net;
 pub mod plot;
 pub mod recon;
 pub mod replay;

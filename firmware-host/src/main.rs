@@ -37,6 +37,8 @@ enum Command {
     Segment(cmd::segment::Args),
     /// Evaluate the segmentation (Dice, ACC, JS) on real angiograms and simulated cases.
     EvalSeg(cmd::eval_seg::Args),
+    /// Paper A's Table 2 on our data: ACC, F1, JS, AUC and time per view of the trained networks.
+    Table2(cmd::table2::Args),
     /// Compare simulated coronary angiograms with real ones (side-by-side PNG and statistics).
     SimRealism(cmd::sim_realism::Args),
     /// Skeleton and skeleton graph of one view (or mask): mask, skeleton, overlay and paths.
@@ -68,6 +70,7 @@ fn main() {
         Command::Serve(args) => cmd::serve::run(&args),
         Command::Segment(args) => cmd::segment::run(&args),
         Command::EvalSeg(args) => cmd::eval_seg::run(&args),
+        Command::Table2(args) => cmd::table2::run(&args),
         Command::SimRealism(args) => cmd::sim_realism::run(&args),
         Command::Skeleton(args) => cmd::skeleton::run(&args),
         Command::EndoPulse(args) => cmd::endo_pulse::run(&args),

@@ -9,6 +9,7 @@
 
 use crate::error::{cli_err, CliResult};
 use crate::imageio::GrayImage;
+use crate::net::NetSegmenter;
 use nalgebra::Matrix3;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -110,6 +111,9 @@ pub struct HostReconstructor {
     pub output: Box<Reconstruction>,
     /// Run the two views' 2D chains on two threads.
     pub parallel: bool,
+    /// The network segmenters of views A and B (one session each, so the two threads never share
+    /// one); `None`: the model-free vesselness segmenter.
+    pub nets: Option<[Box<NetSegmenter>; 2]>,
     clock: HostClock,
     pool: Option<ViewPool>,
 }
@@ -150,6 +154,7 @@ impl HostReconstructor {
             workspace: boxed_zeroed_resident(),
             output: boxed_zeroed_resident(),
             parallel,
+            nets: None,
             clock: HostClock::new(),
             pool: if parallel { ViewPool::new() } else { None },
         }
@@ -201,27 +206,36 @@ impl HostReconstructor {
         let t_eq = clock.now_us();
         timings.equalize_us = t_eq - start;
         let [va, vb] = &mut self.workspace.views;
-        let one = |view: View, vw: &mut ViewWorkspace<PIPELINE_WIDTH, PIPELINE_HEIGHT>| match masks
-        {
-            Some(m) => {
+        let (na, nb) = match &mut self.nets {
+            Some([a, b]) => (Some(&mut **a), Some(&mut **b)),
+            None => (None, None),
+        };
+        let one = |view: View,
+                   vw: &mut ViewWorkspace<PIPELINE_WIDTH, PIPELINE_HEIGHT>,
+                   net: Option<&mut NetSegmenter>| match (masks, net) {
+            (Some(m), _) => {
                 let mut seg = GivenMask(m[view as usize]);
                 rec.run_view_with_segmenter(view, vw, &mut seg, &clock)
             }
-            None => rec.run_view(view, vw, &clock),
+            (None, Some(net)) => {
+                net.set_field_of_view(&vw.equalized, &rec.params.fov);
+                rec.run_view_with_segmenter(view, vw, net, &clock)
+            }
+            (None, None) => rec.run_view(view, vw, &clock),
         };
         let (ra, rb) = match self.pool.as_ref().filter(|_| self.parallel) {
             Some(pool) => {
                 // Thread i takes view i; the locks are never contended (one taker each).
                 let slots = [
-                    Mutex::new((View::A, va, None)),
-                    Mutex::new((View::B, vb, None)),
+                    Mutex::new((View::A, va, na, None)),
+                    Mutex::new((View::B, vb, nb, None)),
                 ];
                 pool.pool.broadcast(|ctx| {
                     let mut slot = slots[ctx.index()].lock().unwrap_or_else(|e| e.into_inner());
-                    let (view, ws, out) = &mut *slot;
-                    *out = Some(one(*view, ws));
+                    let (view, ws, net, out) = &mut *slot;
+                    *out = Some(one(*view, ws, net.as_deref_mut()));
                 });
-                let [a, b] = slots.map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner()).2);
+                let [a, b] = slots.map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner()).3);
                 // broadcast runs on every thread of the pool before it returns.
                 (
                     a.expect("view A ran on its thread"),
@@ -229,8 +243,8 @@ impl HostReconstructor {
                 )
             }
             None => {
-                let ra = one(View::A, va);
-                (ra, one(View::B, vb))
+                let ra = one(View::A, va, na);
+                (ra, one(View::B, vb, nb))
             }
         };
         let (ta, sa) = ra?;

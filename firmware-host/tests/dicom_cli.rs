@@ -304,6 +304,9 @@ fn real_static_phantom_pair_reconstructs() {
     let out = d.join("centerline.mrk.json");
     let mut args = Args::from_dicom(&a, &b, &out);
     args.frame = 4;
+    // The static phantom's figures (docs/dicom.md) are the vesselness segmenter's; the network
+    // is trained on simulated and real coronary angiograms, not on this tube phantom.
+    args.segmenter = Some(vesselnav_firmware_host::cmd::reconstruct::SegmenterChoice::Vesselness);
     run(&args).expect("reconstruction of the static phantom");
     let recon = export::read(&out).unwrap();
     let n: usize = recon.iter().map(|b| b.points.len()).sum();

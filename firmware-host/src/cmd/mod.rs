@@ -16,5 +16,6 @@ pub mod sim_realism;
 pub mod simulate;
 pub mod simulate_endo;
 pub mod skeleton;
+pub mod table2;
 pub mod xa_calib;
 pub mod xcat_check;

@@ -4,6 +4,7 @@ use crate::centerline::Branch;
 use crate::error::{cli_err, CliResult};
 use crate::export;
 use crate::imageio::{self, GrayImage};
+use crate::net::{self, NetSegmenter};
 use crate::plot;
 use crate::recon::{HostReconstructor, Inputs, RunReport};
 use crate::reproj;
@@ -17,6 +18,7 @@ use vesselnav_core::pipeline::ReconstructorParams;
 use vesselnav_core::reconstruct::Reconstruction;
 use vesselnav_core::triangulate::TriangulationMethod;
 use vesselnav_drivers::calib::CalibrationFile;
+use vesselnav_drivers::net_segment::NetParams;
 
 /// Triangulation method on the command line.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -25,6 +27,15 @@ pub enum Method {
     Dlt,
     /// Paper A's similar-triangles formula (eq. 12-13), for comparison.
     SimilarTriangles,
+}
+
+/// Segmenter of the two views on the command line.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SegmenterChoice {
+    /// The trained lightweight MultiResUNet through ONNX Runtime (see models/MODEL.md).
+    Net,
+    /// Model-free multiscale Hessian vesselness.
+    Vesselness,
 }
 
 /// Arguments of `reconstruct`.
@@ -77,6 +88,13 @@ pub struct Args {
     /// Threads for the two views' 2D chains (1 or 2).
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(1..=2))]
     pub threads: u8,
+    /// Segmenter of both views. Default: the network when ONNX Runtime loads, else vesselness
+    /// with a warning; `net` makes a missing runtime or model an error.
+    #[arg(long, value_enum)]
+    pub segmenter: Option<SegmenterChoice>,
+    /// ONNX model of the network segmenter (default: the bundled models/lightweight.onnx).
+    #[arg(long, value_name = "PATH")]
+    pub model: Option<PathBuf>,
 }
 
 impl Args {
@@ -108,6 +126,8 @@ impl Args {
             overlay: None,
             method: Method::Dlt,
             threads: 2,
+            segmenter: None,
+            model: None,
         }
     }
 
@@ -333,10 +353,34 @@ pub fn reprojection(
     reproj::per_view(cams, skel, centerline, scale)
 }
 
+/// The network segmenters of both views for `choice` (see [`Args::segmenter`]); `None`:
+/// vesselness. Without a choice a network that cannot be built is a warning on stderr.
+pub fn nets_for(
+    choice: Option<SegmenterChoice>,
+    model: Option<&Path>,
+) -> CliResult<Option<[Box<NetSegmenter>; 2]>> {
+    let build = || -> CliResult<[Box<NetSegmenter>; 2]> {
+        let p = NetParams::new();
+        Ok([net::load(model, p)?, net::load(model, p)?])
+    };
+    match choice {
+        Some(SegmenterChoice::Vesselness) => Ok(None),
+        Some(SegmenterChoice::Net) => build().map(Some),
+        None => match build() {
+            Ok(n) => Ok(Some(n)),
+            Err(e) => {
+                eprintln!("warning: segmenting with vesselness, the network is unavailable: {e}");
+                Ok(None)
+            }
+        },
+    }
+}
+
 /// Runs `reconstruct`.
 pub fn run(args: &Args) -> CliResult {
     let (inputs, images) = inputs_of(args)?;
     let mut rec = HostReconstructor::new(params_for(args.method), args.threads == 2);
+    rec.nets = nets_for(args.segmenter, args.model.as_deref())?;
     let report = rec
         .run(&inputs.a, &inputs.b, &inputs.geometry)
         .map_err(|e| cli_err(format!("no centerline: {e}")))?;

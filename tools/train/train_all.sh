@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# Trains the six networks of Table 2 (three architectures, with and without de-haze) and the
+# bundled model, one torch thread each, and copies the ONNX files to OUT.
+#   tools/train/train_all.sh DATA OUT
+# Budgets are wall-clock minutes (see models/MODEL.md for the budgets and the steps they gave).
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+DATA=${1:?usage: train_all.sh DATA OUT}
+OUT=${2:?usage: train_all.sh DATA OUT}
+PY=${TORCH_PYTHON:-/work/torchvenv/bin/python}
+SHORT=${SHORT_MINUTES:-6}
+LIGHT=${LIGHT_MINUTES:-10}
+MAIN=${MAIN_MINUTES:-30}
+export OMP_WAIT_POLICY=PASSIVE
+mkdir -p "$OUT"
+t() { "$PY" tools/train/train.py --data "$DATA" "$@"; }
+# The lightweight net with and without de-haze, equal budgets; then the bundled model continues
+# the de-haze one.
+[ -f "$OUT/lightweight_dehaze.onnx" ] || t --arch lightweight --input dehaze --minutes "$LIGHT" --out "$OUT/lightweight_dehaze.onnx"
+[ -f "$OUT/lightweight.onnx" ] || t --arch lightweight --input dehaze --minutes "$MAIN" --init "$OUT/lightweight_dehaze.pt" --lr 1e-3 --seed 7 --out "$OUT/lightweight.onnx" &
+[ -f "$OUT/lightweight_plain.onnx" ] || t --arch lightweight --input plain --minutes "$LIGHT" --out "$OUT/lightweight_plain.onnx"
+for arch in unet multiresunet; do
+    for input in dehaze plain; do
+        [ -f "$OUT/${arch}_$input.onnx" ] || t --arch $arch --input $input --minutes "$SHORT" --out "$OUT/${arch}_$input.onnx"
+    done
+done
+wait
