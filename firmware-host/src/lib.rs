@@ -13,6 +13,7 @@ pub mod export;
 pub mod export_read;
 pub mod fuzzing;
 pub mod imageio;
+pub mod net;
 pub mod plot;
 pub mod recon;
 pub mod replay;
