@@ -39,6 +39,8 @@ pub const EQUALIZE_BINS: usize = 4096;
 pub const EQUALIZE_QUANTILES: usize = 1024;
 /// Most scales of the multiscale Hessian vesselness.
 pub const MAX_VESSELNESS_SCALES: usize = 8;
+/// Most samples of one scale's median Hessian strength (the relative `c` of the vesselness).
+pub const MAX_C_SAMPLES: usize = 4096;
 /// Largest Gaussian kernel radius (pixels) of the vesselness filter; larger scales are an `Err`.
 pub const MAX_GAUSSIAN_RADIUS: usize = 24;
 /// Most nodes (end points, junction clusters, loop anchors) of a

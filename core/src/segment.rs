@@ -15,7 +15,7 @@ use crate::image::{ImageF32, Mask};
 use crate::segment_edges::{dilate, grow_to_half_maximum, EdgeParams, EdgeScratch};
 use crate::threshold::MAX_OTSU_CLASSES;
 use crate::threshold::{hysteresis, multi_otsu, Histogram, HysteresisWorkspace, ThresholdError};
-use crate::vesselness::{frangi, FrangiParams, HessianWorkspace, VesselnessError};
+use crate::vesselness::{frangi_masked, FrangiParams, HessianWorkspace, VesselnessError};
 use core::fmt;
 
 /// Errors of segmentation.
@@ -63,11 +63,22 @@ pub trait Segmenter<const W: usize, const H: usize> {
     ) -> Result<(), SegmentError>;
 }
 
+/// The segmenter's relative `c` ([`FrangiParams::c_relative`]): each scale's `c` is 8 times the
+/// view's median Hessian strength at that scale, at least [`DEFAULT_C_MIN`]. Against the fixed
+/// `c` 0.1 it raises the mean Dice of the 40 real angiograms and of the simulated phantom and
+/// coronary views and leaves the thin ones level (measured with `vesselnav eval-seg`).
+pub const DEFAULT_C_RELATIVE: f32 = 8.0;
+/// The segmenter's lower bound of the relative `c` ([`FrangiParams::c_min`]): 0.07, 0.7 of the
+/// fixed `c`. Without it the noisiest simulated views (the thin kind's dark, high-attenuation
+/// regions) lose Dice; at 0.1 the real angiograms gain less.
+pub const DEFAULT_C_MIN: f32 = 0.07;
+
 /// Parameters of [`VesselnessSegmenter`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct VesselnessParams {
-    /// The vesselness filter (scales from the expected widths).
+    /// The vesselness filter (scales from the expected widths). Default: [`FrangiParams::new`]
+    /// with `c_relative` [`DEFAULT_C_RELATIVE`] and `c_min` [`DEFAULT_C_MIN`].
     pub frangi: FrangiParams,
     /// Otsu classes of the response, 2 to [`MAX_OTSU_CLASSES`]. Hysteresis keeps pixels above the
     /// lowest threshold connected to pixels above the highest. Default 3.
@@ -80,7 +91,8 @@ pub struct VesselnessParams {
     /// A mask covering more than this fraction of the field of view is noise, not vessels: the
     /// result is then empty. Default 0.25 (angiograms show well below 15 % vessel).
     pub max_vessel_fraction: f32,
-    /// The strongest vesselness answer (before normalisation; Frangi's `c` makes it absolute)
+    /// The strongest plain vesselness answer ([`crate::vesselness::FrangiStats::peak_plain`]:
+    /// at the fixed `c`, which makes it absolute, also when the response itself is relative)
     /// below which the view holds no vessel and the mask is empty. Without this floor the
     /// normalised response always has a "strongest ridge", and Otsu splits a vessel-free view
     /// (a smooth gradient, the trace of the de-haze) into a vessel. Default 0.3: smooth vessel-free
@@ -96,7 +108,11 @@ impl VesselnessParams {
     /// The documented defaults.
     pub const fn new() -> Self {
         Self {
-            frangi: FrangiParams::new(),
+            frangi: FrangiParams {
+                c_relative: DEFAULT_C_RELATIVE,
+                c_min: DEFAULT_C_MIN,
+                ..FrangiParams::new()
+            },
             classes: 3,
             min_component_px: 40,
             fov_margin_px: 4,
@@ -132,7 +148,8 @@ pub struct VesselnessWorkspace<const W: usize, const H: usize> {
     edge_tmp: ImageF32<W, H>,
     /// Otsu thresholds of the last call (the first `classes − 1` are valid).
     pub thresholds: [f32; MAX_OTSU_CLASSES - 1],
-    /// The strongest vesselness answer of the last call, before normalisation.
+    /// The strongest plain vesselness answer of the last call (what
+    /// [`VesselnessParams::min_peak_response`] is compared with).
     pub peak_response: f32,
 }
 
@@ -213,13 +230,19 @@ impl<const W: usize, const H: usize> Segmenter<W, H> for VesselnessSegmenter<'_,
         {
             *d = if out { mean } else { v };
         }
-        frangi(&ws.input, &p.frangi, &mut ws.hessian, &mut ws.response)?;
         dilate(
             &ws.outside_fov,
             p.fov_margin_px,
             &mut ws.scratch,
             &mut ws.excluded,
         );
+        let stats = frangi_masked(
+            &ws.input,
+            &p.frangi,
+            Some(&ws.excluded),
+            &mut ws.hessian,
+            &mut ws.response,
+        )?;
         let mut peak = 0.0f32;
         for (r, &ex) in ws
             .response
@@ -232,8 +255,8 @@ impl<const W: usize, const H: usize> Segmenter<W, H> for VesselnessSegmenter<'_,
             }
             peak = peak.max(*r);
         }
-        ws.peak_response = peak;
-        if peak <= 0.0 || peak < p.min_peak_response {
+        ws.peak_response = stats.peak_plain;
+        if peak <= 0.0 || stats.peak_plain < p.min_peak_response {
             return Ok(()); // no ridge, or none strong enough: no vessel
         }
         for r in ws.response.as_mut_slice() {

@@ -11,8 +11,8 @@
 //! `σ = w / (2√3)`; [`FrangiParams`] spaces the scales geometrically between the narrowest
 //! and widest expected vessel.
 
-use crate::config::{MAX_GAUSSIAN_RADIUS, MAX_VESSELNESS_SCALES};
-use crate::image::ImageF32;
+use crate::config::{MAX_C_SAMPLES, MAX_GAUSSIAN_RADIUS, MAX_VESSELNESS_SCALES};
+use crate::image::{ImageF32, Mask};
 use core::fmt;
 
 /// Errors of the vesselness filter.
@@ -54,6 +54,17 @@ pub struct FrangiParams {
     /// (scikit-image's default, which lifts noise to the level of vessels in a view without any).
     /// Default 0.1, for enhanced views in `[0, 1]`.
     pub c: f32,
+    /// When above 0, `c` of each scale is this multiple of the median `S` of that scale over the
+    /// view (pixels not excluded, sampled on a grid of at most [`MAX_C_SAMPLES`] points): the
+    /// answer is then relative to the view's own background structure (noise, clutter, the
+    /// contrast of the equalisation), as a robust form of scikit-image's half-the-largest-`S`
+    /// default. `c` then only sets the plain answer reported in [`FrangiStats::peak_plain`].
+    /// 0 turns it off. Default 0 (plain Frangi, as scikit-image).
+    pub c_relative: f32,
+    /// Lower bound of the relative `c` (so that a view of little structure does not have its
+    /// noise lifted to the level of vessels, the weakness of scikit-image's relative default).
+    /// Default 0.
+    pub c_min: f32,
     /// Gaussian kernel truncation, in `σ`. Default 3.
     pub truncate: f32,
     /// Sensitivity `κ` of the off-centre penalty `exp(−R_g² / 2κ²)`, `R_g = σ·|∇I| / √(S²/2)` (about `σ·|∇I| / |λ2|`), which
@@ -75,6 +86,8 @@ impl FrangiParams {
             scales: 4,
             beta: 0.5,
             c: 0.1,
+            c_relative: 0.0,
+            c_min: 0.0,
             truncate: 3.0,
             kappa: 0.0,
             wide_stencil_sigma: 2.0,
@@ -105,6 +118,10 @@ impl FrangiParams {
             && self.beta.is_finite()
             && self.c >= 0.0
             && self.c.is_finite()
+            && self.c_relative >= 0.0
+            && self.c_relative.is_finite()
+            && self.c_min >= 0.0
+            && self.c_min.is_finite()
             && self.kappa >= 0.0
             && self.kappa.is_finite()
             && self.truncate > 0.0
@@ -123,12 +140,26 @@ impl Default for FrangiParams {
     }
 }
 
-/// Scratch memory of [`vesselness`]: four frame-sized float images. All-zero is valid.
+/// Scratch memory of [`frangi`]: four frame-sized float images and the samples of the
+/// relative `c`. All-zero is valid.
 pub struct HessianWorkspace<const W: usize, const H: usize> {
     pub(crate) tmp: ImageF32<W, H>,
     pub(crate) smooth: ImageF32<W, H>,
     pub(crate) shape: ImageF32<W, H>,
     pub(crate) strength: ImageF32<W, H>,
+    samples: [f32; MAX_C_SAMPLES],
+}
+
+/// What [`frangi_masked`] reports besides the response.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct FrangiStats {
+    /// The strongest plain answer (at the fixed `c`, or half the largest `S` when `c` is 0) over
+    /// the pixels not excluded: an absolute measure of the strongest ridge, also when the
+    /// response itself is relative ([`FrangiParams::c_relative`]).
+    pub peak_plain: f32,
+    /// The `c` each scale used (the first `scales` are valid).
+    pub c: [f32; MAX_VESSELNESS_SCALES],
 }
 
 impl<const W: usize, const H: usize> HessianWorkspace<W, H> {
@@ -139,6 +170,7 @@ impl<const W: usize, const H: usize> HessianWorkspace<W, H> {
             smooth: ImageF32::filled(0.0),
             shape: ImageF32::filled(0.0),
             strength: ImageF32::filled(0.0),
+            samples: [0.0; MAX_C_SAMPLES],
         }
     }
 }
@@ -366,6 +398,22 @@ pub fn frangi<const W: usize, const H: usize>(
     ws: &mut HessianWorkspace<W, H>,
     out: &mut ImageF32<W, H>,
 ) -> Result<(), VesselnessError> {
+    frangi_masked(input, params, None, ws, out).map(|_| ())
+}
+
+/// [`frangi`], with the pixels of `excluded` (when given) left out of the relative `c`'s
+/// samples and of [`FrangiStats::peak_plain`] (their response is still written).
+pub fn frangi_masked<const W: usize, const H: usize>(
+    input: &ImageF32<W, H>,
+    params: &FrangiParams,
+    excluded: Option<&Mask<W, H>>,
+    ws: &mut HessianWorkspace<W, H>,
+    out: &mut ImageF32<W, H>,
+) -> Result<FrangiStats, VesselnessError> {
+    let mut stats = FrangiStats {
+        peak_plain: 0.0,
+        c: [0.0; MAX_VESSELNESS_SCALES],
+    };
     if !params.valid::<W, H>() {
         return Err(VesselnessError::BadParams);
     }
@@ -377,7 +425,8 @@ pub fn frangi<const W: usize, const H: usize>(
     let two_kappa2 = 2.0 * params.kappa * params.kappa;
     // With a fixed `c` and no off-centre penalty, each scale's answer goes straight into the
     // maximum, in the same pass as the eigenvalues.
-    let fused = params.c > 0.0 && two_kappa2 == 0.0;
+    let relative = params.c_relative > 0.0;
+    let fused = params.c > 0.0 && two_kappa2 == 0.0 && !relative && excluded.is_none();
     let two_c2_fixed = 2.0 * params.c * params.c;
     let (inv_two_beta2, inv_two_c2_fixed) = (1.0 / two_beta2, 1.0 / two_c2_fixed);
     for k in 0..params.scales {
@@ -451,136 +500,80 @@ pub fn frangi<const W: usize, const H: usize>(
             }
         }
         if fused {
+            stats.c[k] = params.c;
             continue;
         }
-        let two_c2 = if params.c > 0.0 {
+        let two_c2_plain = if params.c > 0.0 {
             2.0 * params.c * params.c
         } else if max_s2 > 0.0 {
             0.5 * max_s2
         } else {
             1.0
         };
-        for ((o, &sh), &s2) in out
-            .as_mut_slice()
-            .iter_mut()
-            .zip(ws.shape.as_slice())
-            .zip(ws.strength.as_slice())
-        {
-            *o = o.max(sh * (1.0 - exp_neg(-s2 / two_c2)));
+        let two_c2 = if relative {
+            let c = params.c_relative * median_strength(&ws.strength, excluded, &mut ws.samples);
+            let c = c.max(params.c_min);
+            if c > 0.0 {
+                2.0 * c * c
+            } else {
+                two_c2_plain
+            }
+        } else {
+            two_c2_plain
+        };
+        stats.c[k] = sqrt_nonneg(0.5 * two_c2);
+        let (inv_c2, inv_c2_plain) = (1.0 / two_c2, 1.0 / two_c2_plain);
+        for y in 0..H {
+            let (sh_row, s2_row) = (ws.shape.row(y), ws.strength.row(y));
+            for ((o, &sh), &s2) in out.row_mut(y).iter_mut().zip(sh_row).zip(s2_row) {
+                *o = o.max(sh * (1.0 - exp_neg(-s2 * inv_c2)));
+            }
+            let ex_row = excluded.map(|e| e.row(y));
+            let mut peak = stats.peak_plain;
+            for (x, (&sh, &s2)) in sh_row.iter().zip(s2_row).enumerate() {
+                let v = sh * (1.0 - exp_neg(-s2 * inv_c2_plain));
+                let keep = !ex_row.is_some_and(|e| e[x]);
+                peak = if keep && v > peak { v } else { peak };
+            }
+            stats.peak_plain = peak;
         }
     }
-    Ok(())
+    if fused {
+        stats.peak_plain = out.as_slice().iter().fold(0.0f32, |m, &v| m.max(v));
+    }
+    Ok(stats)
+}
+
+/// The median `S = √(λ1² + λ2²)` of `s2` (the scale's `S²`) over the pixels not `excluded`, from
+/// samples on a regular grid (at most [`MAX_C_SAMPLES`]); 0 when there is none.
+fn median_strength<const W: usize, const H: usize>(
+    s2: &ImageF32<W, H>,
+    excluded: Option<&Mask<W, H>>,
+    samples: &mut [f32; MAX_C_SAMPLES],
+) -> f32 {
+    // The smallest grid step that keeps the samples within capacity.
+    let mut step = 1usize;
+    while W.div_ceil(step) * H.div_ceil(step) > MAX_C_SAMPLES {
+        step += 1;
+    }
+    let mut n = 0usize;
+    for y in (step / 2..H).step_by(step) {
+        let row = s2.row(y);
+        let ex_row = excluded.map(|e| e.row(y));
+        for x in (step / 2..W).step_by(step) {
+            if !ex_row.is_some_and(|e| e[x]) && n < MAX_C_SAMPLES {
+                samples[n] = row[x];
+                n += 1;
+            }
+        }
+    }
+    if n == 0 {
+        return 0.0;
+    }
+    let (_, m, _) = samples[..n].select_nth_unstable_by(n / 2, f32::total_cmp);
+    sqrt_nonneg(*m)
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn line_image(width: f32) -> Box<ImageF32<48, 48>> {
-        let mut img = Box::new(ImageF32::filled(0.1));
-        for y in 0..48 {
-            for x in 0..48 {
-                let d = (x as f32 - 24.0).abs();
-                if d <= width / 2.0 {
-                    img.set(x, y, 0.9);
-                }
-            }
-        }
-        img
-    }
-
-    #[test]
-    fn bright_line_answers_dark_line_does_not() {
-        let img = line_image(5.0);
-        let mut ws = Box::new(HessianWorkspace::new());
-        let mut out = Box::new(ImageF32::filled(0.0));
-        let p = FrangiParams::new();
-        frangi(&img, &p, &mut ws, &mut out).unwrap();
-        let on = out.get(24, 24).unwrap();
-        let off = out.get(8, 24).unwrap();
-        assert!(on > 0.5 && off < 0.01, "on {on} off {off}");
-        let mut dark = Box::new(ImageF32::filled(0.0));
-        dark.map_from(&img, |v| 1.0 - v);
-        frangi(&dark, &p, &mut ws, &mut out).unwrap();
-        assert!(out.get(24, 24).unwrap() < 0.01);
-    }
-
-    #[test]
-    fn blob_answers_less_than_line() {
-        let mut img = Box::new(ImageF32::<48, 48>::filled(0.1));
-        for y in 20..29 {
-            for x in 20..29 {
-                img.set(x, y, 0.9);
-            }
-        }
-        for y in 0..48 {
-            for x in 5..10 {
-                img.set(x, y, 0.9);
-            }
-        }
-        let mut ws = Box::new(HessianWorkspace::new());
-        let mut out = Box::new(ImageF32::filled(0.0));
-        frangi(&img, &FrangiParams::new(), &mut ws, &mut out).unwrap();
-        assert!(out.get(24, 24).unwrap() < 0.5 * out.get(7, 24).unwrap());
-    }
-
-    #[test]
-    fn exp_neg_matches_libm() {
-        let mut x = 0.0f32;
-        while x > -87.0 {
-            let (a, b) = (exp_neg(x), libm::expf(x));
-            assert!((a - b).abs() <= 2e-6 * b + 1e-37, "{x}: {a} vs {b}");
-            x -= 0.0137;
-        }
-        assert!(exp_neg(f32::NAN) < 1e-37);
-        assert!(exp_neg(f32::NEG_INFINITY) < 1e-37);
-        assert_eq!(exp_neg(0.0), 1.0);
-    }
-
-    #[test]
-    fn sqrt_nonneg_matches_libm() {
-        let mut x = 1e-30f32;
-        while x < 1e30 {
-            let (a, b) = (sqrt_nonneg(x), libm::sqrtf(x));
-            assert!((a - b).abs() <= 1e-6 * b, "{x}: {a} vs {b}");
-            x *= 1.37;
-        }
-        assert_eq!(sqrt_nonneg(0.0), 0.0);
-        assert_eq!(sqrt_nonneg(-1.0), 0.0);
-    }
-
-    #[test]
-    fn scales_follow_widths() {
-        let p = FrangiParams::new();
-        let s0 = p.sigma(0);
-        assert!((s0 - 2.5 / (2.0 * 3f32.sqrt())).abs() < 1e-6);
-        assert!((p.sigma(3) - 12.0 / (2.0 * 3f32.sqrt())).abs() < 1e-5);
-    }
-
-    #[test]
-    fn bad_params_and_input() {
-        let mut ws = Box::new(HessianWorkspace::<16, 16>::new());
-        let mut out = Box::new(ImageF32::filled(0.0));
-        let img = ImageF32::<16, 16>::filled(0.0);
-        let wide = FrangiParams {
-            max_width_px: 40.0,
-            ..FrangiParams::new()
-        };
-        assert_eq!(
-            frangi(&img, &wide, &mut ws, &mut out),
-            Err(VesselnessError::BadParams)
-        );
-        let mut nan = ImageF32::<16, 16>::filled(0.0);
-        nan.set(0, 0, f32::INFINITY);
-        let p = FrangiParams {
-            max_width_px: 5.0,
-            ..FrangiParams::new()
-        };
-        assert_eq!(
-            frangi(&nan, &p, &mut ws, &mut out),
-            Err(VesselnessError::NonFinite)
-        );
-        frangi(&img, &p, &mut ws, &mut out).unwrap();
-        assert!(out.as_slice().iter().all(|&v| v == 0.0));
-    }
-}
+#[path = "vesselness_tests.rs"]
+mod tests;

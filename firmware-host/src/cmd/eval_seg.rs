@@ -46,6 +46,12 @@ pub struct Tune {
     /// Frangi c (0: half the largest Hessian norm per scale).
     #[arg(long)]
     pub c: Option<f32>,
+    /// Frangi c relative to the view's median Hessian strength per scale (0: the fixed c).
+    #[arg(long)]
+    pub c_relative: Option<f32>,
+    /// Lower bound of the relative c.
+    #[arg(long)]
+    pub c_min: Option<f32>,
     /// Off-centre penalty kappa (0: off).
     #[arg(long)]
     pub kappa: Option<f32>,
@@ -93,6 +99,8 @@ impl Tune {
         f.scales = self.scales.unwrap_or(f.scales);
         f.beta = self.beta.unwrap_or(f.beta);
         f.c = self.c.unwrap_or(f.c);
+        f.c_relative = self.c_relative.unwrap_or(f.c_relative);
+        f.c_min = self.c_min.unwrap_or(f.c_min);
         f.kappa = self.kappa.unwrap_or(f.kappa);
         let s = &mut chain.segment;
         s.classes = self.classes.unwrap_or(s.classes);

@@ -1,0 +1,172 @@
+//! Tests of [`super`] (the vesselness filter).
+
+use super::*;
+
+fn line_image(width: f32) -> Box<ImageF32<48, 48>> {
+    let mut img = Box::new(ImageF32::filled(0.1));
+    for y in 0..48 {
+        for x in 0..48 {
+            let d = (x as f32 - 24.0).abs();
+            if d <= width / 2.0 {
+                img.set(x, y, 0.9);
+            }
+        }
+    }
+    img
+}
+
+#[test]
+fn bright_line_answers_dark_line_does_not() {
+    let img = line_image(5.0);
+    let mut ws = Box::new(HessianWorkspace::new());
+    let mut out = Box::new(ImageF32::filled(0.0));
+    let p = FrangiParams::new();
+    frangi(&img, &p, &mut ws, &mut out).unwrap();
+    let on = out.get(24, 24).unwrap();
+    let off = out.get(8, 24).unwrap();
+    assert!(on > 0.5 && off < 0.01, "on {on} off {off}");
+    let mut dark = Box::new(ImageF32::filled(0.0));
+    dark.map_from(&img, |v| 1.0 - v);
+    frangi(&dark, &p, &mut ws, &mut out).unwrap();
+    assert!(out.get(24, 24).unwrap() < 0.01);
+}
+
+#[test]
+fn blob_answers_less_than_line() {
+    let mut img = Box::new(ImageF32::<48, 48>::filled(0.1));
+    for y in 20..29 {
+        for x in 20..29 {
+            img.set(x, y, 0.9);
+        }
+    }
+    for y in 0..48 {
+        for x in 5..10 {
+            img.set(x, y, 0.9);
+        }
+    }
+    let mut ws = Box::new(HessianWorkspace::new());
+    let mut out = Box::new(ImageF32::filled(0.0));
+    frangi(&img, &FrangiParams::new(), &mut ws, &mut out).unwrap();
+    assert!(out.get(24, 24).unwrap() < 0.5 * out.get(7, 24).unwrap());
+}
+
+/// The relative `c` makes the answer independent of the view's contrast (the plain `c` does
+/// not), and the plain peak it reports is the plain filter's.
+#[test]
+fn relative_c_follows_the_contrast() {
+    let faint = {
+        let mut img = line_image(5.0);
+        for v in img.as_mut_slice() {
+            *v = 0.4 + 0.05 * (*v - 0.1);
+        }
+        // Noise-like texture, so the median strength is not zero.
+        for (i, v) in img.as_mut_slice().iter_mut().enumerate() {
+            *v += 0.002 * ((i * 7919 % 97) as f32 / 97.0 - 0.5);
+        }
+        img
+    };
+    let mut strong = Box::new(ImageF32::filled(0.0));
+    strong.map_from(&faint, |v| 16.0 * (v - 0.4));
+    let mut ws = Box::new(HessianWorkspace::new());
+    let (mut a, mut b) = (
+        Box::new(ImageF32::filled(0.0)),
+        Box::new(ImageF32::filled(0.0)),
+    );
+    let rel = FrangiParams {
+        c_relative: 8.0,
+        ..FrangiParams::new()
+    };
+    let sa = frangi_masked(&faint, &rel, None, &mut ws, &mut a).unwrap();
+    let sb = frangi_masked(&strong, &rel, None, &mut ws, &mut b).unwrap();
+    for (x, y) in a.as_slice().iter().zip(b.as_slice()) {
+        assert!((x - y).abs() < 1e-3, "{x} vs {y}");
+    }
+    assert!(a.get(24, 24).unwrap() > 0.5);
+    assert!(
+        (sb.c[0] / sa.c[0] - 16.0).abs() < 0.05,
+        "{:?} {:?}",
+        sa.c,
+        sb.c
+    );
+    // The plain peak: the fixed-c filter's.
+    let plain = FrangiParams::new();
+    frangi(&faint, &plain, &mut ws, &mut b).unwrap();
+    let peak = b.as_slice().iter().fold(0.0f32, |m, &v| m.max(v));
+    assert!(
+        (sa.peak_plain - peak).abs() < 1e-6,
+        "{} vs {peak}",
+        sa.peak_plain
+    );
+    // The lower bound holds, and excluded pixels are not in the plain peak.
+    let floor = FrangiParams { c_min: 1.0, ..rel };
+    let s = frangi_masked(&faint, &floor, None, &mut ws, &mut a).unwrap();
+    assert!(s.c[..floor.scales].iter().all(|&c| (c - 1.0).abs() < 1e-4));
+    let mut ex = Box::new(Mask::filled(false));
+    for y in 0..48 {
+        for x in 18..31 {
+            ex.set(x, y, true);
+        }
+    }
+    let s = frangi_masked(&faint, &rel, Some(&ex), &mut ws, &mut a).unwrap();
+    assert!(s.peak_plain < 0.5 * sa.peak_plain, "{}", s.peak_plain);
+}
+
+#[test]
+fn exp_neg_matches_libm() {
+    let mut x = 0.0f32;
+    while x > -87.0 {
+        let (a, b) = (exp_neg(x), libm::expf(x));
+        assert!((a - b).abs() <= 2e-6 * b + 1e-37, "{x}: {a} vs {b}");
+        x -= 0.0137;
+    }
+    assert!(exp_neg(f32::NAN) < 1e-37);
+    assert!(exp_neg(f32::NEG_INFINITY) < 1e-37);
+    assert_eq!(exp_neg(0.0), 1.0);
+}
+
+#[test]
+fn sqrt_nonneg_matches_libm() {
+    let mut x = 1e-30f32;
+    while x < 1e30 {
+        let (a, b) = (sqrt_nonneg(x), libm::sqrtf(x));
+        assert!((a - b).abs() <= 1e-6 * b, "{x}: {a} vs {b}");
+        x *= 1.37;
+    }
+    assert_eq!(sqrt_nonneg(0.0), 0.0);
+    assert_eq!(sqrt_nonneg(-1.0), 0.0);
+}
+
+#[test]
+fn scales_follow_widths() {
+    let p = FrangiParams::new();
+    let s0 = p.sigma(0);
+    assert!((s0 - 2.5 / (2.0 * 3f32.sqrt())).abs() < 1e-6);
+    assert!((p.sigma(3) - 12.0 / (2.0 * 3f32.sqrt())).abs() < 1e-5);
+}
+
+#[test]
+fn bad_params_and_input() {
+    let mut ws = Box::new(HessianWorkspace::<16, 16>::new());
+    let mut out = Box::new(ImageF32::filled(0.0));
+    let img = ImageF32::<16, 16>::filled(0.0);
+    let wide = FrangiParams {
+        max_width_px: 40.0,
+        ..FrangiParams::new()
+    };
+    assert_eq!(
+        frangi(&img, &wide, &mut ws, &mut out),
+        Err(VesselnessError::BadParams)
+    );
+    let mut nan = ImageF32::<16, 16>::filled(0.0);
+    nan.set(0, 0, f32::INFINITY);
+    let p = FrangiParams {
+        max_width_px: 5.0,
+        ..FrangiParams::new()
+    };
+    assert_eq!(
+        frangi(&nan, &p, &mut ws, &mut out),
+        Err(VesselnessError::NonFinite)
+    );
+    frangi(&img, &p, &mut ws, &mut out).unwrap();
+    assert!(out.as_slice().iter().all(|&v| v == 0.0));
+}
