@@ -426,9 +426,12 @@ pub fn frangi_masked<const W: usize, const H: usize>(
     // With a fixed `c` and no off-centre penalty, each scale's answer goes straight into the
     // maximum, in the same pass as the eigenvalues.
     let relative = params.c_relative > 0.0;
-    let fused = params.c > 0.0 && two_kappa2 == 0.0 && !relative && excluded.is_none();
+    // With a fixed `c` (or a relative one, found from samples first) and no off-centre penalty,
+    // each scale's answer goes straight into the maximum, in the same pass as the eigenvalues.
+    let fused = params.c > 0.0 && two_kappa2 == 0.0;
     let two_c2_fixed = 2.0 * params.c * params.c;
     let (inv_two_beta2, inv_two_c2_fixed) = (1.0 / two_beta2, 1.0 / two_c2_fixed);
+    let mut plain = [0.0f32; W];
     for k in 0..params.scales {
         let sigma = params.sigma(k);
         let radius = params.radius(sigma);
@@ -437,6 +440,20 @@ pub fn frangi_masked<const W: usize, const H: usize>(
         let wide = sigma >= params.wide_stencil_sigma;
         let mut max_s2 = 0.0f32;
         let (mut hxx, mut hyy, mut hxy) = ([0.0f32; W], [0.0f32; W], [0.0f32; W]);
+        let inv_two_c2 = if fused && relative {
+            let m = sampled_median_strength(&ws.smooth, norm, wide, excluded, &mut ws.samples);
+            let c = (params.c_relative * m).max(params.c_min);
+            if c > 0.0 {
+                stats.c[k] = c;
+                1.0 / (2.0 * c * c)
+            } else {
+                stats.c[k] = params.c;
+                inv_two_c2_fixed
+            }
+        } else {
+            stats.c[k] = params.c;
+            inv_two_c2_fixed
+        };
         for y in 0..H {
             let (rm, r0, rp) = (
                 ws.smooth.row(y.saturating_sub(1)),
@@ -451,8 +468,9 @@ pub fn frangi_masked<const W: usize, const H: usize>(
             second_derivatives(rmm, rm, r0, rp, rpp, wide, &mut hxx, &mut hyy, &mut hxy);
             if fused {
                 let orow = out.row_mut(y);
-                for (((o, &a), &c), &b) in orow
+                for ((((o, pl), &a), &c), &b) in orow
                     .iter_mut()
+                    .zip(plain.iter_mut())
                     .zip(hxx.iter())
                     .zip(hyy.iter())
                     .zip(hxy.iter())
@@ -461,11 +479,18 @@ pub fn frangi_masked<const W: usize, const H: usize>(
                     let s2 = l1 * l1 + l2 * l2;
                     let rb = l1 / if l2 < 0.0 { l2 } else { -1.0 };
                     // Reciprocals instead of two divisions per pixel.
-                    let v =
-                        exp_neg(-rb * rb * inv_two_beta2) * (1.0 - exp_neg(-s2 * inv_two_c2_fixed));
-                    let v = if l2 < 0.0 { v } else { 0.0 };
+                    let sh = exp_neg(-rb * rb * inv_two_beta2);
+                    let sh = if l2 < 0.0 { sh } else { 0.0 };
+                    let v = sh * (1.0 - exp_neg(-s2 * inv_two_c2));
                     *o = if v > *o { v } else { *o };
+                    *pl = if relative {
+                        sh * (1.0 - exp_neg(-s2 * inv_two_c2_fixed))
+                    } else {
+                        v
+                    };
                 }
+                let ex_row = excluded.map(|e| e.row(y));
+                stats.peak_plain = masked_row_max(&plain, ex_row, stats.peak_plain);
                 continue;
             }
             let shape = ws.shape.row_mut(y);
@@ -500,7 +525,6 @@ pub fn frangi_masked<const W: usize, const H: usize>(
             }
         }
         if fused {
-            stats.c[k] = params.c;
             continue;
         }
         let two_c2_plain = if params.c > 0.0 {
@@ -528,34 +552,104 @@ pub fn frangi_masked<const W: usize, const H: usize>(
             for ((o, &sh), &s2) in out.row_mut(y).iter_mut().zip(sh_row).zip(s2_row) {
                 *o = o.max(sh * (1.0 - exp_neg(-s2 * inv_c2)));
             }
-            let ex_row = excluded.map(|e| e.row(y));
-            let mut peak = stats.peak_plain;
-            for (x, (&sh, &s2)) in sh_row.iter().zip(s2_row).enumerate() {
-                let v = sh * (1.0 - exp_neg(-s2 * inv_c2_plain));
-                let keep = !ex_row.is_some_and(|e| e[x]);
-                peak = if keep && v > peak { v } else { peak };
+            for ((p, &sh), &s2) in plain.iter_mut().zip(sh_row).zip(s2_row) {
+                *p = sh * (1.0 - exp_neg(-s2 * inv_c2_plain));
             }
-            stats.peak_plain = peak;
+            let ex_row = excluded.map(|e| e.row(y));
+            stats.peak_plain = masked_row_max(&plain, ex_row, stats.peak_plain);
         }
-    }
-    if fused {
-        stats.peak_plain = out.as_slice().iter().fold(0.0f32, |m, &v| m.max(v));
     }
     Ok(stats)
 }
 
-/// The median `S = √(λ1² + λ2²)` of `s2` (the scale's `S²`) over the pixels not `excluded`, from
-/// samples on a regular grid (at most [`MAX_C_SAMPLES`]); 0 when there is none.
+/// The largest of `peak` and the values of `row` whose `excluded` flag (when given) is false;
+/// by lanes, so that it vectorises.
+fn masked_row_max<const W: usize>(row: &[f32; W], excluded: Option<&[bool; W]>, peak: f32) -> f32 {
+    const LANES: usize = 8;
+    let mut lanes = [peak; LANES];
+    let mut rest = peak;
+    match excluded {
+        Some(ex) => {
+            for (v, e) in row.chunks_exact(LANES).zip(ex.chunks_exact(LANES)) {
+                for ((l, &v), &e) in lanes.iter_mut().zip(v).zip(e) {
+                    let v = if e { 0.0 } else { v };
+                    *l = if v > *l { v } else { *l };
+                }
+            }
+            let n = W - W % LANES;
+            for (&v, &e) in row[n..].iter().zip(&ex[n..]) {
+                rest = if !e && v > rest { v } else { rest };
+            }
+        }
+        None => {
+            for v in row.chunks_exact(LANES) {
+                for (l, &v) in lanes.iter_mut().zip(v) {
+                    *l = if v > *l { v } else { *l };
+                }
+            }
+            for &v in &row[W - W % LANES..] {
+                rest = if v > rest { v } else { rest };
+            }
+        }
+    }
+    lanes.iter().fold(rest, |m, &v| if v > m { v } else { m })
+}
+
+/// The grid step that keeps the samples of a `W × H` image within [`MAX_C_SAMPLES`].
+fn sample_step<const W: usize, const H: usize>() -> usize {
+    let mut step = 1usize;
+    while W.div_ceil(step) * H.div_ceil(step) > MAX_C_SAMPLES {
+        step += 1;
+    }
+    step
+}
+
+/// The median `S = √(λ1² + λ2²)` (Hessian of `smooth` times `norm`) over the pixels not
+/// `excluded`, sampled on a regular grid (at most [`MAX_C_SAMPLES`] points, the same stencils
+/// as the filter's rows); 0 when there is none.
+fn sampled_median_strength<const W: usize, const H: usize>(
+    smooth: &ImageF32<W, H>,
+    norm: f32,
+    wide: bool,
+    excluded: Option<&Mask<W, H>>,
+    samples: &mut [f32; MAX_C_SAMPLES],
+) -> f32 {
+    let step = sample_step::<W, H>();
+    let (mut hxx, mut hyy, mut hxy) = ([0.0f32; W], [0.0f32; W], [0.0f32; W]);
+    let mut n = 0usize;
+    for y in (step / 2..H).step_by(step) {
+        let row = |d: isize| smooth.row((y as isize + d).clamp(0, H as isize - 1) as usize);
+        second_derivatives(
+            row(-2),
+            row(-1),
+            row(0),
+            row(1),
+            row(2),
+            wide,
+            &mut hxx,
+            &mut hyy,
+            &mut hxy,
+        );
+        let ex_row = excluded.map(|e| e.row(y));
+        for x in (step / 2..W).step_by(step) {
+            if !ex_row.is_some_and(|e| e[x]) && n < MAX_C_SAMPLES {
+                let (l1, l2) = eigen_sorted(hxx[x] * norm, hxy[x] * norm, hyy[x] * norm);
+                samples[n] = l1 * l1 + l2 * l2;
+                n += 1;
+            }
+        }
+    }
+    median_of(&mut samples[..n])
+}
+
+/// The median `S` of the scale's `S²` image `s2` over the pixels not `excluded`, from samples
+/// on the same grid as [`sampled_median_strength`]; 0 when there is none.
 fn median_strength<const W: usize, const H: usize>(
     s2: &ImageF32<W, H>,
     excluded: Option<&Mask<W, H>>,
     samples: &mut [f32; MAX_C_SAMPLES],
 ) -> f32 {
-    // The smallest grid step that keeps the samples within capacity.
-    let mut step = 1usize;
-    while W.div_ceil(step) * H.div_ceil(step) > MAX_C_SAMPLES {
-        step += 1;
-    }
+    let step = sample_step::<W, H>();
     let mut n = 0usize;
     for y in (step / 2..H).step_by(step) {
         let row = s2.row(y);
@@ -567,10 +661,16 @@ fn median_strength<const W: usize, const H: usize>(
             }
         }
     }
-    if n == 0 {
+    median_of(&mut samples[..n])
+}
+
+/// `√` of the median of the `S²` samples; 0 for none.
+fn median_of(samples: &mut [f32]) -> f32 {
+    if samples.is_empty() {
         return 0.0;
     }
-    let (_, m, _) = samples[..n].select_nth_unstable_by(n / 2, f32::total_cmp);
+    let mid = samples.len() / 2;
+    let (_, m, _) = samples.select_nth_unstable_by(mid, f32::total_cmp);
     sqrt_nonneg(*m)
 }
 
