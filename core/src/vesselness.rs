@@ -273,17 +273,32 @@ pub(crate) fn gaussian<const W: usize, const H: usize>(
                 }
             }
         }
-        let (lo, hi) = if interior {
-            (radius, W - radius)
-        } else {
-            (W, W)
-        };
-        for x in (0..lo).chain(hi..W) {
-            let mut acc = 0.0f32;
-            for (j, &k) in kernel.iter().enumerate() {
-                acc += k * srow[reflect(x as isize + j as isize - r, W)];
+        if interior {
+            // The borders from reflected copies of their ends (the same sums, without an index
+            // reflection per tap): `pad[i]` is the pixel at `i − r` (left) or `W − 2r + i`
+            // (right), `i < 3r + 1`.
+            let mut pad = [0.0f32; 3 * MAX_GAUSSIAN_RADIUS + 1];
+            let n = 3 * radius + 1;
+            for (side, start) in [(0usize, -r), (W - radius, W as isize - 2 * r)] {
+                for (i, p) in pad.iter_mut().enumerate().take(n) {
+                    *p = srow[reflect(start + i as isize, W)];
+                }
+                for x in 0..radius {
+                    let mut acc = 0.0f32;
+                    for (&k, &v) in kernel.iter().zip(&pad[x..x + len]) {
+                        acc += k * v;
+                    }
+                    trow[side + x] = acc;
+                }
             }
-            trow[x] = acc;
+        } else {
+            for x in 0..W {
+                let mut acc = 0.0f32;
+                for (j, &k) in kernel.iter().enumerate() {
+                    acc += k * srow[reflect(x as isize + j as isize - r, W)];
+                }
+                trow[x] = acc;
+            }
         }
     }
     // Vertical pass, by symmetric pairs of rows (vectorises over x).

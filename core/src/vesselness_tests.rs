@@ -170,3 +170,45 @@ fn bad_params_and_input() {
     frangi(&img, &p, &mut ws, &mut out).unwrap();
     assert!(out.as_slice().iter().all(|&v| v == 0.0));
 }
+
+/// The separable smoothing equals the direct sum with reflected borders, at every pixel
+/// (the border columns are computed from reflected copies of the row ends).
+#[test]
+fn gaussian_matches_direct_sum() {
+    let mut img = Box::new(ImageF32::<40, 24>::filled(0.0));
+    for (i, v) in img.as_mut_slice().iter_mut().enumerate() {
+        *v = ((i * 7919) % 101) as f32 / 101.0;
+    }
+    let (mut tmp, mut out) = (
+        Box::new(ImageF32::filled(0.0)),
+        Box::new(ImageF32::filled(0.0)),
+    );
+    for (sigma, radius) in [(0.8f32, 3usize), (2.0, 6), (3.5, 11)] {
+        gaussian(&img, sigma, radius, &mut tmp, &mut out);
+        let k: Vec<f32> = (0..=2 * radius)
+            .map(|j| {
+                let d = j as f32 - radius as f32;
+                libm::expf(-0.5 * d * d / (sigma * sigma))
+            })
+            .collect();
+        let sum: f32 = k.iter().sum();
+        for y in 0..24 {
+            for x in 0..40 {
+                let mut acc = 0.0f32;
+                for (jy, &ky) in k.iter().enumerate() {
+                    let yy = reflect(y as isize + jy as isize - radius as isize, 24);
+                    for (jx, &kx) in k.iter().enumerate() {
+                        let xx = reflect(x as isize + jx as isize - radius as isize, 40);
+                        acc += ky * kx * img.get(xx, yy).unwrap();
+                    }
+                }
+                let want = acc / (sum * sum);
+                let got = out.get(x, y).unwrap();
+                assert!(
+                    (got - want).abs() < 1e-5,
+                    "σ {sigma} ({x}, {y}): {got} vs {want}"
+                );
+            }
+        }
+    }
+}
