@@ -1,7 +1,7 @@
 //! Vessel segmentation of an enhanced view behind the [`Segmenter`] trait.
 //!
 //! [`VesselnessSegmenter`] is the model-free path: Frangi vesselness at scales from the expected
-//! vessel widths ([`crate::vesselness`]), multi-level Otsu on the response inside the field of
+//! vessel widths ([`crate::vesselness`], `c` relative to the view's median Hessian strength), multi-level Otsu on the response inside the field of
 //! view, hysteresis between the lowest and highest Otsu threshold, and removal of components
 //! below a size. A network segmenter implements the same trait.
 //!

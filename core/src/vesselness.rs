@@ -5,7 +5,10 @@
 //! normalised by `σ²`, and its eigenvalues `|λ1| ≤ |λ2|` give Frangi's measure
 //! `V = exp(−R_b² / 2β²) · (1 − exp(−S² / 2c²))` with `R_b = |λ1| / |λ2|`, `S² = λ1² + λ2²`,
 //! and `V = 0` where `λ2 > 0` (a dark structure). `c` is half the largest `S` of the scale unless
-//! set, as in scikit-image's `frangi`. The response is the maximum over the scales.
+//! set, as in scikit-image's `frangi`; with [`FrangiParams::c_relative`] it is a multiple of the
+//! scale's median `S` over the view instead (sampled before the scale's pass, bounded below by
+//! [`FrangiParams::c_min`]), so the answer is relative to the view's own background structure.
+//! The response is the maximum over the scales.
 //!
 //! Scales come from the expected vessel widths: a bar of width `w` answers most strongly at
 //! `σ = w / (2√3)`; [`FrangiParams`] spaces the scales geometrically between the narrowest
