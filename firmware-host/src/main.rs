@@ -51,6 +51,10 @@ enum Command {
     EvalEndo(cmd::eval_endo::Args),
     /// Vibration modes of pre-operative models (mass-spring, stiffness from HU): modes.json.
     EndoModes(cmd::endo_modes::Args),
+    /// Label kidney, tumour, artery and vein (visible and occluded) by aligning the models.
+    EndoLabel(cmd::endo_label::Args),
+    /// Evaluate endo-label on simulated scenes: Dice per structure, pose error from offset starts.
+    EvalEndoLabel(cmd::eval_endo_label::Args),
     /// Calibration of a biplane pair from two XA DICOM files or their header dumps.
     XaCalib(cmd::xa_calib::Args),
     /// Distance between a centerline and a reference in another frame, after rigid alignment.
@@ -77,6 +81,8 @@ fn main() {
         Command::EndoCues(args) => cmd::endo_cues::run(&args),
         Command::EvalEndo(args) => cmd::eval_endo::run(&args),
         Command::EndoModes(args) => cmd::endo_modes::run(&args),
+        Command::EndoLabel(args) => cmd::endo_label::run(&args),
+        Command::EvalEndoLabel(args) => cmd::eval_endo_label::run(&args),
         Command::XaCalib(args) => cmd::xa_calib::run(&args),
         Command::CompareCenterlines(args) => cmd::compare_centerlines::run(&args),
     };

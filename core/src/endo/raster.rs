@@ -203,10 +203,32 @@ impl<const W: usize, const H: usize> Silhouette<W, H> {
             let y1 = clampi(libm::floorf(a[1].max(bb[1]).max(c[1])) + 1.0, H).min(b.y1);
             for y in y0..y1 {
                 let py = y as f32;
-                for x in x0..x1 {
+                // Each barycentric weight is linear along the row, `w = k0 + k1·x`: the span
+                // where all three are ≥ 0 bounds the columns visited (a long thin triangle's
+                // box is mostly empty).
+                let k1 = (c[1] - a[1]) * inv;
+                let k0 = (-a[0] * (c[1] - a[1]) - (py - a[1]) * (c[0] - a[0])) * inv;
+                let m1 = -(bb[1] - a[1]) * inv;
+                let m0 = ((bb[0] - a[0]) * (py - a[1]) + (bb[1] - a[1]) * a[0]) * inv;
+                let (mut lo, mut hi) = (x0 as f32, x1 as f32 - 1.0);
+                for (c0, c1) in [(k0, k1), (m0, m1), (1.0 - k0 - m0, -k1 - m1)] {
+                    if c1 > 1e-12 {
+                        lo = lo.max(-c0 / c1 - 1e-3);
+                    } else if c1 < -1e-12 {
+                        hi = hi.min(-c0 / c1 + 1e-3);
+                    } else if c0 < 0.0 {
+                        hi = lo - 1.0;
+                    }
+                }
+                if hi < lo {
+                    continue;
+                }
+                let xs = libm::ceilf(lo).max(x0 as f32) as usize;
+                let xe = (libm::floorf(hi) as usize + 1).min(x1);
+                for x in xs..xe {
                     let px = x as f32;
-                    let w1 = ((px - a[0]) * (c[1] - a[1]) - (py - a[1]) * (c[0] - a[0])) * inv;
-                    let w2 = ((bb[0] - a[0]) * (py - a[1]) - (bb[1] - a[1]) * (px - a[0])) * inv;
+                    let w1 = k0 + k1 * px;
+                    let w2 = m0 + m1 * px;
                     let w0 = 1.0 - w1 - w2;
                     if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
                         continue;
@@ -231,67 +253,83 @@ impl<const W: usize, const H: usize> Silhouette<W, H> {
     fn distance_map(&mut self) {
         const DIAG: f32 = core::f32::consts::SQRT_2;
         const FAR: f32 = 1e9;
+        #[inline(always)]
+        fn min2(a: f32, b: f32) -> f32 {
+            if b < a {
+                b
+            } else {
+                a
+            }
+        }
         let b = self.bbox;
+        let (x0, x1) = (b.x0, b.x1);
         let mut area = 0;
         for y in b.y0..b.y1 {
-            for x in b.x0..b.x1 {
-                let inn = self.inside(x, y);
+            let row = &self.face.row(y)[x0..x1];
+            let up = (y > b.y0).then(|| &self.face.row(y - 1)[x0..x1]);
+            let dn = (y + 1 < b.y1).then(|| &self.face.row(y + 1)[x0..x1]);
+            let out = &mut self.sdm.row_mut(y)[x0..x1];
+            let n = row.len();
+            for i in 0..n {
+                let inn = row[i] != 0;
                 area += inn as usize;
-                let mut edge = false;
-                if x > b.x0 && self.inside(x - 1, y) != inn
-                    || x + 1 < b.x1 && self.inside(x + 1, y) != inn
-                    || y > b.y0 && self.inside(x, y - 1) != inn
-                    || y + 1 < b.y1 && self.inside(x, y + 1) != inn
-                {
-                    edge = true;
-                }
-                self.sdm.row_mut(y)[x] = if edge { 0.5 } else { FAR };
+                let edge = (i > 0 && (row[i - 1] != 0) != inn)
+                    || (i + 1 < n && (row[i + 1] != 0) != inn)
+                    || up.is_some_and(|u| (u[i] != 0) != inn)
+                    || dn.is_some_and(|d| (d[i] != 0) != inn);
+                out[i] = if edge { 0.5 } else { FAR };
             }
         }
         self.area = area;
+        let n = x1 - x0;
         for y in b.y0..b.y1 {
-            for x in b.x0..b.x1 {
-                let mut d = self.sdm.row(y)[x];
-                if x > b.x0 {
-                    d = d.min(self.sdm.row(y)[x - 1] + 1.0);
+            let (above, here) = self.sdm.rows_mut().split_at_mut(y);
+            let cur = &mut here[0][x0..x1];
+            let prev = (y > b.y0).then(|| &above[y - 1][x0..x1]);
+            for i in 0..n {
+                let mut d = cur[i];
+                if i > 0 {
+                    d = min2(d, cur[i - 1] + 1.0);
                 }
-                if y > b.y0 {
-                    let up = self.sdm.row(y - 1);
-                    d = d.min(up[x] + 1.0);
-                    if x > b.x0 {
-                        d = d.min(up[x - 1] + DIAG);
+                if let Some(u) = prev {
+                    d = min2(d, u[i] + 1.0);
+                    if i > 0 {
+                        d = min2(d, u[i - 1] + DIAG);
                     }
-                    if x + 1 < b.x1 {
-                        d = d.min(up[x + 1] + DIAG);
+                    if i + 1 < n {
+                        d = min2(d, u[i + 1] + DIAG);
                     }
                 }
-                self.sdm.row_mut(y)[x] = d;
+                cur[i] = d;
             }
         }
         for y in (b.y0..b.y1).rev() {
-            for x in (b.x0..b.x1).rev() {
-                let mut d = self.sdm.row(y)[x];
-                if x + 1 < b.x1 {
-                    d = d.min(self.sdm.row(y)[x + 1] + 1.0);
+            let (here, below) = self.sdm.rows_mut().split_at_mut(y + 1);
+            let cur = &mut here[y][x0..x1];
+            let next = (y + 1 < b.y1).then(|| &below[0][x0..x1]);
+            for i in (0..n).rev() {
+                let mut d = cur[i];
+                if i + 1 < n {
+                    d = min2(d, cur[i + 1] + 1.0);
                 }
-                if y + 1 < b.y1 {
-                    let dn = self.sdm.row(y + 1);
-                    d = d.min(dn[x] + 1.0);
-                    if x > b.x0 {
-                        d = d.min(dn[x - 1] + DIAG);
+                if let Some(dn) = next {
+                    d = min2(d, dn[i] + 1.0);
+                    if i > 0 {
+                        d = min2(d, dn[i - 1] + DIAG);
                     }
-                    if x + 1 < b.x1 {
-                        d = d.min(dn[x + 1] + DIAG);
+                    if i + 1 < n {
+                        d = min2(d, dn[i + 1] + DIAG);
                     }
                 }
-                self.sdm.row_mut(y)[x] = d;
+                cur[i] = d;
             }
         }
         for y in b.y0..b.y1 {
-            for x in b.x0..b.x1 {
-                if !self.inside(x, y) {
-                    let d = self.sdm.row(y)[x];
-                    self.sdm.row_mut(y)[x] = -d;
+            let f = &self.face.row(y)[x0..x1];
+            let out = &mut self.sdm.row_mut(y)[x0..x1];
+            for (d, &fc) in out.iter_mut().zip(f) {
+                if fc == 0 {
+                    *d = -*d;
                 }
             }
         }
