@@ -313,12 +313,37 @@ pub fn cue_args(scene: &Path, out: &Path, no_pulsation: bool) -> CueArgs {
     }
 }
 
+/// Refuses an initial pose that puts the kidney model behind the camera or outside the frame,
+/// before any cue is computed.
+pub fn check_in_view(scene: &SceneDir, models: &LoadedModels, init: &Pose) -> CliResult {
+    let k = scene.intrinsics;
+    let (sx, sy) = (W as f32 / k.width as f32, H as f32 / k.height as f32);
+    let cam = Camera::reference(
+        k.fx * sx,
+        k.fy * sy,
+        (k.cx + 0.5) * sx - 0.5,
+        (k.cy + 0.5) * sy - 0.5,
+    );
+    let st = AlignState::rigid(*init);
+    let seen = labels_of(&models.models, &st, &cam)
+        .map(|(l, _)| l.as_slice().contains(&1))
+        .unwrap_or(false);
+    if !seen {
+        return Err(cli_err(
+            "init_pose.json puts the kidney model out of view (or behind the camera): give a \
+             rough pose whose projection meets the kidney",
+        ));
+    }
+    Ok(())
+}
+
 /// Runs the command.
 pub fn run(args: &Args) -> CliResult {
     let t0 = std::time::Instant::now();
     let scene = SceneDir::open(&args.scene)?;
     let models = load_models(&args.scene.join("models"))?;
     let init = read_pose(&args.scene.join("init_pose.json"))?;
+    check_in_view(&scene, &models, &init)?;
     let cues = compute_endo(&scene, &cue_args(&args.scene, &args.out, args.no_pulsation))?;
     let left = view_cues(&scene, &cues, None);
     let mut views = vec![&left];
@@ -393,3 +418,7 @@ pub fn run(args: &Args) -> CliResult {
     }
     Ok(())
 }
+
+#[cfg(test)]
+#[path = "endo_label_tests.rs"]
+mod tests;
