@@ -49,6 +49,9 @@ pub struct Args {
     /// Paper B's region term instead of the log-odds.
     #[arg(long)]
     pub paper_region: bool,
+    /// Sum the energy over both views of stereo scenes (SCENE/right/, SCENE/stereo.json).
+    #[arg(long)]
+    pub stereo: bool,
     /// Steps per coarse-to-fine level.
     #[arg(long, default_value_t = 60)]
     pub iterations: usize,
@@ -128,6 +131,17 @@ pub fn run(args: &Args) -> CliResult {
         let init = read_pose(&dir.join("init_pose.json"))?;
         let cues = super::endo_cues::compute_endo(&scene, &cue_args(dir, dir, false))?;
         let view = view_cues(&scene, &cues, None);
+        let right = if args.stereo {
+            let rdir = dir.join("right");
+            let rscene = SceneDir::open(&rdir)?;
+            let ext = read_pose(&dir.join("stereo.json"))?;
+            let rc = super::endo_cues::compute_endo(&rscene, &cue_args(&rdir, &rdir, false))?;
+            Some(view_cues(&rscene, &rc, Some(ext)))
+        } else {
+            None
+        };
+        let mut views = vec![&view];
+        views.extend(right.as_ref());
         let gt = image::open(dir.join("labels_gt.png"))
             .map_err(|e| cli_err(format!("{}: {e}", dir.display())))?
             .to_luma8();
@@ -142,7 +156,7 @@ pub fn run(args: &Args) -> CliResult {
         let cue_s = t0.elapsed().as_secs_f64();
         for (name, start) in &starts {
             let t1 = std::time::Instant::now();
-            let r = run_alignment(&models, &[&view], start, &p, &mut ws);
+            let r = run_alignment(&models, &views, start, &p, &mut ws);
             let (st, rep, ms) = match r {
                 Ok(v) => v,
                 Err(e) => {

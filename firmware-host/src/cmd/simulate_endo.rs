@@ -45,6 +45,10 @@ pub struct Args {
     /// No smoke.
     #[arg(long)]
     pub no_smoke: bool,
+    /// Also a second, calibrated view: the same clip seen from a camera this many millimetres
+    /// to the right, written as OUT/right/ (a scene folder) with OUT/stereo.json (left → right).
+    #[arg(long)]
+    pub stereo_mm: Option<f32>,
     /// Output folder (created if needed).
     #[arg(long)]
     pub out: PathBuf,
@@ -79,6 +83,24 @@ pub fn run(args: &Args) -> CliResult {
     let info = scene.write(&args.out).map_err(cli_err)?;
     // The pre-operative models' vibration modes, saved with them.
     super::endo_modes::solve(&args.out.join("models"), &Default::default())?;
+    if let Some(b) = args.stereo_mm {
+        if !(b.is_finite() && b > 0.0 && b < 100.0) {
+            return Err(cli_err("--stereo-mm takes a baseline in (0, 100) mm"));
+        }
+        // The right camera sits b mm along the left camera's x axis: x_right = x_left - (b,0,0).
+        let mut right = EndoScene::new(args.params()?).map_err(cli_err)?;
+        right.anatomy.trans[0] -= b;
+        right.write(&args.out.join("right")).map_err(cli_err)?;
+        let p = args.out.join("stereo.json");
+        std::fs::write(
+            &p,
+            format!(
+                "{{\"R\": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], \"t\": [{}, 0, 0]}}\n",
+                -b
+            ),
+        )
+        .map_err(|e| cli_err(format!("cannot write {}: {e}", p.display())))?;
+    }
     println!(
         "{}: {} frames {}x{} at {} fps, heart {:.0} bpm, breathing {:.0}/min, artery {:.2} px, \
          vein {:.2} px ({:.1} s)",
