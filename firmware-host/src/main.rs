@@ -37,6 +37,8 @@ enum Command {
     Segment(cmd::segment::Args),
     /// Evaluate the segmentation (Dice, ACC, JS) on real angiograms and simulated cases.
     EvalSeg(cmd::eval_seg::Args),
+    /// Paper A's Table 2 on our data: ACC, F1, JS, AUC and time per view of the trained networks.
+    Table2(cmd::table2::Args),
     /// Compare simulated coronary angiograms with real ones (side-by-side PNG and statistics).
     SimRealism(cmd::sim_realism::Args),
     /// Skeleton and skeleton graph of one view (or mask): mask, skeleton, overlay and paths.
@@ -49,6 +51,8 @@ enum Command {
     EndoCues(cmd::endo_cues::Args),
     /// Evaluate the endoscopic cues on simulated scenes: AUC of P_v, forest pixel accuracy.
     EvalEndo(cmd::eval_endo::Args),
+    /// Vibration modes of pre-operative models (mass-spring, stiffness from HU): modes.json.
+    EndoModes(cmd::endo_modes::Args),
     /// Calibration of a biplane pair from two XA DICOM files or their header dumps.
     XaCalib(cmd::xa_calib::Args),
     /// Distance between a centerline and a reference in another frame, after rigid alignment.
@@ -68,12 +72,14 @@ fn main() {
         Command::Serve(args) => cmd::serve::run(&args),
         Command::Segment(args) => cmd::segment::run(&args),
         Command::EvalSeg(args) => cmd::eval_seg::run(&args),
+        Command::Table2(args) => cmd::table2::run(&args),
         Command::SimRealism(args) => cmd::sim_realism::run(&args),
         Command::Skeleton(args) => cmd::skeleton::run(&args),
         Command::EndoPulse(args) => cmd::endo_pulse::run(&args),
         Command::SimulateEndo(args) => cmd::simulate_endo::run(&args),
         Command::EndoCues(args) => cmd::endo_cues::run(&args),
         Command::EvalEndo(args) => cmd::eval_endo::run(&args),
+        Command::EndoModes(args) => cmd::endo_modes::run(&args),
         Command::XaCalib(args) => cmd::xa_calib::run(&args),
         Command::CompareCenterlines(args) => cmd::compare_centerlines::run(&args),
     };

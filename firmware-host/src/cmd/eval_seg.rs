@@ -46,6 +46,12 @@ pub struct Tune {
     /// Frangi c (0: half the largest Hessian norm per scale).
     #[arg(long)]
     pub c: Option<f32>,
+    /// Frangi c relative to the view's median Hessian strength per scale (0: the fixed c).
+    #[arg(long)]
+    pub c_relative: Option<f32>,
+    /// Lower bound of the relative c.
+    #[arg(long)]
+    pub c_min: Option<f32>,
     /// Off-centre penalty kappa (0: off).
     #[arg(long)]
     pub kappa: Option<f32>,
@@ -93,6 +99,8 @@ impl Tune {
         f.scales = self.scales.unwrap_or(f.scales);
         f.beta = self.beta.unwrap_or(f.beta);
         f.c = self.c.unwrap_or(f.c);
+        f.c_relative = self.c_relative.unwrap_or(f.c_relative);
+        f.c_min = self.c_min.unwrap_or(f.c_min);
         f.kappa = self.kappa.unwrap_or(f.kappa);
         let s = &mut chain.segment;
         s.classes = self.classes.unwrap_or(s.classes);
@@ -384,11 +392,24 @@ pub fn run(args: &Args) -> CliResult {
     args.tune.apply(&mut chain);
     if let Some(dir) = &args.real {
         let s = evaluate_real(&mut chain, dir, args.verbose)?;
+        if s.n == 0 {
+            return Err(cli_err(format!(
+                "no angiogram N.png with its mask N_gt.png in {}",
+                dir.display()
+            )));
+        }
         print_summary("real", &s);
     }
     if let Some(dir) = &args.cases {
         let fixed = args.tune.min_width.is_some() || args.tune.max_width.is_some();
-        for (kind, s) in evaluate_cases(&mut chain, dir, args.verbose, fixed)? {
+        let by_kind = evaluate_cases(&mut chain, dir, args.verbose, fixed)?;
+        if by_kind.is_empty() {
+            return Err(cli_err(format!(
+                "no simulated case folders in {}",
+                dir.display()
+            )));
+        }
+        for (kind, s) in by_kind {
             print_summary(&kind, &s);
         }
     }
