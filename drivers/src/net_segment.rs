@@ -94,13 +94,14 @@ impl Default for NetParams {
     }
 }
 
-/// Where ONNX Runtime is looked for: `ORT_DYLIB_PATH` if set, else the newest
+/// Where ONNX Runtime is looked for: `ORT_DYLIB_PATH` if it names a file, else the newest
 /// `venv/lib/python3*/site-packages/onnxruntime/capi/libonnxruntime.so.*` under the current
 /// folder or any folder above the running program (the repository's `./venv` from
-/// `tools/setup.sh`). `None` when none exists.
+/// `tools/setup.sh`, whatever its Python version). `None` when none exists.
 pub fn find_runtime() -> Option<PathBuf> {
-    if let Some(p) = std::env::var_os(RUNTIME_ENV) {
-        return Some(PathBuf::from(p));
+    let named = std::env::var_os(RUNTIME_ENV).map(PathBuf::from);
+    if let Some(p) = named.as_ref().filter(|p| p.is_file()) {
+        return Some(p.clone());
     }
     let mut roots: Vec<PathBuf> = Vec::new();
     if let Ok(cwd) = std::env::current_dir() {
@@ -109,7 +110,11 @@ pub fn find_runtime() -> Option<PathBuf> {
     if let Ok(exe) = std::env::current_exe() {
         roots.extend(exe.ancestors().skip(1).map(Path::to_path_buf));
     }
-    roots.iter().find_map(|r| runtime_in_venv(&r.join("venv")))
+    // A named file that is missing is reported as such when nothing else is found.
+    roots
+        .iter()
+        .find_map(|r| runtime_in_venv(&r.join("venv")))
+        .or(named)
 }
 
 fn runtime_in_venv(venv: &Path) -> Option<PathBuf> {
@@ -169,6 +174,8 @@ pub struct OrtSegmenter<const W: usize, const H: usize> {
     pub outside_fov: Box<Mask<W, H>>,
     /// The vessel probability of the last view.
     pub probability: Box<ImageF32<W, H>>,
+    /// Wall-clock time of the last view's inference (quantisation, network, sigmoid).
+    pub last_inference: std::time::Duration,
     session: Session,
     input: Tensor<f32>,
     options: RunOptions<HasSelectedOutputs>,
@@ -231,6 +238,7 @@ impl<const W: usize, const H: usize> OrtSegmenter<W, H> {
             params,
             outside_fov: boxed_zeroed(),
             probability: boxed_zeroed(),
+            last_inference: std::time::Duration::ZERO,
             session,
             input,
             options,
@@ -282,12 +290,15 @@ impl<const W: usize, const H: usize> OrtSegmenter<W, H> {
         if enhanced.as_slice().iter().any(|v| !v.is_finite()) {
             return Err(SegmentError::NonFinite);
         }
+        let t0 = std::time::Instant::now();
         let (_, data) = self.input.extract_tensor_mut();
         for (d, &v) in data.iter_mut().zip(enhanced.as_slice()) {
             *d = (v.clamp(0.0, 1.0) * 255.0).round() / 255.0;
         }
         // The session was checked to run at build time; a failure now is the runtime's.
-        self.infer().map_err(|_| SegmentError::Backend)
+        let r = self.infer().map_err(|_| SegmentError::Backend);
+        self.last_inference = t0.elapsed();
+        r
     }
 }
 

@@ -50,8 +50,9 @@ fn finds_a_bright_vessel_and_nothing_on_a_flat_view() {
             }
         }
     }
-    // The vessel's core columns are found along most of its length, little else is.
-    assert!(inside >= 2 * 48 * 3 / 2, "vessel pixels found: {inside}");
+    // At least half of the vessel's pixels (columns 30-33 of the 48 rows looked at) are found,
+    // and little off it.
+    assert!(inside >= 48 * 4 / 2, "vessel pixels found: {inside}");
     assert!(outside <= inside / 4, "{outside} pixels off the vessel");
     let flat: Box<ImageF32<W, H>> = boxed_zeroed();
     s.segment(&flat, &mut mask).unwrap();

@@ -1,7 +1,8 @@
 //! `vesselnav table2 --models DIR [--cases DIR] [--real DIR]`: paper A's Table 2 on our data.
 //! ACC, F1 (Dice), JS (Jaccard), AUC and network time per view for U-Net, MultiResUNet and the
 //! lightweight MultiResUNet, each trained with and without de-haze
-//! (`DIR/{unet,multiresunet,lightweight}_{dehaze,plain}.onnx`, from tools/train/train_all.sh),
+//! (`DIR/{unet,multiresunet,lightweight}_{dehaze,plain}.onnx`, from tools/train/train_all.sh,
+//! and the bundled model trained longer, `DIR/lightweight.onnx`),
 //! and the model-free vesselness segmenter for reference; on held-out simulator views and on the
 //! real validation angiograms (31-40 of the 40; 1-30 are the networks' training split).
 //!
@@ -15,7 +16,6 @@ use super::segment::Chain2d;
 use crate::error::{cli_err, CliResult};
 use crate::imageio::{mask_to_size, read_mask, resample, GrayImage};
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 use vesselnav_core::config::{PIPELINE_HEIGHT as PH, PIPELINE_WIDTH as PW};
 use vesselnav_drivers::net_segment::NetParams;
 use vesselnav_hal_sim::phantom::case::{generate, CaseParams};
@@ -97,12 +97,8 @@ fn evaluate(
     net_us: &mut u128,
 ) -> CliResult<ViewResult> {
     chain.run(view)?;
-    if let Some(net) = &mut chain.net {
-        // Inference alone, timed on the enhanced view the chain just made.
-        let t0 = Instant::now();
-        net.predict(&chain.enhanced)
-            .map_err(|e| cli_err(format!("network: {e}")))?;
-        *net_us += t0.elapsed().as_micros();
+    if let Some(net) = &chain.net {
+        *net_us += net.last_inference.as_micros();
     }
     let (w, h) = (view.width, view.height);
     let result: Vec<bool> = mask_to_size(&chain.mask, w, h)
@@ -242,14 +238,16 @@ fn run_set(chain: &mut Chain2d, set: &ViewSet) -> CliResult<Row> {
     Ok(r)
 }
 
-/// The models of the table, in order: (name, file stem, de-haze).
-pub const MODELS: [(&str, &str, bool); 6] = [
+/// The models of the table, in order: (name, file stem, de-haze). The first six have equal
+/// short budgets per architecture; `lightweight.onnx` is the bundled model (longer training).
+pub const MODELS: [(&str, &str, bool); 7] = [
     ("U-Net", "unet_plain", false),
     ("U-Net", "unet_dehaze", true),
     ("MultiResUNet", "multiresunet_plain", false),
     ("MultiResUNet", "multiresunet_dehaze", true),
     ("lightweight", "lightweight_plain", false),
     ("lightweight", "lightweight_dehaze", true),
+    ("lightweight (bundled model)", "lightweight", true),
 ];
 
 fn fmt_row(model: &str, dehaze: bool, sets: &[(&str, Row)]) -> String {
