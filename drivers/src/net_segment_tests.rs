@@ -154,3 +154,28 @@ fn finds_the_newest_runtime_in_a_venv() {
     );
     std::fs::remove_dir_all(&root).unwrap();
 }
+
+#[test]
+fn matches_python_onnxruntime_on_the_bundled_model() {
+    // tools/train/fixture_net.py: the same view through Python's onnxruntime.
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/net_reference.json"),
+    )
+    .unwrap();
+    let r: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let mut s = segmenter();
+    s.predict(&vessel_view()).unwrap();
+    let p = s.probability.as_slice();
+    let mean = p.iter().map(|&v| v as f64).sum::<f64>() / p.len() as f64;
+    let want = r["mean_probability"].as_f64().unwrap();
+    assert!((mean - want).abs() < 1e-5, "mean {mean} vs {want}");
+    for s in r["samples"].as_array().unwrap() {
+        let (y, x) = (
+            s[0].as_u64().unwrap() as usize,
+            s[1].as_u64().unwrap() as usize,
+        );
+        let want = s[2].as_f64().unwrap();
+        let got = p[y * W + x] as f64;
+        assert!((got - want).abs() < 1e-5, "({y}, {x}): {got} vs {want}");
+    }
+}

@@ -149,6 +149,9 @@ def main():
     ap.add_argument("--threads", type=int, default=1,
                     help="torch threads (1: on a shared machine more threads only contend)")
     ap.add_argument("--init", help="start from this state dict (.pt)")
+    ap.add_argument("--no-final-eval", action="store_true",
+                    help="skip the closing Dice check (slow for the big baselines on a CPU; "
+                         "vesselnav table2 measures every model anyway)")
     ap.add_argument("--out", required=True, help="ONNX file; the state dict goes next to it")
     args = ap.parse_args()
 
@@ -213,9 +216,10 @@ def main():
 
     net.eval()
     final = {"arch": args.arch, "input": args.input, "steps": step, "minutes": args.minutes,
-             "seed": args.seed, "dice_heldout": dice_of(net, hx, hy),
-             "dice_real_val": dice_of(net, vx, vy),
-             "params": sum(p.numel() for p in net.parameters())}
+             "seed": args.seed, "params": sum(p.numel() for p in net.parameters())}
+    if not args.no_final_eval:
+        final["dice_heldout"] = dice_of(net, hx, hy)
+        final["dice_real_val"] = dice_of(net, vx, vy)
     print(json.dumps(final), flush=True)
     base = os.path.splitext(args.out)[0]
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)

@@ -19,9 +19,12 @@ t() { "$PY" tools/train/train.py --data "$DATA" "$@"; }
 [ -f "$OUT/lightweight_dehaze.onnx" ] || t --arch lightweight --input dehaze --minutes "$LIGHT" --out "$OUT/lightweight_dehaze.onnx"
 [ -f "$OUT/lightweight.onnx" ] || t --arch lightweight --input dehaze --minutes "$MAIN" --init "$OUT/lightweight_dehaze.pt" --lr 1e-3 --seed 7 --out "$OUT/lightweight.onnx" &
 [ -f "$OUT/lightweight_plain.onnx" ] || t --arch lightweight --input plain --minutes "$LIGHT" --out "$OUT/lightweight_plain.onnx"
-for arch in unet multiresunet; do
-    for input in dehaze plain; do
-        [ -f "$OUT/${arch}_$input.onnx" ] || t --arch $arch --input $input --minutes "$SHORT" --out "$OUT/${arch}_$input.onnx"
-    done
+for input in dehaze plain; do
+    [ -f "$OUT/unet_$input.onnx" ] || t --arch unet --input $input --minutes "$SHORT" --out "$OUT/unet_$input.onnx"
+done
+wait
+# The full MultiResUNet's two runs side by side (one thread each), without the closing check.
+for input in dehaze plain; do
+    [ -f "$OUT/multiresunet_$input.onnx" ] || t --arch multiresunet --input $input --minutes "$SHORT" --no-final-eval --out "$OUT/multiresunet_$input.onnx" &
 done
 wait
