@@ -5,10 +5,13 @@
 pub mod align;
 pub mod centerline;
 pub mod cmd;
+pub mod endo_models;
+pub mod endo_modes;
 pub mod endo_scene;
 pub mod error;
 pub mod export;
 pub mod export_read;
+pub mod fuzzing;
 pub mod imageio;
 pub mod net;
 pub mod plot;
