@@ -38,15 +38,9 @@ pub const GW: usize = W / 2;
 /// Height of the alignment grid.
 pub const GH: usize = H / 2;
 
-/// Arguments of `endo-label`.
+/// The alignment options that `endo-label` and `eval-endo-label` share.
 #[derive(clap::Args, Debug, Clone)]
-pub struct Args {
-    /// Scene folder (frames/, intrinsics.json, seeds.json, models/, init_pose.json).
-    #[arg(long)]
-    pub scene: PathBuf,
-    /// Output folder (created if needed).
-    #[arg(long)]
-    pub out: PathBuf,
+pub struct AlignArgs {
     /// Keep the models rigid (no vibration modes).
     #[arg(long)]
     pub rigid: bool,
@@ -59,6 +53,20 @@ pub struct Args {
     /// Steps per coarse-to-fine level.
     #[arg(long, default_value_t = 60)]
     pub iterations: usize,
+}
+
+/// Arguments of `endo-label`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct Args {
+    /// Scene folder (frames/, intrinsics.json, seeds.json, models/, init_pose.json).
+    #[arg(long)]
+    pub scene: PathBuf,
+    /// Output folder (created if needed).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// How the models are aligned.
+    #[command(flatten)]
+    pub align: AlignArgs,
     /// Appearance only (no pulsation cue: vessels are then placed by the other structures).
     #[arg(long)]
     pub no_pulsation: bool,
@@ -198,15 +206,15 @@ fn probabilities<'a>(
 }
 
 /// Alignment parameters from the arguments.
-pub fn params(rigid: bool, paper_region: bool, iterations: usize) -> AlignParams {
+pub fn params(a: &AlignArgs) -> AlignParams {
     AlignParams {
-        deform: !rigid,
-        region: if paper_region {
+        deform: !a.rigid,
+        region: if a.paper_region {
             RegionTerm::PaperLog
         } else {
             RegionTerm::LogOdds
         },
-        max_iterations: iterations,
+        max_iterations: a.iterations,
         ..AlignParams::new()
     }
 }
@@ -348,7 +356,7 @@ pub fn run(args: &Args) -> CliResult {
     let left = view_cues(&scene, &cues, None);
     let mut views = vec![&left];
     let right_cues;
-    if args.stereo {
+    if args.align.stereo {
         let rdir = args.scene.join("right");
         let rscene = SceneDir::open(&rdir)?;
         let ext = read_pose(&args.scene.join("stereo.json"))?;
@@ -356,7 +364,7 @@ pub fn run(args: &Args) -> CliResult {
         right_cues = view_cues(&rscene, &rc, Some(ext));
         views.push(&right_cues);
     }
-    let p = params(args.rigid, args.paper_region, args.iterations);
+    let p = params(&args.align);
     let mut ws: Box<AlignWorkspace<GW, GH>> = boxed_zeroed();
     let (st, rep, ms) = run_alignment(&models, &views, &init, &p, &mut ws)?;
     let (labels, front) = labels_of(&models.models, &st, &left.camera_full)?;

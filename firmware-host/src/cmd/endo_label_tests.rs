@@ -22,10 +22,12 @@ fn err_of(dir: &Path) -> String {
     let a = Args {
         scene: dir.to_path_buf(),
         out: dir.join("out"),
-        rigid: false,
-        paper_region: false,
-        stereo: false,
-        iterations: 5,
+        align: AlignArgs {
+            rigid: false,
+            paper_region: false,
+            stereo: false,
+            iterations: 5,
+        },
         no_pulsation: true,
     };
     run(&a).expect_err("must fail").0

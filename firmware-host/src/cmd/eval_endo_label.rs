@@ -10,7 +10,8 @@
 //! translation error under `--reach-mm`.
 
 use super::endo_label::{
-    cue_args, labels_of, load_models, params, read_pose, run_alignment, view_cues, GH, GW,
+    cue_args, labels_of, load_models, params, read_pose, run_alignment, view_cues, AlignArgs, GH,
+    GW,
 };
 use crate::endo_scene::SceneDir;
 use crate::error::{cli_err, CliResult};
@@ -43,18 +44,9 @@ pub struct Args {
     /// ... and this translation error, mm.
     #[arg(long, default_value_t = 5.0)]
     pub reach_mm: f32,
-    /// Keep the models rigid.
-    #[arg(long)]
-    pub rigid: bool,
-    /// Paper B's region term instead of the log-odds.
-    #[arg(long)]
-    pub paper_region: bool,
-    /// Sum the energy over both views of stereo scenes (SCENE/right/, SCENE/stereo.json).
-    #[arg(long)]
-    pub stereo: bool,
-    /// Steps per coarse-to-fine level.
-    #[arg(long, default_value_t = 60)]
-    pub iterations: usize,
+    /// How the models are aligned (as in `endo-label`).
+    #[command(flatten)]
+    pub align: AlignArgs,
 }
 
 /// Dice of `want` labels between two label images.
@@ -115,7 +107,7 @@ pub fn run(args: &Args) -> CliResult {
             args.scenes.display()
         )));
     }
-    let p = params(args.rigid, args.paper_region, args.iterations);
+    let p = params(&args.align);
     let mut ws: Box<AlignWorkspace<GW, GH>> = boxed_zeroed();
     let mut rng = Rng::stream(args.seed, 0x6576_616c);
     println!(
@@ -131,7 +123,7 @@ pub fn run(args: &Args) -> CliResult {
         let init = read_pose(&dir.join("init_pose.json"))?;
         let cues = super::endo_cues::compute_endo(&scene, &cue_args(dir, dir, false))?;
         let view = view_cues(&scene, &cues, None);
-        let right = if args.stereo {
+        let right = if args.align.stereo {
             let rdir = dir.join("right");
             let rscene = SceneDir::open(&rdir)?;
             let ext = read_pose(&dir.join("stereo.json"))?;

@@ -223,6 +223,17 @@ pub fn evaluate_view(
     use_fov: bool,
 ) -> CliResult<Confusion> {
     chain.run(view)?;
+    let (result, valid) = masks_at_view_size(chain, view, use_fov);
+    Ok(Confusion::count(&result, truth, valid.as_deref()))
+}
+
+/// The last run's vessel mask at `view`'s size, and (when `use_fov`) the pixels inside the
+/// field of view there.
+pub fn masks_at_view_size(
+    chain: &Chain2d,
+    view: &GrayImage,
+    use_fov: bool,
+) -> (Vec<bool>, Option<Vec<bool>>) {
     let (w, h) = (view.width, view.height);
     let result: Vec<bool> = mask_to_size(&chain.mask, w, h)
         .iter()
@@ -234,7 +245,7 @@ pub fn evaluate_view(
             .map(|&v| v == 0)
             .collect()
     });
-    Ok(Confusion::count(&result, truth, valid.as_deref()))
+    (result, valid)
 }
 
 fn read_truth(path: &Path, w: usize, h: usize) -> CliResult<Vec<bool>> {

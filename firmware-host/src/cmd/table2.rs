@@ -11,10 +11,10 @@
 //! angiograms, inside the circular field of view. Time is the network's inference alone
 //! (quantisation, ONNX Runtime on one thread, sigmoid), wall clock per 256×256 view.
 
-use super::eval_seg::Confusion;
+use super::eval_seg::{masks_at_view_size, Confusion};
 use super::segment::Chain2d;
 use crate::error::{cli_err, CliResult};
-use crate::imageio::{mask_to_size, read_mask, resample, GrayImage};
+use crate::imageio::{read_mask, resample, GrayImage};
 use std::path::{Path, PathBuf};
 use vesselnav_core::config::{PIPELINE_HEIGHT as PH, PIPELINE_WIDTH as PW};
 use vesselnav_drivers::net_segment::NetParams;
@@ -101,16 +101,7 @@ fn evaluate(
         *net_us += net.last_inference.as_micros();
     }
     let (w, h) = (view.width, view.height);
-    let result: Vec<bool> = mask_to_size(&chain.mask, w, h)
-        .iter()
-        .map(|&v| v > 0)
-        .collect();
-    let valid: Option<Vec<bool>> = use_fov.then(|| {
-        mask_to_size(chain.outside_fov(), w, h)
-            .iter()
-            .map(|&v| v == 0)
-            .collect()
-    });
+    let (result, valid) = masks_at_view_size(chain, view, use_fov);
     let scores = match &chain.net {
         Some(net) => net.probability.as_slice().to_vec(),
         None => chain.vesselness_response().as_slice().to_vec(),
