@@ -14,6 +14,7 @@
 pub mod dump;
 pub mod geometry;
 pub mod pair;
+mod prescan;
 pub mod write;
 
 use crate::imageio::GrayImage;
@@ -261,6 +262,13 @@ impl Header<'_> {
 /// given column order, with its geometry.
 pub fn read_frame(path: &Path, frame: usize, order: ColumnOrder) -> Result<XaFrame, XaError> {
     let file = path.display().to_string();
+    // A file that cannot be read is the parser's to report, with its usual message.
+    if let Ok(bytes) = std::fs::read(path) {
+        prescan::check_lengths(&bytes).map_err(|message| XaError::NotDicom {
+            file: file.clone(),
+            message,
+        })?;
+    }
     let obj = dicom_object::open_file(path).map_err(|e| XaError::NotDicom {
         file: file.clone(),
         message: one_line(&e),
