@@ -53,16 +53,19 @@ impl Scan<'_> {
         }
     }
 
-    fn fits(&self, tag: (u16, u16), len: u32) -> Result<(), String> {
+    fn fits(&self, what: &str, len: u32) -> Result<(), String> {
         let left = self.b.len() - self.pos;
         if len as usize > left {
             return Err(format!(
-                "element ({:04X},{:04X}) declares {len} bytes but the file has only {left} left",
-                tag.0, tag.1
+                "truncated: {what} declares {len} bytes but the file has only {left} left"
             ));
         }
         Ok(())
     }
+}
+
+fn element(tag: (u16, u16)) -> String {
+    format!("element ({:04X},{:04X})", tag.0, tag.1)
 }
 
 /// Where the file meta group starts: after the 128-byte preamble and `DICM`, or after a bare
@@ -101,7 +104,7 @@ pub fn check_lengths(bytes: &[u8]) -> Result<(), String> {
         if len == UNDEFINED {
             return Ok(());
         }
-        s.fits(tag, len)?;
+        s.fits(&element(tag), len)?;
         if tag.1 == 0x0010 {
             let v = &bytes[s.pos..s.pos + len as usize];
             ts = String::from_utf8_lossy(v)
@@ -168,7 +171,12 @@ fn data_set(s: &mut Scan, enc: Encoding) -> Result<(), String> {
             s.pos += 8;
             match tag.1 {
                 0xE000 if len != UNDEFINED => {
-                    s.fits(tag, len)?;
+                    let what = if in_fragments {
+                        "a fragment of the pixel data (7FE0,0010)"
+                    } else {
+                        "a sequence item"
+                    };
+                    s.fits(what, len)?;
                     if in_fragments {
                         s.pos += len as usize;
                     }
@@ -193,7 +201,7 @@ fn data_set(s: &mut Scan, enc: Encoding) -> Result<(), String> {
         }
         let sequence = is_sequence(s, tag, enc);
         s.pos += header;
-        s.fits(tag, len)?;
+        s.fits(&element(tag), len)?;
         if !sequence {
             s.pos += len as usize;
         }
@@ -243,7 +251,10 @@ mod tests {
         let mut data = NAME.to_vec();
         data.extend_from_slice(&[0x09, 0x00, 0x10, 0x00, b'O', b'B', 0, 0, 0, 0, 0, 0x80]);
         let e = check_lengths(&file("1.2.840.10008.1.2.1", &data)).unwrap_err();
-        assert!(e.contains("(0009,0010) declares 2147483648 bytes"), "{e}");
+        assert!(
+            e.contains("truncated: element (0009,0010) declares 2147483648 bytes"),
+            "{e}"
+        );
         // Inside a sequence item (implicit VR: the dictionary says which tags are sequences).
         let mut seq = vec![0x40, 0x00, 0x75, 0x02, 24, 0, 0, 0]; // (0040,0275) SQ, 24 bytes
         seq.extend_from_slice(&[0xFE, 0xFF, 0x00, 0xE0, 16, 0, 0, 0]);
