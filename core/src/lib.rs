@@ -59,6 +59,7 @@ pub mod graph;
 pub mod guided;
 pub mod image;
 pub mod matching;
+pub mod noise_map;
 pub mod paths;
 pub mod pipeline;
 pub mod projection;

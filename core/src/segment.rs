@@ -75,13 +75,22 @@ pub const DEFAULT_C_RELATIVE: f32 = 8.0;
 /// fixed `c`. Without it the noisiest simulated views (the thin kind's dark, high-attenuation
 /// regions) lose Dice; at 0.1 the real angiograms gain less.
 pub const DEFAULT_C_MIN: f32 = 0.07;
+/// The segmenter's local noise window ([`FrangiParams::noise_radius`]): 48 px, a `97²` window
+/// (the scale of the de-haze's transmission map). Measured with `vesselnav eval-seg` on the
+/// 40 real angiograms and 20 simulated views of each kind (seeds 11-20), against the gain off:
+/// real 0.681 (0.682), phantom 0.948 (0.952), coronary 0.797 (0.798), thin 0.390 (0.343); and the
+/// first 80 pairs of a simulated coronary recording all reconstruct (36 did without it: the
+/// amplified noise of a dense region overflowed a view's path set). Radii 16-32 cost the real
+/// angiograms 0.015.
+pub const DEFAULT_NOISE_RADIUS: usize = 48;
 
 /// Parameters of [`VesselnessSegmenter`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct VesselnessParams {
     /// The vesselness filter (scales from the expected widths). Default: [`FrangiParams::new`]
-    /// with `c_relative` [`DEFAULT_C_RELATIVE`] and `c_min` [`DEFAULT_C_MIN`].
+    /// with `c_relative` [`DEFAULT_C_RELATIVE`], `c_min` [`DEFAULT_C_MIN`] and `noise_radius`
+    /// [`DEFAULT_NOISE_RADIUS`].
     pub frangi: FrangiParams,
     /// Otsu classes of the response, 2 to [`MAX_OTSU_CLASSES`]. Hysteresis keeps pixels above the
     /// lowest threshold connected to pixels above the highest. Default 3.
@@ -114,6 +123,7 @@ impl VesselnessParams {
             frangi: FrangiParams {
                 c_relative: DEFAULT_C_RELATIVE,
                 c_min: DEFAULT_C_MIN,
+                noise_radius: DEFAULT_NOISE_RADIUS,
                 ..FrangiParams::new()
             },
             classes: 3,
@@ -405,179 +415,5 @@ pub fn field_of_view_outside<const W: usize, const H: usize>(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn tree() -> Box<ImageF32<64, 64>> {
-        let mut img = Box::new(ImageF32::filled(0.1));
-        for y in 0..64 {
-            for x in 30..34 {
-                img.set(x, y, 0.8);
-            }
-        }
-        for x in 0..30 {
-            for y in 20..23 {
-                img.set(x, y, 0.7);
-            }
-        }
-        img
-    }
-
-    fn small_params() -> VesselnessParams {
-        VesselnessParams {
-            frangi: FrangiParams {
-                min_width_px: 2.5,
-                max_width_px: 6.0,
-                ..FrangiParams::new()
-            },
-            ..VesselnessParams::new()
-        }
-    }
-
-    #[test]
-    fn finds_lines_and_not_background() {
-        let img = tree();
-        let mut ws = Box::new(VesselnessWorkspace::new());
-        let mut seg = VesselnessSegmenter {
-            params: small_params(),
-            ws: &mut ws,
-        };
-        let mut m = Box::new(Mask::filled(false));
-        seg.segment(&img, &mut m).unwrap();
-        assert!(m.get(31, 40).unwrap() && m.get(10, 21).unwrap());
-        assert!(!m.get(10, 50).unwrap() && !m.get(50, 5).unwrap());
-    }
-
-    /// Regression: thresholded vesselness stopped 1-2 px inside the edges of a wide vessel (the
-    /// phantom's 10-15 px tubes lost a quarter of their area); the half-maximum edges restore
-    /// the width.
-    #[test]
-    fn wide_vessel_keeps_its_width() {
-        /// Blur of the imaging, pixels (σ).
-        const BLUR: f32 = 0.6;
-        let mut img = Box::new(ImageF32::<64, 64>::filled(0.1));
-        for y in 0..64 {
-            for x in 0..64 {
-                // The projection of a cylinder 14 px across (columns 25..=38), contrast ∝ its
-                // thickness, blurred: half of the centre's at |d| ≈ 6.06, so its full width at
-                // half maximum covers the 12 columns 26..=37.
-                let (mut v, mut wsum) = (0.0, 0.0);
-                for k in 0..41 {
-                    let u = (k as f32 - 20.0) * 0.1;
-                    let d = (x as f32 - 31.5 + u) / 7.0;
-                    let w = libm::expf(-0.5 * u * u / (BLUR * BLUR));
-                    v += w * libm::sqrtf((1.0 - d * d).max(0.0));
-                    wsum += w;
-                }
-                img.set(x, y, 0.1 + 0.8 * v / wsum);
-            }
-        }
-        let width = |edges: EdgeParams| {
-            let mut ws = Box::new(VesselnessWorkspace::new());
-            let params = VesselnessParams {
-                frangi: FrangiParams {
-                    min_width_px: 10.0,
-                    max_width_px: 15.0,
-                    scales: 2,
-                    ..FrangiParams::new()
-                },
-                edges,
-                ..VesselnessParams::new()
-            };
-            let mut seg = VesselnessSegmenter {
-                params,
-                ws: &mut ws,
-            };
-            let mut m = Box::new(Mask::filled(false));
-            seg.segment(&img, &mut m).unwrap();
-            (0..64).filter(|&x| m.get(x, 32).unwrap()).count()
-        };
-        let off = EdgeParams {
-            grow_px: 0,
-            ..EdgeParams::new()
-        };
-        let (narrow, grown) = (width(off), width(EdgeParams::new()));
-        assert!(narrow <= 10, "{narrow} (the test no longer shows the bug)");
-        assert_eq!(grown, 12);
-    }
-
-    #[test]
-    fn surround_is_ignored() {
-        let img = tree();
-        let mut ws = Box::new(VesselnessWorkspace::new());
-        for y in 0..64 {
-            for x in 0..64 {
-                let (dx, dy) = (x as f32 - 31.5, y as f32 - 31.5);
-                ws.outside_fov.set(x, y, dx * dx + dy * dy > 30.0 * 30.0);
-            }
-        }
-        let mut seg = VesselnessSegmenter {
-            params: small_params(),
-            ws: &mut ws,
-        };
-        let mut m = Box::new(Mask::filled(false));
-        seg.segment(&img, &mut m).unwrap();
-        assert!(m.get(31, 32).unwrap());
-        assert!(!m.get(0, 0).unwrap() && !m.get(31, 0).unwrap());
-    }
-
-    #[test]
-    fn flat_and_bad_inputs() {
-        let mut ws = Box::new(VesselnessWorkspace::<64, 64>::new());
-        let mut m = Box::new(Mask::filled(true));
-        let flat = Box::new(ImageF32::filled(0.4));
-        let mut seg = VesselnessSegmenter {
-            params: small_params(),
-            ws: &mut ws,
-        };
-        seg.segment(&flat, &mut m).unwrap();
-        assert_eq!(m.count(), 0);
-        let mut nan = Box::new(ImageF32::filled(0.4));
-        nan.set(3, 3, f32::NAN);
-        assert_eq!(seg.segment(&nan, &mut m), Err(SegmentError::NonFinite));
-        seg.params.classes = 1;
-        assert_eq!(seg.segment(&flat, &mut m), Err(SegmentError::BadParams));
-        seg.params.classes = 3;
-        seg.ws.outside_fov.fill(true);
-        assert_eq!(
-            seg.segment(&flat, &mut m),
-            Err(SegmentError::EmptyFieldOfView)
-        );
-    }
-
-    #[test]
-    fn fov_surround_found_on_dark_corners() {
-        let mut view = Box::new(ImageF32::<64, 64>::filled(0.0));
-        for y in 0..64 {
-            for x in 0..64 {
-                let (dx, dy) = (x as f32 - 31.5, y as f32 - 31.5);
-                let inside = dx * dx + dy * dy <= 30.0 * 30.0;
-                view.set(x, y, if inside { 0.5 + 0.004 * x as f32 } else { 0.02 });
-            }
-        }
-        let mut dark = Box::new(Mask::filled(false));
-        let mut scratch = Box::new(Mask::filled(false));
-        let mut ws = Box::new(ComponentsWorkspace::new());
-        let mut out = Box::new(Mask::filled(false));
-        let p = FovParams {
-            min_radius_px: 2,
-            ..FovParams::new()
-        };
-        let n = field_of_view_outside(&view, &p, &mut dark, &mut scratch, &mut ws, &mut out);
-        assert!(n > 0 && out.get(0, 0).unwrap() && !out.get(32, 32).unwrap());
-        // Without a surround, a dark vessel 3 px wide running off the border is not surround.
-        view.fill(0.6);
-        for y in 0..40 {
-            for x in 31..34 {
-                view.set(x, y, 0.02);
-            }
-        }
-        let n = field_of_view_outside(&view, &p, &mut dark, &mut scratch, &mut ws, &mut out);
-        assert_eq!(n, 0, "the vessel was taken for surround");
-        let flat = Box::new(ImageF32::<64, 64>::filled(0.3));
-        assert_eq!(
-            field_of_view_outside(&flat, &p, &mut dark, &mut scratch, &mut ws, &mut out),
-            0
-        );
-    }
-}
+#[path = "segment_tests.rs"]
+mod tests;

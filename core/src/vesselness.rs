@@ -8,7 +8,9 @@
 //! set, as in scikit-image's `frangi`; with [`FrangiParams::c_relative`] it is a multiple of the
 //! scale's median `S` over the view instead (sampled before the scale's pass, bounded below by
 //! [`FrangiParams::c_min`]), so the answer is relative to the view's own background structure.
-//! The response is the maximum over the scales.
+//! With [`FrangiParams::noise_radius`] the `c` of each pixel is further multiplied by its local
+//! noise gain ([`crate::noise_map`]), so that regions whose noise the de-haze amplified do not
+//! answer like vessels. The response is the maximum over the scales.
 //!
 //! Scales come from the expected vessel widths: a bar of width `w` answers most strongly at
 //! `σ = w / (2√3)`; [`FrangiParams`] spaces the scales geometrically between the narrowest
@@ -16,6 +18,7 @@
 
 use crate::config::{MAX_C_SAMPLES, MAX_GAUSSIAN_RADIUS, MAX_VESSELNESS_SCALES};
 use crate::image::{ImageF32, Mask};
+use crate::noise_map::{inverse_gain_squared, GainScratch};
 use core::fmt;
 
 /// Errors of the vesselness filter.
@@ -78,6 +81,14 @@ pub struct FrangiParams {
     /// (5-point) instead of the 3-point stencil; both approximate the Gaussian derivatives of
     /// scikit-image, each best in its range. Default 2.
     pub wide_stencil_sigma: f32,
+    /// When above 0, `c` of each pixel is multiplied by the local noise gain of
+    /// [`crate::noise_map`] (the noise in a `(2r+1)²` window against the view's median noise,
+    /// at least 1), so that regions whose noise the de-haze or a low dose amplified answer
+    /// like the rest of the view. The plain answer ([`FrangiStats::peak_plain`]) is not
+    /// adapted. 0 turns it off. Default 0 (plain Frangi, as scikit-image).
+    pub noise_radius: usize,
+    /// Largest local noise gain, at least 1. Default 8.
+    pub noise_max_gain: f32,
 }
 
 impl FrangiParams {
@@ -94,6 +105,8 @@ impl FrangiParams {
             truncate: 3.0,
             kappa: 0.0,
             wide_stencil_sigma: 2.0,
+            noise_radius: 0,
+            noise_max_gain: 8.0,
         }
     }
 
@@ -128,7 +141,10 @@ impl FrangiParams {
             && self.kappa >= 0.0
             && self.kappa.is_finite()
             && self.truncate > 0.0
-            && self.truncate <= 8.0)
+            && self.truncate <= 8.0
+            && self.noise_max_gain >= 1.0
+            && self.noise_max_gain.is_finite()
+            && self.noise_radius < W.min(H))
         {
             return false;
         }
@@ -143,13 +159,15 @@ impl Default for FrangiParams {
     }
 }
 
-/// Scratch memory of [`frangi`]: four frame-sized float images and the samples of the
+/// Scratch memory of [`frangi`]: five frame-sized float images and the samples of the
 /// relative `c`. All-zero is valid.
 pub struct HessianWorkspace<const W: usize, const H: usize> {
     pub(crate) tmp: ImageF32<W, H>,
     pub(crate) smooth: ImageF32<W, H>,
     pub(crate) shape: ImageF32<W, H>,
     pub(crate) strength: ImageF32<W, H>,
+    /// `1 / g²` of the local noise gain (see [`FrangiParams::noise_radius`]).
+    pub(crate) inv_gain2: ImageF32<W, H>,
     samples: [f32; MAX_C_SAMPLES],
 }
 
@@ -173,6 +191,7 @@ impl<const W: usize, const H: usize> HessianWorkspace<W, H> {
             smooth: ImageF32::filled(0.0),
             shape: ImageF32::filled(0.0),
             strength: ImageF32::filled(0.0),
+            inv_gain2: ImageF32::filled(0.0),
             samples: [0.0; MAX_C_SAMPLES],
         }
     }
@@ -449,6 +468,23 @@ pub fn frangi_masked<const W: usize, const H: usize>(
     let fused = params.c > 0.0 && two_kappa2 == 0.0;
     let two_c2_fixed = 2.0 * params.c * params.c;
     let (inv_two_beta2, inv_two_c2_fixed) = (1.0 / two_beta2, 1.0 / two_c2_fixed);
+    let adaptive = params.noise_radius > 0;
+    if adaptive {
+        let scratch = GainScratch {
+            samples: &mut ws.samples,
+            tmp: &mut ws.tmp,
+            tmp2: &mut ws.smooth,
+        };
+        inverse_gain_squared(
+            input,
+            excluded,
+            (params.noise_radius, params.noise_max_gain),
+            scratch,
+            &mut ws.inv_gain2,
+        );
+    } else {
+        ws.inv_gain2.fill(1.0);
+    }
     let mut plain = [0.0f32; W];
     for k in 0..params.scales {
         let sigma = params.sigma(k);
@@ -486,12 +522,14 @@ pub fn frangi_masked<const W: usize, const H: usize>(
             second_derivatives(rmm, rm, r0, rp, rpp, wide, &mut hxx, &mut hyy, &mut hxy);
             if fused {
                 let orow = out.row_mut(y);
-                for ((((o, pl), &a), &c), &b) in orow
+                let grow = ws.inv_gain2.row(y);
+                for (((((o, pl), &a), &c), &b), &ig) in orow
                     .iter_mut()
                     .zip(plain.iter_mut())
                     .zip(hxx.iter())
                     .zip(hyy.iter())
                     .zip(hxy.iter())
+                    .zip(grow.iter())
                 {
                     let (l1, l2) = eigen_sorted(a * norm, b * norm, c * norm);
                     let s2 = l1 * l1 + l2 * l2;
@@ -499,7 +537,7 @@ pub fn frangi_masked<const W: usize, const H: usize>(
                     // Reciprocals instead of two divisions per pixel.
                     let sh = exp_neg(-rb * rb * inv_two_beta2);
                     let sh = if l2 < 0.0 { sh } else { 0.0 };
-                    let v = sh * (1.0 - exp_neg(-s2 * inv_two_c2));
+                    let v = sh * (1.0 - exp_neg(-s2 * inv_two_c2 * ig));
                     *o = if v > *o { v } else { *o };
                     *pl = if relative {
                         sh * (1.0 - exp_neg(-s2 * inv_two_c2_fixed))
@@ -567,8 +605,11 @@ pub fn frangi_masked<const W: usize, const H: usize>(
         let (inv_c2, inv_c2_plain) = (1.0 / two_c2, 1.0 / two_c2_plain);
         for y in 0..H {
             let (sh_row, s2_row) = (ws.shape.row(y), ws.strength.row(y));
-            for ((o, &sh), &s2) in out.row_mut(y).iter_mut().zip(sh_row).zip(s2_row) {
-                *o = o.max(sh * (1.0 - exp_neg(-s2 * inv_c2)));
+            let g_row = ws.inv_gain2.row(y);
+            for (((o, &sh), &s2), &ig) in
+                out.row_mut(y).iter_mut().zip(sh_row).zip(s2_row).zip(g_row)
+            {
+                *o = o.max(sh * (1.0 - exp_neg(-s2 * inv_c2 * ig)));
             }
             for ((p, &sh), &s2) in plain.iter_mut().zip(sh_row).zip(s2_row) {
                 *p = sh * (1.0 - exp_neg(-s2 * inv_c2_plain));
@@ -662,10 +703,20 @@ fn sampled_median_strength<const W: usize, const H: usize>(
 
 /// The median `S` of the scale's `S²` image `s2` over the pixels not `excluded`, from samples
 /// on the same grid as [`sampled_median_strength`]; 0 when there is none.
-fn median_strength<const W: usize, const H: usize>(
+pub(crate) fn median_strength<const W: usize, const H: usize>(
     s2: &ImageF32<W, H>,
     excluded: Option<&Mask<W, H>>,
     samples: &mut [f32; MAX_C_SAMPLES],
+) -> f32 {
+    quantile_strength(s2, excluded, samples, 0.5)
+}
+
+/// Like [`median_strength`], the `q`-quantile (`q` in `[0, 1]`; sample `⌊n·q⌋` in order).
+pub(crate) fn quantile_strength<const W: usize, const H: usize>(
+    s2: &ImageF32<W, H>,
+    excluded: Option<&Mask<W, H>>,
+    samples: &mut [f32; MAX_C_SAMPLES],
+    q: f32,
 ) -> f32 {
     let step = sample_step::<W, H>();
     let mut n = 0usize;
@@ -679,15 +730,20 @@ fn median_strength<const W: usize, const H: usize>(
             }
         }
     }
-    median_of(&mut samples[..n])
+    quantile_of(&mut samples[..n], q)
 }
 
 /// `√` of the median of the `S²` samples; 0 for none.
 fn median_of(samples: &mut [f32]) -> f32 {
+    quantile_of(samples, 0.5)
+}
+
+/// `√` of the `q`-quantile (sample `⌊n·q⌋` in order) of the `S²` samples; 0 for none.
+fn quantile_of(samples: &mut [f32], q: f32) -> f32 {
     if samples.is_empty() {
         return 0.0;
     }
-    let mid = samples.len() / 2;
+    let mid = ((samples.len() as f32 * q) as usize).min(samples.len() - 1);
     let (_, m, _) = samples.select_nth_unstable_by(mid, f32::total_cmp);
     sqrt_nonneg(*m)
 }

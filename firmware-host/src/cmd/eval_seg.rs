@@ -55,6 +55,12 @@ pub struct Tune {
     /// Off-centre penalty kappa (0: off).
     #[arg(long)]
     pub kappa: Option<f32>,
+    /// Window radius of the local noise gain that scales c per pixel (0: off).
+    #[arg(long)]
+    pub noise_radius: Option<usize>,
+    /// Largest local noise gain.
+    #[arg(long)]
+    pub noise_max_gain: Option<f32>,
     /// Otsu classes.
     #[arg(long)]
     pub classes: Option<usize>,
@@ -102,6 +108,8 @@ impl Tune {
         f.c_relative = self.c_relative.unwrap_or(f.c_relative);
         f.c_min = self.c_min.unwrap_or(f.c_min);
         f.kappa = self.kappa.unwrap_or(f.kappa);
+        f.noise_radius = self.noise_radius.unwrap_or(f.noise_radius);
+        f.noise_max_gain = self.noise_max_gain.unwrap_or(f.noise_max_gain);
         let s = &mut chain.segment;
         s.classes = self.classes.unwrap_or(s.classes);
         s.min_component_px = self.min_component.unwrap_or(s.min_component_px);
