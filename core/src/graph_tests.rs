@@ -279,6 +279,40 @@ fn random_mask(bits: &[u8], density: u8) -> Box<Mask<32, 32>> {
     m
 }
 
+/// The largest Chebyshev extent (bounding box) of a junction cluster of skeleton `s` (8-connected
+/// pixels with three or more skeleton neighbours): the farthest a junction's representative pixel
+/// can lie from the cluster pixel where one of its edges leaves. Regression: a fixed bound of 3
+/// failed on a cluster 6 px wide (representative (24, 21), an edge leaving at (28, 21)).
+fn max_cluster_extent(s: &Mask<32, 32>) -> u16 {
+    let sl = s.as_slice();
+    let is_junction = |i: usize| sl[i] && crate::skeleton::code::<32, 32>(sl, i).count_ones() >= 3;
+    let mut seen = [false; 32 * 32];
+    let mut best = 0usize;
+    for i in 0..32 * 32 {
+        if seen[i] || !is_junction(i) {
+            continue;
+        }
+        seen[i] = true;
+        let mut stack = std::vec![i];
+        let (mut x0, mut x1, mut y0, mut y1) = (i % 32, i % 32, i / 32, i / 32);
+        while let Some(p) = stack.pop() {
+            let (x, y) = (p % 32, p / 32);
+            (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+            for ny in y.saturating_sub(1)..=(y + 1).min(31) {
+                for nx in x.saturating_sub(1)..=(x + 1).min(31) {
+                    let j = ny * 32 + nx;
+                    if !seen[j] && is_junction(j) {
+                        seen[j] = true;
+                        stack.push(j);
+                    }
+                }
+            }
+        }
+        best = best.max((x1 - x0).max(y1 - y0));
+    }
+    best as u16
+}
+
 fn check_cover(m: &Mask<32, 32>, g: &SkeletonGraph) {
     let mut seen = Box::new(Mask::<32, 32>::filled(false));
     for e in 0..g.num_edges() {
@@ -319,7 +353,7 @@ proptest! {
         let (g, st) = graph_of(&s);
         let st = st.unwrap();
         check_cover(&s, &g);
-        check_edges(&g, 3);
+        check_edges(&g, max_cluster_extent(&s).max(1));
         prop_assert_eq!(st.nodes, st.endpoints + st.junctions + st.loops);
         let mut out = GraphPath::new();
         for a in 0..g.num_nodes().min(4) {
