@@ -188,6 +188,14 @@ impl<const W: usize, const H: usize> VesselnessWorkspace<W, H> {
     }
 }
 
+impl<const W: usize, const H: usize> VesselnessWorkspace<W, H> {
+    /// Pixel visits of the last call's hysteresis and small-component removal (at most
+    /// `10·W·H` and `11·W·H`; 0 before the first call or when the call stopped before them).
+    pub fn visits(&self) -> (usize, usize) {
+        (self.hyst.visits, self.comps.visits)
+    }
+}
+
 impl<const W: usize, const H: usize> Default for VesselnessWorkspace<W, H> {
     fn default() -> Self {
         Self::new()

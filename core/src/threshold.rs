@@ -231,6 +231,9 @@ pub fn multi_otsu(hist: &Histogram, thresholds: &mut [f32]) -> Result<(), Thresh
 /// Scratch memory of [`hysteresis`]: a queue of pixel indices.
 pub struct HysteresisWorkspace<const W: usize, const H: usize> {
     queue: Image<u32, W, H>,
+    /// Pixel visits of the last [`hysteresis`]: the pass over the image and the in-image 3 × 3
+    /// neighbourhood of every queued pixel (at most `10·W·H`).
+    pub visits: usize,
 }
 
 impl<const W: usize, const H: usize> HysteresisWorkspace<W, H> {
@@ -238,6 +241,7 @@ impl<const W: usize, const H: usize> HysteresisWorkspace<W, H> {
     pub const fn new() -> Self {
         Self {
             queue: Image::filled(0),
+            visits: 0,
         }
     }
 }
@@ -250,7 +254,8 @@ impl<const W: usize, const H: usize> Default for HysteresisWorkspace<W, H> {
 
 /// Hysteresis thresholding: `out` is true where `img > low` and the pixel is 8-connected through
 /// such pixels to one with `img > high`. NaN never passes. Each pixel enters the queue at most
-/// once, so the work is at most `9·W·H` pixel visits. Returns the number of pixels set.
+/// once, so the work is at most `10·W·H` pixel visits (counted in
+/// [`HysteresisWorkspace::visits`]). Returns the number of pixels set.
 pub fn hysteresis<const W: usize, const H: usize>(
     img: &ImageF32<W, H>,
     low: f32,
@@ -271,10 +276,13 @@ pub fn hysteresis<const W: usize, const H: usize>(
         }
     }
     let mut head = 0usize;
+    let mut visits = W * H;
     while head < tail {
         let i = q[head] as usize;
         head += 1;
         let (x, y) = (i % W, i / W);
+        visits += ((x + 1).min(W - 1) - x.saturating_sub(1) + 1)
+            * ((y + 1).min(H - 1) - y.saturating_sub(1) + 1);
         for dy in -1isize..=1 {
             for dx in -1isize..=1 {
                 let (nx, ny) = (x as isize + dx, y as isize + dy);
@@ -290,6 +298,7 @@ pub fn hysteresis<const W: usize, const H: usize>(
             }
         }
     }
+    ws.visits = visits;
     tail
 }
 
@@ -353,5 +362,33 @@ mod tests {
         let n = hysteresis(&img, 0.3, 0.8, &mut ws, &mut m);
         assert_eq!(n, 4);
         assert!(m.get(0, 1).unwrap() && !m.get(6, 1).unwrap());
+    }
+
+    /// Hysteresis's counted work stays within `10·W·H` on adversarial images (the adversarial
+    /// masks of the components' tests as responses 0.9 / 0.1, and a mask above the low threshold
+    /// only), and a view above both thresholds visits one pass plus every neighbourhood.
+    #[test]
+    fn hysteresis_visits_within_bound() {
+        const N: usize = 48;
+        let area = N * N;
+        let mut ws = Box::new(HysteresisWorkspace::<N, N>::new());
+        let mut out = Box::new(Mask::filled(false));
+        for (name, m) in crate::components::tests::adversarial_masks::<N>() {
+            for (on, label) in [(0.9f32, "seeded"), (0.4, "low only")] {
+                let mut img = Box::new(ImageF32::<N, N>::filled(0.1));
+                for (v, &b) in img.as_mut_slice().iter_mut().zip(m.as_slice()) {
+                    if b {
+                        *v = on;
+                    }
+                }
+                // One seed in the corner so that "low only" still grows.
+                img.set(0, 0, 0.9);
+                hysteresis(&img, 0.3, 0.8, &mut ws, &mut out);
+                assert!(ws.visits <= 10 * area, "{name} {label}: {}", ws.visits);
+                if name == "all" && on > 0.8 {
+                    assert_eq!(ws.visits, area + (3 * N - 2) * (3 * N - 2));
+                }
+            }
+        }
     }
 }

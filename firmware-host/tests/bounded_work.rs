@@ -6,7 +6,8 @@
 //! stage reports stay within the bounds `docs/timing.md` states at the default parameters:
 //! thinning iterations (pixel words visited `2·it·H·⌈W/32⌉`), pruning rounds, skeleton graph
 //! points and edges, paths, matching rounds, hypotheses and pair alignments, triangulated
-//! correspondences and output points. The figures are printed (`-- --nocapture`).
+//! correspondences and output points, and the pixel visits of the segmenter's hysteresis and
+//! small-component removal (`10·W·H` and `11·W·H`). The figures are printed (`-- --nocapture`).
 
 use vesselnav_core::config::{
     MAX_GRAPH_EDGES, MAX_GRAPH_POINTS, MAX_MATCHES, MAX_PATHS, MAX_RECON_POINTS,
@@ -175,6 +176,12 @@ fn every_stage_stays_within_its_bound_on_adversarial_inputs() {
                 );
             }
             assert!(view.paths.num_paths() <= MAX_PATHS, "{name}");
+            // Hysteresis and small-component removal of the segmenter (frames only; a given
+            // mask skips them). A fresh reconstructor: zero when the segmenter stopped early.
+            let (hyst, comps) = view.vesselness().visits();
+            println!("  view {v}: hysteresis {hyst} visits, components {comps} visits");
+            assert!(hyst <= 10 * W * H, "{name}: hysteresis {hyst}");
+            assert!(comps <= 11 * W * H, "{name}: components {comps}");
         }
         let m = rec.workspace.match_stats;
         let r = rec.workspace.recon_stats;
