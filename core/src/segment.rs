@@ -108,8 +108,11 @@ pub struct VesselnessParams {
     /// below which the view holds no vessel and the mask is empty. Without this floor the
     /// normalised response always has a "strongest ridge", and Otsu splits a vessel-free view
     /// (a smooth gradient, the trace of the de-haze) into a vessel. Default 0.3: smooth vessel-free
-    /// views peak at 0.25-0.34, the faintest of the 40 real angiograms at 0.42, simulated views
-    /// at 0.5 and above.
+    /// views peak at 0.25-0.34, the faintest of the 40 real angiograms at 0.42, phantom and
+    /// coronary views at 0.5 and above. The faint small vessels of the thin kind peak at 0.1-0.3,
+    /// so 7 of 20 thin views (seeds 11-20) come out empty (thin Dice 0.390; 0.514 at 0.1), but at
+    /// 0.1 a smooth ramp reconstructs to a centerline (`tests/tests/pipeline.rs`): the floor stays
+    /// until a test tells the two apart.
     pub min_peak_response: f32,
     /// Widening of the thresholded mask to the vessels' edges at half maximum (thresholded
     /// vesselness stops inside the edges of wide vessels); `grow_px` 0 turns it off.
