@@ -161,7 +161,6 @@ pub struct VesselnessWorkspace<const W: usize, const H: usize> {
     hist: Histogram,
     ring: Mask<W, H>,
     outer: Mask<W, H>,
-    edge_tmp: ImageF32<W, H>,
     /// Otsu thresholds of the last call (the first `classes − 1` are valid).
     pub thresholds: [f32; MAX_OTSU_CLASSES - 1],
     /// The strongest plain vesselness answer of the last call (what
@@ -184,7 +183,6 @@ impl<const W: usize, const H: usize> VesselnessWorkspace<W, H> {
             hist: Histogram::new(),
             ring: Mask::filled(false),
             outer: Mask::filled(false),
-            edge_tmp: ImageF32::filled(0.0),
             thresholds: [0.0; MAX_OTSU_CLASSES - 1],
             peak_response: 0.0,
         }
@@ -330,7 +328,8 @@ impl<const W: usize, const H: usize> Segmenter<W, H> for VesselnessSegmenter<'_,
             bg: &mut h.shape,
             count: &mut h.strength,
             tmp: &mut h.tmp,
-            tmp_count: &mut ws.edge_tmp,
+            // The noise-gain map is dead once the response is made.
+            tmp_count: &mut h.inv_gain2,
         };
         grow_to_half_maximum(&ws.input, mask, &ws.excluded, &p.edges, scratch);
         Ok(())
