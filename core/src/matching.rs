@@ -30,10 +30,12 @@
 //!    in 3D, so the tree grows from its seeds along its own topology.
 //!    Optionally ([`MatchParams::seed_hypotheses`]) each of the cheapest long pairs also starts a
 //!    search of its own, and the search that keeps the most correspondences wins (a wrong start
-//!    grows little where its continuations do not attach in 3D). Vessels superposed in one view share its points: an overlap pass offers
-//!    every point of A again to the paths of B left without a partner, where the epipolar line
-//!    of each B point meets A only once, so that the 3D point is unique
-//!    ([`MatchParams::reuse_overlaps`]).
+//!    grows little where its continuations do not attach in 3D). Vessels superposed in one view
+//!    share its points: an overlap pass offers every point of A again to the paths of B left
+//!    without a partner, where the epipolar line of each B point meets A only once, so that the
+//!    3D point is unique ([`MatchParams::reuse_overlaps`]); its mirror does the same for the
+//!    points of B and the paths of A (a junction seen late in view B), and the rounds then grow
+//!    the tree on from what they added ([`MatchParams::overlap_passes`]).
 //! 5. **Per-point refinement**: the B position is the intersection of A's epipolar line with B's
 //!    polyline; where a vessel runs nearly parallel to the epipolar lines (the intersection is
 //!    ill-conditioned) the position is interpolated along B by arc length between well-conditioned
@@ -123,8 +125,17 @@ pub struct MatchParams {
     /// the epipolar line meets a single point of A (the 3D point is then unique).
     pub reuse_overlaps: bool,
     /// Least share of a pair's B points with a unique 3D point for the overlap pass to keep
-    /// the pair (default 0.9).
+    /// the pair (default 0.9), and of its A points for the mirror pass.
     pub overlap_unique_share: f32,
+    /// Most repetitions of the overlap passes with [`Self::reuse_overlaps`] (default 3; at most
+    /// 8). Each repetition runs the overlap pass, then its mirror (every point of B offered
+    /// again to the paths of A left without a partner: where view B sees a junction late, the
+    /// two branches leave it superposed, so the start of one lies inside the other's B path),
+    /// then, when either added a pair, the rounds again, so that the continuations of the new
+    /// pairs attach to them. A mirror pair is scored by its coverage of A alone, needs
+    /// [`Self::seed_min_points`] points, a unique 3D point for [`Self::overlap_unique_share`]
+    /// of its A points, and must attach in 3D.
+    pub overlap_passes: usize,
     /// Seed hypotheses tried besides the confident seeds (default 0, off; at most
     /// [`MAX_SEED_HYPOTHESES`]): each of the cheapest pairs aligning at least
     /// [`Self::seed_min_points`] points (one per path of A) starts a search of its own, and the
@@ -162,6 +173,7 @@ impl Default for MatchParams {
             anchor_bonus: 0.5,
             reuse_overlaps: true,
             overlap_unique_share: 0.9,
+            overlap_passes: 3,
             seed_hypotheses: 0,
             shape_context: ShapeContextParams::default(),
             triangulate: TriangulateParams::DEFAULT,
@@ -191,6 +203,7 @@ impl MatchParams {
             && (1..=64).contains(&self.max_rounds)
             && self.seed_hypotheses <= MAX_SEED_HYPOTHESES
             && unit(self.overlap_unique_share)
+            && self.overlap_passes <= 8
             && unit(self.ambiguity_sin)
             && pos(self.anchor_tol_px)
             && self.anchor_bonus >= 0.0
@@ -211,7 +224,7 @@ pub enum MatchError {
     /// The calibration has no usable epipolar geometry (coincident sources, a source on the other
     /// view's optical axis).
     Geometry(GeometryError),
-    /// More matched pairs than [`MAX_MATCHED_BRANCHES`].
+    /// More matched pairs than [`MAX_MATCHED_BRANCHES`], or correspondences than [`MAX_MATCHES`].
     CapacityExceeded,
     /// The assignment solver failed.
     Assignment(AssignmentError),
@@ -223,7 +236,9 @@ impl fmt::Display for MatchError {
             Self::BadParams => f.write_str("invalid matching parameters"),
             Self::EmptyView => f.write_str("a view has no skeleton path"),
             Self::Geometry(e) => write!(f, "no epipolar geometry: {e}"),
-            Self::CapacityExceeded => f.write_str("too many matched path pairs for the capacity"),
+            Self::CapacityExceeded => {
+                f.write_str("too many matched path pairs or correspondences for the capacity")
+            }
             Self::Assignment(e) => write!(f, "path assignment failed: {e}"),
         }
     }
@@ -281,6 +296,9 @@ pub struct MatchedPair {
     pub reversed: bool,
     /// The assignment round (0 = seeding) that accepted the pair.
     pub round: u8,
+    /// `true` when an overlap pass accepted the pair: vessels superposed in one view share its
+    /// points there, so its points of A, or its arc of B, may also belong to another pair.
+    pub shared: bool,
     /// The pair's cost when accepted.
     pub cost: f32,
     /// First correspondence of the pair in [`Matches::all`].
@@ -290,8 +308,9 @@ pub struct MatchedPair {
 }
 
 /// The output of [`match_views`]: matched path pairs, each with its ordered correspondences
-/// (ordered by increasing `index_a`). Every point of A appears at most once, and the B arcs of
-/// different pairs never overlap. The all-zero value is a valid, empty set.
+/// (ordered by increasing `index_a`). Outside [`MatchedPair::shared`] pairs, every point of A
+/// appears at most once and the B arcs of different pairs never overlap. The all-zero value is a
+/// valid, empty set.
 #[derive(Clone)]
 pub struct Matches {
     pairs: [MatchedPair; MAX_MATCHED_BRANCHES],
@@ -315,6 +334,7 @@ impl Matches {
             path_b: 0,
             reversed: false,
             round: 0,
+            shared: false,
             cost: 0.0,
             first: 0,
             len: 0,
@@ -456,6 +476,8 @@ pub struct MatchWorkspace {
     pub(crate) best: Matches,
     /// Per point of B, the only path of A that its epipolar line meets (overlap pass).
     pub(crate) unique_a: [u16; MAX_PATH_POINTS],
+    /// Per point of A, the only path of B that its epipolar line meets (mirror overlap pass).
+    pub(crate) unique_b: [u16; MAX_PATH_POINTS],
 }
 
 impl Default for MatchWorkspace {
@@ -494,6 +516,7 @@ impl MatchWorkspace {
             seed_count: 0,
             best: Matches::new(),
             unique_a: [0; MAX_PATH_POINTS],
+            unique_b: [0; MAX_PATH_POINTS],
         }
     }
 }

@@ -484,7 +484,11 @@ fn check_invariants(c: &Case, m: &Matches, params: &MatchParams) {
         }
         for x in cs {
             assert!(x.index_a < len_a);
-            assert!(used_a.insert((p.path_a, x.index_a)), "A point used twice");
+            // Overlap passes share points between superposed vessels; no other pair does.
+            assert!(
+                p.shared || used_a.insert((p.path_a, x.index_a)),
+                "A point used twice"
+            );
             assert!(x.reproj_px <= params.max_reproj_px);
             assert!((0.0..=1.0).contains(&x.confidence));
             if !x.interpolated {
@@ -492,9 +496,11 @@ fn check_invariants(c: &Case, m: &Matches, params: &MatchParams) {
             }
         }
         let (s0, s1) = (cs[0].s_b, cs[cs.len() - 1].s_b);
-        arcs.push((p.path_b, s0.min(s1), s0.max(s1)));
+        if !p.shared {
+            arcs.push((p.path_b, s0.min(s1), s0.max(s1)));
+        }
     }
-    // The B arcs of different pairs on one path never overlap.
+    // The B arcs of different pairs on one path never overlap (outside overlap passes).
     for (k, x) in arcs.iter().enumerate() {
         for y in &arcs[k + 1..] {
             if x.0 == y.0 {

@@ -14,7 +14,7 @@ use super::prepare::{Epipolar, ViewData};
 use super::{
     Correspondence, Ctx, MatchError, MatchParams, MatchStats, MatchWorkspace, MatchedPair, Matches,
 };
-use crate::config::{MAX_ALIGN_SAMPLES, MAX_MATCHED_BRANCHES};
+use crate::config::{MAX_ALIGN_SAMPLES, MAX_MATCHED_BRANCHES, MAX_MATCHES};
 use crate::triangulate::triangulate_midpoint_with;
 use nalgebra::Point2;
 
@@ -455,6 +455,10 @@ pub(crate) fn commit_pair(
     interpolate_ambiguous(i, n, params.ambiguity_sin, ws);
     // Order, re-projection; survivors go straight to `out`.
     let first = out.n_corr as usize;
+    // Overlap passes share points, so the correspondences can outnumber the points of A.
+    if first + n > MAX_MATCHES {
+        return Err(MatchError::CapacityExceeded);
+    }
     let mut kept = 0usize;
     let mut last_s = if rev {
         f32::INFINITY
@@ -467,7 +471,7 @@ pub(crate) fn commit_pair(
     for q in 0..n {
         let c = ws.tmp[q];
         let ordered = if rev { c.s_b < last_s } else { c.s_b > last_s };
-        if !ordered || claimed(out, j, c.s_b) {
+        if !ordered || (!ctx.shared && claimed(out, j, c.s_b)) {
             stats.rejected_order += 1;
             continue;
         }
@@ -524,6 +528,7 @@ pub(crate) fn commit_pair(
         path_b: j as u16,
         reversed: rev,
         round: ctx.round as u8,
+        shared: ctx.shared,
         cost,
         first: first as u32,
         len: kept as u32,

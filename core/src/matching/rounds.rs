@@ -5,11 +5,16 @@ use crate::config::MAX_PATHS;
 use crate::paths::PathSet;
 
 /// Re-evaluates the cached cost of every candidate pair whose paths changed.
+///
+/// With `share_b` (the mirror overlap pass, where B's points are shared) a pair is scored by
+/// its coverage of A alone and needs no least coverage: its B path is explained by other pairs
+/// already, and its A path may continue into another B path that attaches only after it.
 pub(super) fn evaluate_dirty(
     a: &PathSet,
     b: &PathSet,
     params: &MatchParams,
     margin: f64,
+    share_b: bool,
     ws: &mut MatchWorkspace,
     stats: &mut MatchStats,
 ) {
@@ -51,9 +56,14 @@ pub(super) fn evaluate_dirty(
             ws.pair_deferred[i][j] = false;
             if let Some(r) = best {
                 let anchors = consistent_anchors(ws, i, j, r.reversed);
-                let cost = 1.0 - 0.5 * (r.cov_a + r.cov_b) - params.anchor_bonus * anchors as f32;
+                let coverage = if share_b {
+                    r.cov_a
+                } else {
+                    0.5 * (r.cov_a + r.cov_b)
+                };
+                let cost = 1.0 - coverage - params.anchor_bonus * anchors as f32;
                 if r.matched >= params.min_match_points
-                    && r.cov_a.max(r.cov_b) >= params.min_coverage
+                    && (share_b || r.cov_a.max(r.cov_b) >= params.min_coverage)
                 {
                     ws.pair_cost[i][j] = cost;
                     ws.pair_cov_min[i][j] = r.cov_a.min(r.cov_b);
@@ -80,6 +90,13 @@ pub(super) fn cached_b_range(ws: &MatchWorkspace, i: usize, j: usize) -> Option<
     let c = &ws.pair_cache[i][j];
     c.present
         .then(|| [usize::from(c.b[0]), usize::from(c.b[1])])
+}
+
+/// First and last point of A (absolute indices) of pair `(i, j)`'s cached alignment.
+pub(super) fn cached_a_range(ws: &MatchWorkspace, i: usize, j: usize) -> Option<[usize; 2]> {
+    let c = &ws.pair_cache[i][j];
+    c.present
+        .then(|| [usize::from(c.a[0]), usize::from(c.a[1])])
 }
 
 /// The last alignment of a pair of paths, kept between rounds.
@@ -130,6 +147,9 @@ pub(crate) struct Ctx<'a> {
     /// Epipolar tolerance in φ units (radians).
     pub margin: f64,
     pub round: usize,
+    /// Pairs accepted now may share points with earlier pairs (an overlap pass): B arcs that
+    /// kept pairs hold are no barrier, and the pair is marked [`super::MatchedPair::shared`].
+    pub shared: bool,
 }
 
 /// `true` when pair `(i, j)` is a seed: long, covering both paths, and clearly cheaper than every

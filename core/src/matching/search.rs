@@ -8,7 +8,7 @@
 //! not attach in 3D; so one wrong first seed no longer decides the whole reconstruction.
 
 use super::rounds::{
-    accept_cheapest, accept_round, cached_b_range, evaluate_dirty, Ctx, PairCache,
+    accept_cheapest, accept_round, cached_a_range, cached_b_range, evaluate_dirty, Ctx, PairCache,
 };
 use super::FORBIDDEN;
 use super::{align, prepare, MatchError, MatchParams, MatchStats, MatchWorkspace, Matches};
@@ -17,6 +17,48 @@ use crate::paths::PathSet;
 
 /// No path, in [`MatchWorkspace::unique_a`].
 pub(super) const NO_PATH: u16 = u16::MAX;
+
+/// Which pass of a search [`Search::rounds`] runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Pass {
+    /// The tree grows from its seeds (or the given start).
+    Grow,
+    /// Points of A are shared with the paths of B left without a partner.
+    ShareA,
+    /// Points of B are shared with the paths of A left without a partner.
+    ShareB,
+    /// The tree grows on from what the overlap passes added.
+    Continue,
+}
+
+/// The only path of `view` (of `n` paths) that the epipolar coordinate `phi` crosses, and
+/// crosses once (within `margin`); [`NO_PATH`] where there is none or several. Work: `n` plus the
+/// points of that path.
+fn only_crossing(view: &prepare::ViewData, n: usize, phi: f64, margin: f64) -> u16 {
+    let mut only = NO_PATH;
+    for ii in 0..n {
+        // A path whose φ range holds φ crosses the epipolar line (it is connected).
+        let [lo, hi] = view.phi_range[ii];
+        if phi >= lo - margin && phi <= hi + margin {
+            if only != NO_PATH {
+                return NO_PATH;
+            }
+            only = ii as u16;
+        }
+    }
+    if only != NO_PATH {
+        // Crossings of that path: sign changes of φ − φ_other along it.
+        let r = view.range(usize::from(only));
+        let crossings = view.phi[r]
+            .windows(2)
+            .filter(|w| (w[0] - phi) * (w[1] - phi) <= 0.0)
+            .count();
+        if crossings > 1 {
+            return NO_PATH;
+        }
+    }
+    only
+}
 
 /// What every search of one [`super::match_views`] call shares.
 pub(super) struct Search<'a> {
@@ -37,6 +79,10 @@ impl Search<'_> {
     /// Runs one search into `out` (cleared first) from a fresh state. With `seed` the search
     /// starts from that pair of paths (committed as a seed when it still aligns); without, it
     /// starts from the confident seeds and lists the cheapest long pairs in `ws.seed_pairs`.
+    ///
+    /// With [`MatchParams::reuse_overlaps`], the overlap passes follow (points of A shared, then
+    /// points of B shared); whatever they add lets the rounds grow the tree further from it,
+    /// and that repeats at most [`MatchParams::overlap_passes`] times.
     pub fn run(
         &self,
         seed: Option<(u16, u16)>,
@@ -46,9 +92,23 @@ impl Search<'_> {
     ) -> Result<(), MatchError> {
         out.clear();
         self.reset(ws, stats);
-        self.rounds(seed, false, ws, out, stats)?;
-        if self.params.reuse_overlaps && !out.is_empty() {
+        self.rounds(seed, Pass::Grow, ws, out, stats)?;
+        if !self.params.reuse_overlaps {
+            return Ok(());
+        }
+        for _ in 0..self.params.overlap_passes {
+            if out.is_empty() {
+                break;
+            }
+            let before = out.num_pairs();
             self.overlap_pass(ws, out, stats)?;
+            self.mirror_pass(ws, out, stats)?;
+            if out.num_pairs() == before {
+                break;
+            }
+            // Continuations of what the overlap passes found attach to it now.
+            self.restore_claims(ws, out);
+            self.rounds(None, Pass::Continue, ws, out, stats)?;
         }
         Ok(())
     }
@@ -87,6 +147,7 @@ impl Search<'_> {
         out: &mut Matches,
         stats: &mut MatchStats,
     ) -> Result<(), MatchError> {
+        self.restore_candidates(ws);
         let na = self.a.num_paths();
         // Only paths of B left wholly unmatched look for a partner among A's shared points.
         for p in out.pairs() {
@@ -95,7 +156,78 @@ impl Search<'_> {
             }
         }
         self.fill_unique(ws);
-        self.rounds(None, true, ws, out, stats)
+        self.rounds(None, Pass::ShareA, ws, out, stats)
+    }
+
+    /// The mirror of [`Self::overlap_pass`]: vessels superposed in view B share its points (a
+    /// junction that B sees late, where two branches leave it on top of each other), so every
+    /// point of B is offered again, to the paths of A that found no partner; A's claims stay. A
+    /// pair is kept only where the 3D point of each of its A points is unique (the epipolar line
+    /// meets one path of B, once), and it must attach to the tree in 3D.
+    fn mirror_pass(
+        &self,
+        ws: &mut MatchWorkspace,
+        out: &mut Matches,
+        stats: &mut MatchStats,
+    ) -> Result<(), MatchError> {
+        self.restore_candidates(ws);
+        self.restore_claims(ws, out);
+        let nb = self.b.num_paths();
+        for p in out.pairs() {
+            ws.pair_candidate[usize::from(p.path_a)][..nb].fill(false);
+        }
+        self.fill_unique_b(ws);
+        self.rounds(None, Pass::ShareB, ws, out, stats)
+    }
+
+    /// Every pair of paths whose epipolar ranges overlap is a candidate again, to be evaluated
+    /// afresh (an overlap pass narrows the candidates, and its claims move).
+    fn restore_candidates(&self, ws: &mut MatchWorkspace) {
+        let (na, nb) = (self.a.num_paths(), self.b.num_paths());
+        let m = self.margin;
+        for i in 0..na {
+            for j in 0..nb {
+                let ra = ws.view_a.phi_range[i];
+                let rb = ws.view_b.phi_range[j];
+                ws.pair_candidate[i][j] = ra[0] <= rb[1] + m && rb[0] <= ra[1] + m;
+                ws.pair_valid[i][j] = false;
+                ws.pair_deferred[i][j] = false;
+                // The pass frees claims, which opens better alignments than the cached ones
+                // (within the pass, claims only grow from its start's, so caches stay valid).
+                ws.pair_cache[i][j] = PairCache::EMPTY;
+            }
+        }
+        ws.dirty_a[..na].fill(true);
+        ws.dirty_b[..nb].fill(true);
+    }
+
+    /// Marks as claimed exactly what the kept pairs use: the points of A from each pair's first
+    /// to last correspondence, and the segments of B its arc spans (an overlap pass frees one
+    /// view's claims while it runs).
+    fn restore_claims(&self, ws: &mut MatchWorkspace, out: &Matches) {
+        let (na, nb) = (self.a.num_paths(), self.b.num_paths());
+        let end_a = ws.view_a.range(na - 1).end;
+        let end_b = ws.view_b.range(nb - 1).end;
+        ws.view_a.used[..end_a].fill(false);
+        ws.view_b.used[..end_b].fill(false);
+        for (k, p) in out.pairs().iter().enumerate() {
+            let cs = out.correspondences(k);
+            let (Some(c0), Some(c1)) = (cs.first(), cs.last()) else {
+                continue;
+            };
+            let ra = ws.view_a.range(usize::from(p.path_a));
+            let (a0, a1) = (c0.index_a as usize, c1.index_a as usize);
+            ws.view_a.used[ra.start + a0.min(a1)..=ra.start + a0.max(a1)].fill(true);
+            let (s0, s1) = (c0.s_b.min(c1.s_b), c0.s_b.max(c1.s_b));
+            let rb = ws.view_b.range(usize::from(p.path_b));
+            for q in rb.start..rb.end - 1 {
+                if ws.view_b.arc[q + 1] >= s0 && ws.view_b.arc[q] <= s1 {
+                    ws.view_b.used[q] = true;
+                }
+            }
+        }
+        ws.dirty_a[..na].fill(true);
+        ws.dirty_b[..nb].fill(true);
     }
 
     /// For every point of B, the only path of A its epipolar line meets, and meets once
@@ -107,32 +239,7 @@ impl Search<'_> {
         let m = self.margin;
         let end_b = ws.view_b.range(nb - 1).end;
         for q in 0..end_b {
-            let phi = ws.view_b.phi[q];
-            let va = &ws.view_a;
-            let mut only = NO_PATH;
-            for ii in 0..na {
-                // A path whose φ range holds φ crosses the epipolar line (it is connected).
-                let [lo, hi] = va.phi_range[ii];
-                if phi >= lo - m && phi <= hi + m {
-                    if only != NO_PATH {
-                        only = NO_PATH;
-                        break;
-                    }
-                    only = ii as u16;
-                }
-            }
-            if only != NO_PATH {
-                // Crossings of that path: sign changes of φ − φ_b along it.
-                let r = va.range(usize::from(only));
-                let crossings = va.phi[r]
-                    .windows(2)
-                    .filter(|w| (w[0] - phi) * (w[1] - phi) <= 0.0)
-                    .count();
-                if crossings > 1 {
-                    only = NO_PATH;
-                }
-            }
-            ws.unique_a[q] = only;
+            ws.unique_a[q] = only_crossing(&ws.view_a, na, ws.view_b.phi[q], m);
         }
     }
 
@@ -147,6 +254,30 @@ impl Search<'_> {
             .filter(|u| usize::from(**u) == i)
             .count();
         n as f32 / (b1 - b0 + 1) as f32
+    }
+
+    /// The mirror of [`Self::fill_unique`]: for every point of A, the only path of B its
+    /// epipolar line meets, and meets once (`ws.unique_b`, [`NO_PATH`] otherwise).
+    fn fill_unique_b(&self, ws: &mut MatchWorkspace) {
+        let (na, nb) = (self.a.num_paths(), self.b.num_paths());
+        let m = self.margin;
+        let end_a = ws.view_a.range(na - 1).end;
+        for q in 0..end_a {
+            ws.unique_b[q] = only_crossing(&ws.view_b, nb, ws.view_a.phi[q], m);
+        }
+    }
+
+    /// Share of the A points of pair `(i, j)`'s cached alignment whose 3D point is unique and
+    /// on path `j` of B (from [`Self::fill_unique_b`]); 0 without a cached alignment.
+    fn unique_share_a(&self, ws: &MatchWorkspace, i: usize, j: usize) -> f32 {
+        let Some([a0, a1]) = cached_a_range(ws, i, j) else {
+            return 0.0;
+        };
+        let n = ws.unique_b[a0..=a1]
+            .iter()
+            .filter(|u| usize::from(**u) == j)
+            .count();
+        n as f32 / (a1 - a0 + 1) as f32
     }
 
     /// Lists the cheapest valid pairs that align at least [`MatchParams::seed_min_points`]
@@ -181,26 +312,41 @@ impl Search<'_> {
     }
 
     /// The rounds of pair assignment until nothing more is accepted (at most
-    /// [`MatchParams::max_rounds`]); in the `overlap` pass no pair starts a new part of the tree.
+    /// [`MatchParams::max_rounds`]); in an overlap pass no pair starts a new part of the tree.
     fn rounds(
         &self,
         seed: Option<(u16, u16)>,
-        overlap: bool,
+        pass: Pass,
         ws: &mut MatchWorkspace,
         out: &mut Matches,
         stats: &mut MatchStats,
     ) -> Result<(), MatchError> {
         let (a, params) = (self.a, self.params);
         let (na, nb) = (a.num_paths(), self.b.num_paths());
+        let overlap = matches!(pass, Pass::ShareA | Pass::ShareB);
         for round in 0..params.max_rounds {
             stats.rounds += 1;
-            if overlap {
-                // Every point of A stays on offer: superposed vessels share it.
+            // Every point of the shared view stays on offer: superposed vessels share it. The
+            // claims freed here are those of the last round's pairs, whose paths are marked
+            // dirty already; every other pair keeps its evaluation, and so stays set aside
+            // when it did not attach.
+            if pass == Pass::ShareA {
                 let end_a = ws.view_a.range(na - 1).end;
                 ws.view_a.used[..end_a].fill(false);
-                ws.dirty_a[..na].fill(true);
+            } else if pass == Pass::ShareB {
+                let end_b = ws.view_b.range(nb - 1).end;
+                ws.view_b.used[..end_b].fill(false);
             }
-            evaluate_dirty(a, self.b, params, self.margin, ws, stats);
+
+            evaluate_dirty(
+                a,
+                self.b,
+                params,
+                self.margin,
+                pass == Pass::ShareB,
+                ws,
+                stats,
+            );
             let ctx = Ctx {
                 a,
                 nb,
@@ -208,8 +354,9 @@ impl Search<'_> {
                 params,
                 margin: self.margin,
                 round,
+                shared: overlap,
             };
-            if round == 0 && !overlap {
+            if round == 0 && pass == Pass::Grow {
                 if let Some((i, j)) = seed {
                     // A given start: committed as a seed when it still aligns.
                     let (i, j) = (usize::from(i), usize::from(j));
@@ -226,17 +373,21 @@ impl Search<'_> {
                 self.list_seed_candidates(ws);
             }
             if overlap {
-                // A shared stretch of A must be matched over a seed's length, where the 3D
-                // point is unique, to count.
+                // A shared stretch must be matched over a seed's length, where the 3D point is
+                // unique, to count; a shared stretch of A must also cover most of its B path.
                 for i in 0..na {
                     for j in 0..nb {
-                        if ws.pair_valid[i][j]
-                            && (usize::from(ws.pair_matched[i][j]) < params.seed_min_points
-                                || ws.pair_cov_b[i][j] < params.seed_min_coverage
-                                || self.unique_share(ws, i, j) < params.overlap_unique_share)
-                        {
-                            ws.pair_valid[i][j] = false;
+                        if !ws.pair_valid[i][j] {
+                            continue;
                         }
+                        let ok = usize::from(ws.pair_matched[i][j]) >= params.seed_min_points
+                            && if pass == Pass::ShareA {
+                                ws.pair_cov_b[i][j] >= params.seed_min_coverage
+                                    && self.unique_share(ws, i, j) >= params.overlap_unique_share
+                            } else {
+                                self.unique_share_a(ws, i, j) >= params.overlap_unique_share
+                            };
+                        ws.pair_valid[i][j] = ok;
                     }
                 }
             }
