@@ -114,6 +114,11 @@ pub struct MatchParams {
     pub ambiguity_sin: f32,
     /// Largest epipolar distance of two tips paired as anchors (default 4 px).
     pub anchor_tol_px: f32,
+    /// A free path end within this distance of the image border is where the vessel leaves
+    /// the field of view, not a tip, and anchors nothing (default 8 px: a skeleton end stops
+    /// short of the border by up to the vessel's radius). [`match_views`] does not know the
+    /// image size: the pipeline applies it with [`PathSet::cut_ends_at_border`].
+    pub tip_border_px: f32,
     /// Cost bonus of a pair of paths per consistent anchor (default 0.5: a pair whose tips are
     /// anchored to each other is preferred over any pair that merely covers the same epipolar band).
     pub anchor_bonus: f32,
@@ -170,6 +175,7 @@ impl Default for MatchParams {
             max_rounds: 32,
             ambiguity_sin: 0.2,
             anchor_tol_px: 4.0,
+            tip_border_px: 8.0,
             anchor_bonus: 0.5,
             reuse_overlaps: true,
             overlap_unique_share: 0.9,
@@ -206,6 +212,8 @@ impl MatchParams {
             && self.overlap_passes <= 8
             && unit(self.ambiguity_sin)
             && pos(self.anchor_tol_px)
+            && self.tip_border_px >= 0.0
+            && self.tip_border_px.is_finite()
             && self.anchor_bonus >= 0.0
             && self.anchor_bonus.is_finite()
             && self.triangulate.min_ray_angle_rad.is_finite()

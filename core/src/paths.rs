@@ -208,6 +208,27 @@ impl PathSet {
         [NodeKind::from_code(e[0]), NodeKind::from_code(e[1])]
     }
 
+    /// Marks as [`NodeKind::Other`] (a cut) every [`NodeKind::Endpoint`] end that lies within
+    /// `margin_px` of the border of a `width`×`height` image (pixel centres at `0..width`): a
+    /// vessel that leaves the field of view ends there, which is no vessel tip, and the two
+    /// views cut it at different points. Returns the number of ends marked.
+    pub fn cut_ends_at_border(&mut self, width: usize, height: usize, margin_px: f32) -> usize {
+        let (w, h) = (width as f32 - 1.0, height as f32 - 1.0);
+        let mut n = 0;
+        for i in 0..self.num_paths() {
+            let (s, len) = (self.start[i] as usize, self.len[i] as usize);
+            for (e, at) in [s, s + len - 1].into_iter().enumerate() {
+                let [u, v] = self.points[at];
+                let gap = u.min(v).min(w - u).min(h - v);
+                if self.ends[i][e] == NodeKind::Endpoint.code() && gap <= margin_px {
+                    self.ends[i][e] = NodeKind::Other.code();
+                    n += 1;
+                }
+            }
+        }
+        n
+    }
+
     /// Every stored point, paths one after the other in insertion order.
     pub fn all_points(&self) -> &[[f32; 2]] {
         &self.points[..self.num_points()]
@@ -238,6 +259,37 @@ mod tests {
         assert_eq!(s.ends(0), [NodeKind::Endpoint, NodeKind::Junction]);
         assert_eq!(s.path_start(1), 3);
         assert!(s.path(7).is_empty());
+    }
+
+    #[test]
+    fn ends_at_the_border_are_cuts_not_tips() {
+        let mut p = PathSet::new();
+        // A tip 2 px from the right border, another in the middle; a junction at the border.
+        p.push(
+            &[[253.0, 100.0], [200.0, 100.0]],
+            NodeKind::Endpoint,
+            NodeKind::Endpoint,
+        )
+        .unwrap();
+        p.push(
+            &[[0.0, 50.0], [40.0, 60.0]],
+            NodeKind::Junction,
+            NodeKind::Endpoint,
+        )
+        .unwrap();
+        p.push(
+            &[[100.0, 7.0], [100.0, 250.0]],
+            NodeKind::Endpoint,
+            NodeKind::Endpoint,
+        )
+        .unwrap();
+        assert_eq!(p.cut_ends_at_border(256, 256, 8.0), 3);
+        assert_eq!(p.ends(0), [NodeKind::Other, NodeKind::Endpoint]);
+        assert_eq!(p.ends(1), [NodeKind::Junction, NodeKind::Endpoint]);
+        assert_eq!(p.ends(2), [NodeKind::Other, NodeKind::Other]);
+        // Nothing left to cut; points untouched.
+        assert_eq!(p.cut_ends_at_border(256, 256, 8.0), 0);
+        assert_eq!(p.path(2), &[[100.0, 7.0], [100.0, 250.0]]);
     }
 
     #[test]

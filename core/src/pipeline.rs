@@ -340,6 +340,9 @@ impl BiplaneReconstructor {
             vw.paths,
         )
         .map_err(|e| PipelineError::Paths(view, e))?;
+        // Vessels leaving the image end at its border: cuts, not tips to anchor on.
+        vw.paths
+            .cut_ends_at_border(W, H, params.matching.tip_border_px);
         let t5 = clock.now_us();
         t.enhance_us = t1.saturating_sub(t0);
         t.segment_us = t2.saturating_sub(t1);
