@@ -13,7 +13,9 @@
 //! 2. **Anchors**: the tips ([`NodeKind::Endpoint`] ends) of both views are paired by a min-cost
 //!    assignment on their shape-context chi-square cost (5×12 log-polar bins, paper A eq. 9) plus
 //!    their epipolar distance; a tip farther than [`MatchParams::anchor_tol_px`] from the other's
-//!    epipolar line is no candidate.
+//!    epipolar line is no candidate, a pair with a rival tip in either band is no anchor
+//!    ([`MatchParams::anchor_exclusive`]), and ends at the image border are cuts, not tips
+//!    ([`MatchParams::tip_border_px`]).
 //! 3. **Order-preserving alignment** ([`align`]): for a pair of paths, a local dynamic-programming
 //!    alignment of path A's points to path B's segments, monotone along B in either direction,
 //!    with gaps and partial overlap, scoring points of A whose φ lies on a B segment (within the
@@ -114,6 +116,11 @@ pub struct MatchParams {
     pub ambiguity_sin: f32,
     /// Largest epipolar distance of two tips paired as anchors (default 4 px).
     pub anchor_tol_px: f32,
+    /// Keep only exclusive anchors (default `true`): a tip pair is no anchor when another tip
+    /// of either view lies within [`Self::anchor_tol_px`] of the epipolar line of the pair's
+    /// tip in the other view (sibling vessels whose tips share an epipolar band pair either
+    /// way, and a wrong anchor makes a ghost pair a confident seed).
+    pub anchor_exclusive: bool,
     /// A free path end within this distance of the image border is where the vessel leaves
     /// the field of view, not a tip, and anchors nothing (default 8 px: a skeleton end stops
     /// short of the border by up to the vessel's radius). [`match_views`] does not know the
@@ -175,6 +182,7 @@ impl Default for MatchParams {
             max_rounds: 32,
             ambiguity_sin: 0.2,
             anchor_tol_px: 4.0,
+            anchor_exclusive: true,
             tip_border_px: 8.0,
             anchor_bonus: 0.5,
             reuse_overlaps: true,

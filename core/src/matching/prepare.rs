@@ -258,6 +258,15 @@ pub(crate) fn anchors(
         if ws.assign.cost(i, j) >= FORBIDDEN {
             continue;
         }
+        if params.anchor_exclusive {
+            // A tip with a rival in the other view's epipolar band is ambiguous: sibling
+            // vessels whose tips share the band pair either way, and a wrong anchor seeds a ghost.
+            let rival_b = (0..n_b).any(|k| k != j && epi.distance_px(pos_a[i], pos_b[k]) <= tol);
+            let rival_a = (0..n_a).any(|k| k != i && epi.distance_px(pos_a[k], pos_b[j]) <= tol);
+            if rival_a || rival_b {
+                continue;
+            }
+        }
         let tb = tips_b[j];
         ws.anchor_of_a[usize::from(t.path)][usize::from(t.end)] =
             tb.path * 2 + u16::from(tb.end) + 1;
