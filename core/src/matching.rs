@@ -46,8 +46,8 @@
 //!    [`MatchParams::max_reproj_px`].
 //!
 //! Work is bounded by the capacities: at most `MAX_PATHS²` pair evaluations per round (only pairs
-//! whose paths changed are re-evaluated), each at most `2·MAX_ALIGN_SAMPLES²` cells, and at most
-//! [`MatchParams::max_rounds`] rounds.
+//! whose paths changed are re-evaluated), each at most `2·MAX_ALIGN_SAMPLES²` cells, at most
+//! [`MatchParams::max_rounds`] rounds per pass, and [`MatchStats::passes_bound`] passes.
 
 mod align;
 mod prepare;
@@ -427,7 +427,8 @@ pub struct MatchStats {
     pub candidate_pairs: u32,
     /// Alignments computed, all rounds together.
     pub pair_evaluations: u32,
-    /// Assignment rounds run.
+    /// Assignment rounds run, all passes of the search together: at most
+    /// [`MatchParams::max_rounds`] per pass, and [`MatchStats::passes_bound`] passes.
     pub rounds: u32,
     /// Matched path pairs.
     pub pairs: u32,
@@ -450,6 +451,20 @@ pub struct MatchStats {
     /// Searches run (the confident seeds' and each seed hypothesis'); every other figure but
     /// `pair_evaluations` (all searches together) describes the search kept.
     pub hypotheses: u32,
+}
+
+impl MatchStats {
+    /// Most passes of rounds one search runs with `params`: the growth from the seeds, then
+    /// per repetition of the overlap passes ([`MatchParams::overlap_passes`]) the overlap pass,
+    /// its mirror and the rounds grown from them; each pass runs at most
+    /// [`MatchParams::max_rounds`] rounds.
+    pub const fn passes_bound(params: &MatchParams) -> usize {
+        if params.reuse_overlaps {
+            1 + 3 * params.overlap_passes
+        } else {
+            1
+        }
+    }
 }
 
 /// Scratch of [`match_views`]. All-zero is a valid value; [`MatchWorkspace::new`] is `const`.

@@ -13,6 +13,7 @@ use vesselnav_core::config::{
     MAX_SEED_HYPOTHESES, PIPELINE_HEIGHT as H, PIPELINE_WIDTH as W,
 };
 use vesselnav_core::graph::{build, GraphWorkspace, SkeletonGraph};
+use vesselnav_core::matching::MatchStats;
 use vesselnav_core::skeleton::{skeletonize, SkeletonWorkspace};
 use vesselnav_drivers::heap::boxed_zeroed;
 use vesselnav_firmware_host::cmd::reconstruct::{params_for, Method};
@@ -182,11 +183,11 @@ fn every_stage_stays_within_its_bound_on_adversarial_inputs() {
             "  matching: {} rounds, {} hypotheses, {} pair alignments; triangulated {}, {} points",
             m.rounds, m.hypotheses, m.pair_evaluations, r.triangulated, r.points
         );
-        assert!(m.rounds as usize <= params.matching.max_rounds, "{name}");
+        let rounds_bound = params.matching.max_rounds * MatchStats::passes_bound(&params.matching);
+        assert!(m.rounds as usize <= rounds_bound, "{name}");
         assert!(m.hypotheses as usize <= 1 + MAX_SEED_HYPOTHESES, "{name}");
         let searches = (m.hypotheses as u64).max(1);
-        let pair_bound =
-            searches * params.matching.max_rounds as u64 * (MAX_PATHS * MAX_PATHS) as u64;
+        let pair_bound = searches * rounds_bound as u64 * (MAX_PATHS * MAX_PATHS) as u64;
         assert!(u64::from(m.pair_evaluations) <= pair_bound, "{name}");
         assert!(r.triangulated as usize <= MAX_MATCHES, "{name}");
         assert!(r.points as usize <= MAX_RECON_POINTS, "{name}");
