@@ -13,7 +13,9 @@
 //! 2. **Anchors**: the tips ([`NodeKind::Endpoint`] ends) of both views are paired by a min-cost
 //!    assignment on their shape-context chi-square cost (5×12 log-polar bins, paper A eq. 9) plus
 //!    their epipolar distance; a tip farther than [`MatchParams::anchor_tol_px`] from the other's
-//!    epipolar line is no candidate.
+//!    epipolar line is no candidate, a pair with a rival tip in either band is no anchor
+//!    ([`MatchParams::anchor_exclusive`]), and ends at the image border are cuts, not tips
+//!    ([`MatchParams::tip_border_px`]).
 //! 3. **Order-preserving alignment** ([`align`]): for a pair of paths, a local dynamic-programming
 //!    alignment of path A's points to path B's segments, monotone along B in either direction,
 //!    with gaps and partial overlap, scoring points of A whose φ lies on a B segment (within the
@@ -30,10 +32,12 @@
 //!    in 3D, so the tree grows from its seeds along its own topology.
 //!    Optionally ([`MatchParams::seed_hypotheses`]) each of the cheapest long pairs also starts a
 //!    search of its own, and the search that keeps the most correspondences wins (a wrong start
-//!    grows little where its continuations do not attach in 3D). Vessels superposed in one view share its points: an overlap pass offers
-//!    every point of A again to the paths of B left without a partner, where the epipolar line
-//!    of each B point meets A only once, so that the 3D point is unique
-//!    ([`MatchParams::reuse_overlaps`]).
+//!    grows little where its continuations do not attach in 3D). Vessels superposed in one view
+//!    share its points: an overlap pass offers every point of A again to the paths of B left
+//!    without a partner, where the epipolar line of each B point meets A only once, so that the
+//!    3D point is unique ([`MatchParams::reuse_overlaps`]); its mirror does the same for the
+//!    points of B and the paths of A (a junction seen late in view B), and the rounds then grow
+//!    the tree on from what they added ([`MatchParams::overlap_passes`]).
 //! 5. **Per-point refinement**: the B position is the intersection of A's epipolar line with B's
 //!    polyline; where a vessel runs nearly parallel to the epipolar lines (the intersection is
 //!    ill-conditioned) the position is interpolated along B by arc length between well-conditioned
@@ -42,8 +46,8 @@
 //!    [`MatchParams::max_reproj_px`].
 //!
 //! Work is bounded by the capacities: at most `MAX_PATHS²` pair evaluations per round (only pairs
-//! whose paths changed are re-evaluated), each at most `2·MAX_ALIGN_SAMPLES²` cells, and at most
-//! [`MatchParams::max_rounds`] rounds.
+//! whose paths changed are re-evaluated), each at most `2·MAX_ALIGN_SAMPLES²` cells, at most
+//! [`MatchParams::max_rounds`] rounds per pass, and [`MatchStats::passes_bound`] passes.
 
 mod align;
 mod prepare;
@@ -112,6 +116,16 @@ pub struct MatchParams {
     pub ambiguity_sin: f32,
     /// Largest epipolar distance of two tips paired as anchors (default 4 px).
     pub anchor_tol_px: f32,
+    /// Keep only exclusive anchors (default `true`): a tip pair is no anchor when another tip
+    /// of either view lies within [`Self::anchor_tol_px`] of the epipolar line of the pair's
+    /// tip in the other view (sibling vessels whose tips share an epipolar band pair either
+    /// way, and a wrong anchor makes a ghost pair a confident seed).
+    pub anchor_exclusive: bool,
+    /// A free path end within this distance of the image border is where the vessel leaves
+    /// the field of view, not a tip, and anchors nothing (default 8 px: a skeleton end stops
+    /// short of the border by up to the vessel's radius). [`match_views`] does not know the
+    /// image size: the pipeline applies it with [`PathSet::cut_ends_at_border`].
+    pub tip_border_px: f32,
     /// Cost bonus of a pair of paths per consistent anchor (default 0.5: a pair whose tips are
     /// anchored to each other is preferred over any pair that merely covers the same epipolar band).
     pub anchor_bonus: f32,
@@ -123,8 +137,17 @@ pub struct MatchParams {
     /// the epipolar line meets a single point of A (the 3D point is then unique).
     pub reuse_overlaps: bool,
     /// Least share of a pair's B points with a unique 3D point for the overlap pass to keep
-    /// the pair (default 0.9).
+    /// the pair (default 0.9), and of its A points for the mirror pass.
     pub overlap_unique_share: f32,
+    /// Most repetitions of the overlap passes with [`Self::reuse_overlaps`] (default 3; at most
+    /// 8). Each repetition runs the overlap pass, then its mirror (every point of B offered
+    /// again to the paths of A left without a partner: where view B sees a junction late, the
+    /// two branches leave it superposed, so the start of one lies inside the other's B path),
+    /// then, when either added a pair, the rounds again, so that the continuations of the new
+    /// pairs attach to them. A mirror pair is scored by its coverage of A alone, needs
+    /// [`Self::seed_min_points`] points, a unique 3D point for [`Self::overlap_unique_share`]
+    /// of its A points, and must attach in 3D.
+    pub overlap_passes: usize,
     /// Seed hypotheses tried besides the confident seeds (default 0, off; at most
     /// [`MAX_SEED_HYPOTHESES`]): each of the cheapest pairs aligning at least
     /// [`Self::seed_min_points`] points (one per path of A) starts a search of its own, and the
@@ -159,9 +182,12 @@ impl Default for MatchParams {
             max_rounds: 32,
             ambiguity_sin: 0.2,
             anchor_tol_px: 4.0,
+            anchor_exclusive: true,
+            tip_border_px: 8.0,
             anchor_bonus: 0.5,
             reuse_overlaps: true,
             overlap_unique_share: 0.9,
+            overlap_passes: 3,
             seed_hypotheses: 0,
             shape_context: ShapeContextParams::default(),
             triangulate: TriangulateParams::DEFAULT,
@@ -191,8 +217,11 @@ impl MatchParams {
             && (1..=64).contains(&self.max_rounds)
             && self.seed_hypotheses <= MAX_SEED_HYPOTHESES
             && unit(self.overlap_unique_share)
+            && self.overlap_passes <= 8
             && unit(self.ambiguity_sin)
             && pos(self.anchor_tol_px)
+            && self.tip_border_px >= 0.0
+            && self.tip_border_px.is_finite()
             && self.anchor_bonus >= 0.0
             && self.anchor_bonus.is_finite()
             && self.triangulate.min_ray_angle_rad.is_finite()
@@ -211,7 +240,7 @@ pub enum MatchError {
     /// The calibration has no usable epipolar geometry (coincident sources, a source on the other
     /// view's optical axis).
     Geometry(GeometryError),
-    /// More matched pairs than [`MAX_MATCHED_BRANCHES`].
+    /// More matched pairs than [`MAX_MATCHED_BRANCHES`], or correspondences than [`MAX_MATCHES`].
     CapacityExceeded,
     /// The assignment solver failed.
     Assignment(AssignmentError),
@@ -223,7 +252,9 @@ impl fmt::Display for MatchError {
             Self::BadParams => f.write_str("invalid matching parameters"),
             Self::EmptyView => f.write_str("a view has no skeleton path"),
             Self::Geometry(e) => write!(f, "no epipolar geometry: {e}"),
-            Self::CapacityExceeded => f.write_str("too many matched path pairs for the capacity"),
+            Self::CapacityExceeded => {
+                f.write_str("too many matched path pairs or correspondences for the capacity")
+            }
             Self::Assignment(e) => write!(f, "path assignment failed: {e}"),
         }
     }
@@ -281,6 +312,9 @@ pub struct MatchedPair {
     pub reversed: bool,
     /// The assignment round (0 = seeding) that accepted the pair.
     pub round: u8,
+    /// `true` when an overlap pass accepted the pair: vessels superposed in one view share its
+    /// points there, so its points of A, or its arc of B, may also belong to another pair.
+    pub shared: bool,
     /// The pair's cost when accepted.
     pub cost: f32,
     /// First correspondence of the pair in [`Matches::all`].
@@ -290,8 +324,9 @@ pub struct MatchedPair {
 }
 
 /// The output of [`match_views`]: matched path pairs, each with its ordered correspondences
-/// (ordered by increasing `index_a`). Every point of A appears at most once, and the B arcs of
-/// different pairs never overlap. The all-zero value is a valid, empty set.
+/// (ordered by increasing `index_a`). Outside [`MatchedPair::shared`] pairs, every point of A
+/// appears at most once and the B arcs of different pairs never overlap. The all-zero value is a
+/// valid, empty set.
 #[derive(Clone)]
 pub struct Matches {
     pairs: [MatchedPair; MAX_MATCHED_BRANCHES],
@@ -315,6 +350,7 @@ impl Matches {
             path_b: 0,
             reversed: false,
             round: 0,
+            shared: false,
             cost: 0.0,
             first: 0,
             len: 0,
@@ -391,7 +427,8 @@ pub struct MatchStats {
     pub candidate_pairs: u32,
     /// Alignments computed, all rounds together.
     pub pair_evaluations: u32,
-    /// Assignment rounds run.
+    /// Assignment rounds run, all passes of the search together: at most
+    /// [`MatchParams::max_rounds`] per pass, and [`MatchStats::passes_bound`] passes.
     pub rounds: u32,
     /// Matched path pairs.
     pub pairs: u32,
@@ -414,6 +451,20 @@ pub struct MatchStats {
     /// Searches run (the confident seeds' and each seed hypothesis'); every other figure but
     /// `pair_evaluations` (all searches together) describes the search kept.
     pub hypotheses: u32,
+}
+
+impl MatchStats {
+    /// Most passes of rounds one search runs with `params`: the growth from the seeds, then
+    /// per repetition of the overlap passes ([`MatchParams::overlap_passes`]) the overlap pass,
+    /// its mirror and the rounds grown from them; each pass runs at most
+    /// [`MatchParams::max_rounds`] rounds.
+    pub const fn passes_bound(params: &MatchParams) -> usize {
+        if params.reuse_overlaps {
+            1 + 3 * params.overlap_passes
+        } else {
+            1
+        }
+    }
 }
 
 /// Scratch of [`match_views`]. All-zero is a valid value; [`MatchWorkspace::new`] is `const`.
@@ -456,6 +507,8 @@ pub struct MatchWorkspace {
     pub(crate) best: Matches,
     /// Per point of B, the only path of A that its epipolar line meets (overlap pass).
     pub(crate) unique_a: [u16; MAX_PATH_POINTS],
+    /// Per point of A, the only path of B that its epipolar line meets (mirror overlap pass).
+    pub(crate) unique_b: [u16; MAX_PATH_POINTS],
 }
 
 impl Default for MatchWorkspace {
@@ -494,6 +547,7 @@ impl MatchWorkspace {
             seed_count: 0,
             best: Matches::new(),
             unique_a: [0; MAX_PATH_POINTS],
+            unique_b: [0; MAX_PATH_POINTS],
         }
     }
 }
