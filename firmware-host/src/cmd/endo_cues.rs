@@ -114,6 +114,8 @@ pub struct Cues<const W: usize, const H: usize> {
     pub pulse: Option<PulsationSummary>,
     /// Mean time of one `push_frame`, milliseconds (frame decoding excluded).
     pub pulse_ms: f64,
+    /// Time of the appearance cue (features and forest on the last frame), milliseconds.
+    pub forest_ms: f64,
     /// `P_k`.
     pub p_k: Box<ImageF32<W, H>>,
     /// `P_t`.
@@ -234,13 +236,16 @@ pub fn compute<const W: usize, const H: usize, const N: usize>(
     let mut aws: Box<AppearanceWorkspace<W, H>> = boxed_zeroed();
     let mut p_k: Box<ImageF32<W, H>> = boxed_zeroed();
     let mut p_t: Box<ImageF32<W, H>> = boxed_zeroed();
+    let t0 = std::time::Instant::now();
     tissue_probabilities(&frame, &forest, &ap, &mut aws, &mut p_k, &mut p_t)
         .map_err(|e| cli_err(format!("appearance: {e}")))?;
+    let forest_ms = 1e3 * t0.elapsed().as_secs_f64();
     Ok(Cues {
         p_v,
         l_norm,
         pulse,
         pulse_ms,
+        forest_ms,
         p_k,
         p_t,
         last: frame,

@@ -7,7 +7,8 @@
 //! - **forest pixel accuracy** for kidney, tumour and background: the most probable tissue
 //!   against the visible surface of `surface_gt.png` (kidney 1, tumour 2, anything else
 //!   background), over every pixel but the tool's; and the recall of each class;
-//! - the mean time of one pulsation `push_frame` (frame decoding excluded).
+//! - the mean time of one pulsation `push_frame` (frame decoding excluded) and the time of the
+//!   appearance cue on one frame.
 
 use super::endo_cues::{compute_endo, Args as CueArgs, Cues};
 use crate::endo_scene::SceneDir;
@@ -46,6 +47,8 @@ pub struct SceneScore {
     pub recall: [f64; 3],
     /// Pulsation, ms per frame.
     pub pulse_ms: f64,
+    /// Appearance cue, ms per frame.
+    pub forest_ms: f64,
 }
 
 /// Mann–Whitney AUC of `score` for `positive` (ties half); `None` without both classes.
@@ -124,6 +127,7 @@ pub fn score(dir: &Path, c: &Cues<W, H>) -> CliResult<SceneScore> {
         accuracy: right as f64 / total.max(1) as f64,
         recall: per.map(|[r, n]| r as f64 / n.max(1) as f64),
         pulse_ms: c.pulse_ms,
+        forest_ms: c.forest_ms,
     })
 }
 
@@ -142,7 +146,7 @@ pub fn run(args: &Args) -> CliResult {
         )));
     }
     println!(
-        "scene                 AUC(P_v)  accuracy  recall bg/kidney/tumour  pulsation ms/frame"
+        "scene                 AUC(P_v)  accuracy  recall bg/kidney/tumour  ms/frame pulsation  forest"
     );
     let mut all = Vec::new();
     for d in &dirs {
@@ -169,8 +173,8 @@ pub fn run(args: &Args) -> CliResult {
         }
         let s = score(d, &c)?;
         println!(
-            "{name:20}  {:8.3}  {:8.3}  {:.3} / {:.3} / {:.3}      {:6.1}",
-            s.auc, s.accuracy, s.recall[0], s.recall[1], s.recall[2], s.pulse_ms
+            "{name:20}  {:8.3}  {:8.3}  {:.3} / {:.3} / {:.3}      {:6.1}  {:6.1}",
+            s.auc, s.accuracy, s.recall[0], s.recall[1], s.recall[2], s.pulse_ms, s.forest_ms
         );
         all.push(s);
     }
@@ -178,14 +182,15 @@ pub fn run(args: &Args) -> CliResult {
     let mean = |f: &dyn Fn(&SceneScore) -> f64| all.iter().map(f).sum::<f64>() / n;
     let min = |f: &dyn Fn(&SceneScore) -> f64| all.iter().map(f).fold(f64::INFINITY, f64::min);
     println!(
-        "mean of {} scenes:    {:8.3}  {:8.3}  {:.3} / {:.3} / {:.3}      {:6.1}",
+        "mean of {} scenes:    {:8.3}  {:8.3}  {:.3} / {:.3} / {:.3}      {:6.1}  {:6.1}",
         all.len(),
         mean(&|s| s.auc),
         mean(&|s| s.accuracy),
         mean(&|s| s.recall[0]),
         mean(&|s| s.recall[1]),
         mean(&|s| s.recall[2]),
-        mean(&|s| s.pulse_ms)
+        mean(&|s| s.pulse_ms),
+        mean(&|s| s.forest_ms)
     );
     println!(
         "worst:                {:8.3}  {:8.3}",
