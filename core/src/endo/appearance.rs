@@ -4,7 +4,12 @@
 //! Features of a pixel, over the `(2r+1)²` window around it (clipped at the frame border):
 //! normalised histograms (`APPEARANCE_BINS` bins each) of normalised `r, g, b` (`c / (R+G+B)`)
 //! and of BT.601 full-range `Y, Cb, Cr`, then the standard deviation of `Y` and the mean
-//! gradient magnitude of `Y` (8-bit units), [`APPEARANCE_FEATURES`] values in all.
+//! gradient magnitude of `Y` (8-bit units), then the normalised histogram of the pixels' local
+//! binary patterns ([`lbp_code`], `APPEARANCE_LBP_BINS` bins), [`APPEARANCE_FEATURES`] values in
+//! all. The local binary patterns (Ojala, Pietikäinen and Mäenpää 2002, rotation-invariant
+//! uniform codes of the 8-neighbourhood) describe texture by the order of neighbouring
+//! brightnesses only, so they do not change with the illumination's gain and offset (shading
+//! across a curved organ, a veil of smoke) as the standard deviation and gradient do.
 //! The forest is evaluated on a grid of step `stride` and bilinearly upsampled, so the work is
 //! `(W/stride)·(H/stride)·((2r+1)² + trees·depth)`, the same for every frame.
 //!
@@ -15,10 +20,14 @@
 
 use super::Rgb8;
 use crate::config::{
-    APPEARANCE_BINS, APPEARANCE_FEATURES, MAX_APPEARANCE_RADIUS, MAX_TREE_DEPTH, TISSUE_CLASSES,
+    APPEARANCE_BINS, APPEARANCE_CHANNELS, APPEARANCE_FEATURES, APPEARANCE_LBP_BINS,
+    APPEARANCE_TEXTURE_FEATURES, MAX_APPEARANCE_RADIUS, MAX_TREE_DEPTH, TISSUE_CLASSES,
 };
 use crate::image::{Image, ImageF32};
 use core::fmt;
+
+/// Index of the first bin of the local binary pattern histogram in a feature vector.
+pub const LBP_FIRST: usize = APPEARANCE_CHANNELS * APPEARANCE_BINS + APPEARANCE_TEXTURE_FEATURES;
 
 /// Feature index marking a leaf node.
 pub const LEAF: u16 = u16::MAX;
@@ -194,6 +203,44 @@ fn bin(v: f32, full: f32) -> usize {
     ((v / full * APPEARANCE_BINS as f32) as usize).min(APPEARANCE_BINS - 1)
 }
 
+/// Offsets of the 8 neighbours of a local binary pattern, in order around the ring.
+const LBP_RING: [(isize, isize); 8] = [
+    (1, 0),
+    (1, 1),
+    (0, 1),
+    (-1, 1),
+    (-1, 0),
+    (-1, -1),
+    (0, -1),
+    (1, -1),
+];
+
+/// The rotation-invariant uniform local binary pattern of pixel `(x, y)` on `Y`, in
+/// `0..APPEARANCE_LBP_BINS`: with the 8 neighbours (replicated at the frame border) marked 1
+/// where `Y` is at least the centre's, the count of 1s if the ring has at most two 0/1
+/// transitions, else `APPEARANCE_LBP_BINS - 1`.
+pub fn lbp_code<const W: usize, const H: usize>(
+    frame: &Image<Rgb8, W, H>,
+    x: usize,
+    y: usize,
+) -> usize {
+    let luma = |xx: usize, yy: usize| ycbcr(frame.get(xx, yy).unwrap_or([0; 3]))[0];
+    let centre = luma(x, y);
+    let mut bits = [false; 8];
+    for (b, &(dx, dy)) in bits.iter_mut().zip(&LBP_RING) {
+        let xx = x.saturating_add_signed(dx).min(W - 1);
+        let yy = y.saturating_add_signed(dy).min(H - 1);
+        *b = luma(xx, yy) >= centre;
+    }
+    let ones = bits.iter().filter(|&&b| b).count();
+    let transitions = (0..8).filter(|&i| bits[i] != bits[(i + 1) % 8]).count();
+    if transitions <= 2 {
+        ones
+    } else {
+        APPEARANCE_LBP_BINS - 1
+    }
+}
+
 /// The features of pixel `(x, y)` over a `(2r+1)²` window (see the module docs).
 pub fn features<const W: usize, const H: usize>(
     frame: &Image<Rgb8, W, H>,
@@ -225,6 +272,7 @@ pub fn features<const W: usize, const H: usize>(
             let gx = 0.5 * (luma((xx + 1).min(W - 1), yy) - luma(xx.saturating_sub(1), yy));
             let gy = 0.5 * (luma(xx, (yy + 1).min(H - 1)) - luma(xx, yy.saturating_sub(1)));
             sgrad += libm::sqrtf(gx * gx + gy * gy);
+            out[LBP_FIRST + lbp_code(frame, xx, yy)] += 1.0;
             sy += yc[0];
             syy += yc[0] * yc[0];
             n += 1.0;
@@ -240,6 +288,9 @@ pub fn features<const W: usize, const H: usize>(
     let mean = sy / n;
     out[hist] = libm::sqrtf((syy / n - mean * mean).max(0.0));
     out[hist + 1] = sgrad / n;
+    for v in out[LBP_FIRST..].iter_mut() {
+        *v /= n;
+    }
 }
 
 /// Scratch memory of the appearance cue: the forest's output on the grid.

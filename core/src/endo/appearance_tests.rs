@@ -46,6 +46,82 @@ fn uniform_patch_gives_one_hot_histograms_and_no_texture() {
     );
 }
 
+#[test]
+fn local_binary_patterns_of_hand_drawn_neighbourhoods() {
+    // Flat: every neighbour ties with the centre, all eight count as 1.
+    let flat = Image::<Rgb8, W, H>::filled([90, 90, 90]);
+    assert_eq!(lbp_code(&flat, 10, 10), 8);
+    assert_eq!(lbp_code(&flat, 0, 0), 8, "border replicated");
+    // A bright dot is a local maximum (no neighbour as bright), a dark one a minimum.
+    let mut dot = flat.clone();
+    dot.set(10, 10, [200, 200, 200]);
+    dot.set(30, 10, [10, 10, 10]);
+    assert_eq!(lbp_code(&dot, 10, 10), 0);
+    assert_eq!(lbp_code(&dot, 30, 10), 8);
+    // Vertical edge, bright on the right from x = 20: on its bright side the three left
+    // neighbours are darker (one run of 0s, two transitions): 5.
+    let mut edge = flat.clone();
+    for y in 0..H {
+        for x in 20..W {
+            edge.set(x, y, [180, 180, 180]);
+        }
+    }
+    assert_eq!(lbp_code(&edge, 20, 10), 5);
+    assert_eq!(lbp_code(&edge, 19, 10), 8);
+    // A checkerboard's bright squares see dark 4-neighbours and bright diagonals: eight
+    // transitions, the non-uniform bin.
+    let mut check = flat.clone();
+    for y in 0..H {
+        for x in 0..W {
+            if (x + y) % 2 == 0 {
+                check.set(x, y, [150, 150, 150]);
+            }
+        }
+    }
+    assert_eq!(lbp_code(&check, 10, 10), APPEARANCE_LBP_BINS - 1);
+    assert_eq!(lbp_code(&check, 11, 10), 8);
+    // The histogram is normalised: a 7x7 window on the checkerboard, 25 bright, 24 dark.
+    let mut f = [0.0; APPEARANCE_FEATURES];
+    features(&check, 10, 10, 3, &mut f);
+    assert!((f[LBP_FIRST + APPEARANCE_LBP_BINS - 1] - 25.0 / 49.0).abs() < 1e-6);
+    assert!((f[LBP_FIRST + 8] - 24.0 / 49.0).abs() < 1e-6);
+    let total: f32 = f[LBP_FIRST..].iter().sum();
+    assert!((total - 1.0).abs() < 1e-6);
+}
+
+#[test]
+fn local_binary_patterns_ignore_the_illumination_gain_unlike_the_contrast() {
+    // A noisy texture and the same under half the light (exact halving of every channel).
+    let mut bright = Box::new(Image::<Rgb8, W, H>::filled([0; 3]));
+    let mut seed = 5u32;
+    for y in 0..H {
+        for x in 0..W {
+            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            let n = (seed >> 26) as u8 * 2; // even 0..126
+            bright.set(x, y, [100 + n, 50 + n / 4 * 2, 30 + n / 8 * 2]);
+        }
+    }
+    let mut dim = bright.clone();
+    for y in 0..H {
+        for x in 0..W {
+            dim.set(x, y, bright.get(x, y).unwrap().map(|v| v / 2));
+        }
+    }
+    let (mut fb, mut fd) = ([0.0; APPEARANCE_FEATURES], [0.0; APPEARANCE_FEATURES]);
+    features(&bright, 30, 20, 7, &mut fb);
+    features(&dim, 30, 20, 7, &mut fd);
+    assert_eq!(fb[LBP_FIRST..], fd[LBP_FIRST..]);
+    assert!(
+        (fb[STD] / fd[STD] - 2.0).abs() < 0.02,
+        "{} {}",
+        fb[STD],
+        fd[STD]
+    );
+    // Noise spreads over many patterns, the non-uniform bin among them.
+    assert!(fb[LBP_FIRST..].iter().filter(|&&v| v > 0.0).count() >= 6);
+    assert!(fb[LBP_FIRST + APPEARANCE_LBP_BINS - 1] > 0.1);
+}
+
 /// Two trees over three classes (background, kidney, tumour), in scikit-learn's node order.
 /// Tree 1: bright (Y bin 5) → tumour; else dark (Y bin 0) → background; else kidney.
 /// Tree 2: dark → background; else greenish (normalised g bin 2) → tumour; else kidney.
