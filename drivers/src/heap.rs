@@ -132,7 +132,7 @@ unsafe impl<const W: usize, const H: usize> ZeroInit
 {
 }
 
-// SAFETY: two float images.
+// SAFETY: float and byte images.
 unsafe impl<const W: usize, const H: usize> ZeroInit
     for vesselnav_core::endo::appearance::AppearanceWorkspace<W, H>
 {

@@ -11,7 +11,8 @@
 //! brightnesses only, so they do not change with the illumination's gain and offset (shading
 //! across a curved organ, a veil of smoke) as the standard deviation and gradient do.
 //! The forest is evaluated on a grid of step `stride` and bilinearly upsampled, so the work is
-//! `(W/stride)·(H/stride)·((2r+1)² + trees·depth)`, the same for every frame.
+//! `W·H + (W/stride)·(H/stride)·((2r+1)² + trees·depth)` (`Y` and the local binary patterns
+//! are computed once per pixel, in the workspace), the same for every frame.
 //!
 //! The forest ([`Forest`]) borrows flat node arrays, as a host-side trainer exports them
 //! (scikit-learn's `tree_` layout): per node a feature index (`LEAF` at leaves), a threshold
@@ -224,12 +225,28 @@ pub fn lbp_code<const W: usize, const H: usize>(
     x: usize,
     y: usize,
 ) -> usize {
-    let luma = |xx: usize, yy: usize| ycbcr(frame.get(xx, yy).unwrap_or([0; 3]))[0];
+    lbp_code_of(|xx, yy| luma(frame, xx, yy), W, H, x, y)
+}
+
+#[inline]
+fn luma<const W: usize, const H: usize>(frame: &Image<Rgb8, W, H>, x: usize, y: usize) -> f32 {
+    ycbcr(frame.get(x, y).unwrap_or([0; 3]))[0]
+}
+
+/// [`lbp_code`] on any `Y` of a `w × h` frame.
+#[inline]
+fn lbp_code_of(
+    luma: impl Fn(usize, usize) -> f32,
+    w: usize,
+    h: usize,
+    x: usize,
+    y: usize,
+) -> usize {
     let centre = luma(x, y);
     let mut bits = [false; 8];
     for (b, &(dx, dy)) in bits.iter_mut().zip(&LBP_RING) {
-        let xx = x.saturating_add_signed(dx).min(W - 1);
-        let yy = y.saturating_add_signed(dy).min(H - 1);
+        let xx = x.saturating_add_signed(dx).min(w - 1);
+        let yy = y.saturating_add_signed(dy).min(h - 1);
         *b = luma(xx, yy) >= centre;
     }
     let ones = bits.iter().filter(|&&b| b).count();
@@ -249,9 +266,26 @@ pub fn features<const W: usize, const H: usize>(
     radius: usize,
     out: &mut [f32; APPEARANCE_FEATURES],
 ) {
+    window_features(
+        frame,
+        |xx, yy| luma(frame, xx, yy),
+        |xx, yy| lbp_code(frame, xx, yy),
+        (x, y, radius),
+        out,
+    );
+}
+
+/// [`features`], reading `Y` and the local binary patterns through `luma` and `code` (computed
+/// on the fly, or looked up in a workspace: the same values either way).
+fn window_features<const W: usize, const H: usize>(
+    frame: &Image<Rgb8, W, H>,
+    luma: impl Fn(usize, usize) -> f32,
+    code: impl Fn(usize, usize) -> usize,
+    (x, y, radius): (usize, usize, usize),
+    out: &mut [f32; APPEARANCE_FEATURES],
+) {
     out.fill(0.0);
     let r = radius.min(MAX_APPEARANCE_RADIUS);
-    let luma = |xx: usize, yy: usize| ycbcr(frame.get(xx, yy).unwrap_or([0; 3]))[0];
     let (mut n, mut sy, mut syy, mut sgrad) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
     for yy in y.saturating_sub(r)..(y + r + 1).min(H) {
         for xx in x.saturating_sub(r)..(x + r + 1).min(W) {
@@ -272,7 +306,7 @@ pub fn features<const W: usize, const H: usize>(
             let gx = 0.5 * (luma((xx + 1).min(W - 1), yy) - luma(xx.saturating_sub(1), yy));
             let gy = 0.5 * (luma(xx, (yy + 1).min(H - 1)) - luma(xx, yy.saturating_sub(1)));
             sgrad += libm::sqrtf(gx * gx + gy * gy);
-            out[LBP_FIRST + lbp_code(frame, xx, yy)] += 1.0;
+            out[LBP_FIRST + code(xx, yy).min(APPEARANCE_LBP_BINS - 1)] += 1.0;
             sy += yc[0];
             syy += yc[0] * yc[0];
             n += 1.0;
@@ -293,8 +327,12 @@ pub fn features<const W: usize, const H: usize>(
     }
 }
 
-/// Scratch memory of the appearance cue: the forest's output on the grid.
+/// Scratch memory of the appearance cue: `Y` and the local binary pattern of every pixel
+/// (computed once per frame, where each pixel lies in the windows of about `((2r+1)/stride)²`
+/// grid points) and the forest's output on the grid.
 pub struct AppearanceWorkspace<const W: usize, const H: usize> {
+    luma: ImageF32<W, H>,
+    lbp: Image<u8, W, H>,
     grid_k: ImageF32<W, H>,
     grid_t: ImageF32<W, H>,
 }
@@ -303,9 +341,46 @@ impl<const W: usize, const H: usize> AppearanceWorkspace<W, H> {
     /// An empty workspace. Usable in a `static`; all-zero bits are the same value.
     pub const fn new() -> Self {
         Self {
+            luma: Image::filled(0.0),
+            lbp: Image::filled(0),
             grid_k: Image::filled(0.0),
             grid_t: Image::filled(0.0),
         }
+    }
+}
+
+impl<const W: usize, const H: usize> AppearanceWorkspace<W, H> {
+    /// Fills `luma` and `lbp` from `frame`.
+    fn prepare(&mut self, frame: &Image<Rgb8, W, H>) {
+        for y in 0..H {
+            for x in 0..W {
+                self.luma.set(x, y, luma(frame, x, y));
+            }
+        }
+        for y in 0..H {
+            for x in 0..W {
+                let c = lbp_code_of(|a, b| self.luma.get(a, b).unwrap_or(0.0), W, H, x, y);
+                self.lbp.set(x, y, c as u8);
+            }
+        }
+    }
+
+    /// [`features`] of `frame`, which [`Self::prepare`] was last given.
+    fn features(
+        &self,
+        frame: &Image<Rgb8, W, H>,
+        x: usize,
+        y: usize,
+        radius: usize,
+        out: &mut [f32; APPEARANCE_FEATURES],
+    ) {
+        window_features(
+            frame,
+            |a, b| self.luma.get(a, b).unwrap_or(0.0),
+            |a, b| self.lbp.get(a, b).map_or(0, usize::from),
+            (x, y, radius),
+            out,
+        );
     }
 }
 
@@ -330,10 +405,11 @@ pub fn tissue_probabilities<const W: usize, const H: usize>(
         return Err(AppearanceError::InvalidParams);
     }
     let (gw, gh) = ((W - 1) / s + 1, (H - 1) / s + 1);
+    ws.prepare(frame);
     let mut f = [0.0f32; APPEARANCE_FEATURES];
     for gy in 0..gh {
         for gx in 0..gw {
-            features(frame, gx * s, gy * s, params.radius, &mut f);
+            ws.features(frame, gx * s, gy * s, params.radius, &mut f);
             let p = forest.predict(&f)?;
             ws.grid_k.set(gx, gy, p[1]);
             ws.grid_t.set(gx, gy, p[2]);

@@ -122,6 +122,36 @@ fn local_binary_patterns_ignore_the_illumination_gain_unlike_the_contrast() {
     assert!(fb[LBP_FIRST + APPEARANCE_LBP_BINS - 1] > 0.1);
 }
 
+#[test]
+fn features_from_the_workspace_equal_those_computed_on_the_fly() {
+    let mut img = Box::new(Image::<Rgb8, W, H>::filled([0; 3]));
+    scene(&mut img);
+    // Shading across the frame, so that neighbouring brightnesses differ in every direction.
+    for y in 0..H {
+        for x in 0..W {
+            let c = img.get(x, y).unwrap();
+            img.set(
+                x,
+                y,
+                c.map(|v| v.saturating_sub(((x * 7 + y * 3) % 23) as u8)),
+            );
+        }
+    }
+    let mut ws = Box::new(AppearanceWorkspace::<W, H>::new());
+    ws.prepare(&img);
+    let (mut a, mut b) = ([0.0; APPEARANCE_FEATURES], [0.0; APPEARANCE_FEATURES]);
+    for radius in [0, 3, 7] {
+        for y in 0..H {
+            for x in 0..W {
+                features(&img, x, y, radius, &mut a);
+                ws.features(&img, x, y, radius, &mut b);
+                assert_eq!(a, b, "({x}, {y}) radius {radius}");
+            }
+        }
+    }
+    assert!(a[LBP_FIRST..].iter().filter(|&&v| v > 0.0).count() >= 3);
+}
+
 /// Two trees over three classes (background, kidney, tumour), in scikit-learn's node order.
 /// Tree 1: bright (Y bin 5) → tumour; else dark (Y bin 0) → background; else kidney.
 /// Tree 2: dark → background; else greenish (normalised g bin 2) → tumour; else kidney.
