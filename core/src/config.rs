@@ -75,14 +75,18 @@ pub const APPEARANCE_CHANNELS: usize = 6;
 /// Texture measures appended to the histograms (local standard deviation of Y and mean gradient
 /// magnitude of Y).
 pub const APPEARANCE_TEXTURE_FEATURES: usize = 2;
-/// Bins of the local binary pattern histogram appended after the texture measures: the
+/// Bins of each local binary pattern histogram appended after the texture measures: the
 /// rotation-invariant uniform codes of 8 neighbours (0 to 8 neighbours at least as bright as
 /// the centre, for patterns with at most two 0/1 transitions around the ring) and one bin for
 /// every other pattern.
 pub const APPEARANCE_LBP_BINS: usize = 10;
+/// Rings of local binary patterns, one histogram each: the 8 neighbours at distance 1 and at
+/// distance 2 (multiresolution patterns: fine and coarser texture).
+pub const APPEARANCE_LBP_RINGS: usize = 2;
 /// Features per pixel of the appearance cue.
-pub const APPEARANCE_FEATURES: usize =
-    APPEARANCE_CHANNELS * APPEARANCE_BINS + APPEARANCE_TEXTURE_FEATURES + APPEARANCE_LBP_BINS;
+pub const APPEARANCE_FEATURES: usize = APPEARANCE_CHANNELS * APPEARANCE_BINS
+    + APPEARANCE_TEXTURE_FEATURES
+    + APPEARANCE_LBP_RINGS * APPEARANCE_LBP_BINS;
 /// Largest radius of the appearance features' local window, in pixels.
 pub const MAX_APPEARANCE_RADIUS: usize = 15;
 /// Deepest decision tree the appearance forest accepts (root at depth 0); inference visits at

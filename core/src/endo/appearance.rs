@@ -4,9 +4,9 @@
 //! Features of a pixel, over the `(2r+1)²` window around it (clipped at the frame border):
 //! normalised histograms (`APPEARANCE_BINS` bins each) of normalised `r, g, b` (`c / (R+G+B)`)
 //! and of BT.601 full-range `Y, Cb, Cr`, then the standard deviation of `Y` and the mean
-//! gradient magnitude of `Y` (8-bit units), then the normalised histogram of the pixels' local
-//! binary patterns ([`lbp_code`], `APPEARANCE_LBP_BINS` bins), [`APPEARANCE_FEATURES`] values in
-//! all. The local binary patterns (Ojala, Pietikäinen and Mäenpää 2002, rotation-invariant
+//! gradient magnitude of `Y` (8-bit units), then the normalised histograms of the pixels' local
+//! binary patterns ([`lbp_code`], `APPEARANCE_LBP_BINS` bins) on the rings at distance 1 and 2
+//! (`APPEARANCE_LBP_RINGS`), [`APPEARANCE_FEATURES`] values in all. The local binary patterns (Ojala, Pietikäinen and Mäenpää 2002, rotation-invariant
 //! uniform codes of the 8-neighbourhood) describe texture by the order of neighbouring
 //! brightnesses only, so they do not change with the illumination's gain and offset (shading
 //! across a curved organ, a veil of smoke) as the standard deviation and gradient do.
@@ -22,12 +22,14 @@
 use super::Rgb8;
 use crate::config::{
     APPEARANCE_BINS, APPEARANCE_CHANNELS, APPEARANCE_FEATURES, APPEARANCE_LBP_BINS,
-    APPEARANCE_TEXTURE_FEATURES, MAX_APPEARANCE_RADIUS, MAX_TREE_DEPTH, TISSUE_CLASSES,
+    APPEARANCE_LBP_RINGS, APPEARANCE_TEXTURE_FEATURES, MAX_APPEARANCE_RADIUS, MAX_TREE_DEPTH,
+    TISSUE_CLASSES,
 };
 use crate::image::{Image, ImageF32};
 use core::fmt;
 
-/// Index of the first bin of the local binary pattern histogram in a feature vector.
+/// Index of the first bin of the local binary pattern histograms in a feature vector (ring
+/// `k`'s histogram starts at `LBP_FIRST + k · APPEARANCE_LBP_BINS`).
 pub const LBP_FIRST: usize = APPEARANCE_CHANNELS * APPEARANCE_BINS + APPEARANCE_TEXTURE_FEATURES;
 
 /// Feature index marking a leaf node.
@@ -217,15 +219,27 @@ const LBP_RING: [(isize, isize); 8] = [
 ];
 
 /// The rotation-invariant uniform local binary pattern of pixel `(x, y)` on `Y`, in
-/// `0..APPEARANCE_LBP_BINS`: with the 8 neighbours (replicated at the frame border) marked 1
+/// `0..APPEARANCE_LBP_BINS`: with the 8 neighbours at `distance` (the ring of offsets
+/// `(±d, 0), (0, ±d), (±d, ±d)`; replicated at the frame border) marked 1
 /// where `Y` is at least the centre's, the count of 1s if the ring has at most two 0/1
 /// transitions, else `APPEARANCE_LBP_BINS - 1`.
 pub fn lbp_code<const W: usize, const H: usize>(
     frame: &Image<Rgb8, W, H>,
     x: usize,
     y: usize,
+    distance: usize,
 ) -> usize {
-    lbp_code_of(|xx, yy| luma(frame, xx, yy), W, H, x, y)
+    lbp_code_of(|xx, yy| luma(frame, xx, yy), (W, H), (x, y), distance)
+}
+
+/// The codes of pixel `(x, y)` on the rings at distance `1..=APPEARANCE_LBP_RINGS`.
+#[inline]
+fn lbp_codes(
+    luma: impl Fn(usize, usize) -> f32,
+    size: (usize, usize),
+    at: (usize, usize),
+) -> [u8; APPEARANCE_LBP_RINGS] {
+    core::array::from_fn(|k| lbp_code_of(&luma, size, at, k + 1) as u8)
 }
 
 #[inline]
@@ -237,16 +251,16 @@ fn luma<const W: usize, const H: usize>(frame: &Image<Rgb8, W, H>, x: usize, y: 
 #[inline]
 fn lbp_code_of(
     luma: impl Fn(usize, usize) -> f32,
-    w: usize,
-    h: usize,
-    x: usize,
-    y: usize,
+    (w, h): (usize, usize),
+    (x, y): (usize, usize),
+    distance: usize,
 ) -> usize {
     let centre = luma(x, y);
     let mut bits = [false; 8];
     for (b, &(dx, dy)) in bits.iter_mut().zip(&LBP_RING) {
-        let xx = x.saturating_add_signed(dx).min(w - 1);
-        let yy = y.saturating_add_signed(dy).min(h - 1);
+        let d = distance as isize;
+        let xx = x.saturating_add_signed(dx * d).min(w - 1);
+        let yy = y.saturating_add_signed(dy * d).min(h - 1);
         *b = luma(xx, yy) >= centre;
     }
     let ones = bits.iter().filter(|&&b| b).count();
@@ -269,7 +283,7 @@ pub fn features<const W: usize, const H: usize>(
     window_features(
         frame,
         |xx, yy| luma(frame, xx, yy),
-        |xx, yy| lbp_code(frame, xx, yy),
+        |xx, yy| lbp_codes(|a, b| luma(frame, a, b), (W, H), (xx, yy)),
         (x, y, radius),
         out,
     );
@@ -280,7 +294,7 @@ pub fn features<const W: usize, const H: usize>(
 fn window_features<const W: usize, const H: usize>(
     frame: &Image<Rgb8, W, H>,
     luma: impl Fn(usize, usize) -> f32,
-    code: impl Fn(usize, usize) -> usize,
+    code: impl Fn(usize, usize) -> [u8; APPEARANCE_LBP_RINGS],
     (x, y, radius): (usize, usize, usize),
     out: &mut [f32; APPEARANCE_FEATURES],
 ) {
@@ -306,7 +320,10 @@ fn window_features<const W: usize, const H: usize>(
             let gx = 0.5 * (luma((xx + 1).min(W - 1), yy) - luma(xx.saturating_sub(1), yy));
             let gy = 0.5 * (luma(xx, (yy + 1).min(H - 1)) - luma(xx, yy.saturating_sub(1)));
             sgrad += libm::sqrtf(gx * gx + gy * gy);
-            out[LBP_FIRST + code(xx, yy).min(APPEARANCE_LBP_BINS - 1)] += 1.0;
+            for (k, &c) in code(xx, yy).iter().enumerate() {
+                let c = (c as usize).min(APPEARANCE_LBP_BINS - 1);
+                out[LBP_FIRST + k * APPEARANCE_LBP_BINS + c] += 1.0;
+            }
             sy += yc[0];
             syy += yc[0] * yc[0];
             n += 1.0;
@@ -332,7 +349,7 @@ fn window_features<const W: usize, const H: usize>(
 /// grid points) and the forest's output on the grid.
 pub struct AppearanceWorkspace<const W: usize, const H: usize> {
     luma: ImageF32<W, H>,
-    lbp: Image<u8, W, H>,
+    lbp: Image<[u8; APPEARANCE_LBP_RINGS], W, H>,
     grid_k: ImageF32<W, H>,
     grid_t: ImageF32<W, H>,
 }
@@ -342,7 +359,7 @@ impl<const W: usize, const H: usize> AppearanceWorkspace<W, H> {
     pub const fn new() -> Self {
         Self {
             luma: Image::filled(0.0),
-            lbp: Image::filled(0),
+            lbp: Image::filled([0; APPEARANCE_LBP_RINGS]),
             grid_k: Image::filled(0.0),
             grid_t: Image::filled(0.0),
         }
@@ -359,8 +376,8 @@ impl<const W: usize, const H: usize> AppearanceWorkspace<W, H> {
         }
         for y in 0..H {
             for x in 0..W {
-                let c = lbp_code_of(|a, b| self.luma.get(a, b).unwrap_or(0.0), W, H, x, y);
-                self.lbp.set(x, y, c as u8);
+                let c = lbp_codes(|a, b| self.luma.get(a, b).unwrap_or(0.0), (W, H), (x, y));
+                self.lbp.set(x, y, c);
             }
         }
     }
@@ -377,7 +394,7 @@ impl<const W: usize, const H: usize> AppearanceWorkspace<W, H> {
         window_features(
             frame,
             |a, b| self.luma.get(a, b).unwrap_or(0.0),
-            |a, b| self.lbp.get(a, b).map_or(0, usize::from),
+            |a, b| self.lbp.get(a, b).unwrap_or([0; APPEARANCE_LBP_RINGS]),
             (x, y, radius),
             out,
         );

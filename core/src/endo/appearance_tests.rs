@@ -50,14 +50,14 @@ fn uniform_patch_gives_one_hot_histograms_and_no_texture() {
 fn local_binary_patterns_of_hand_drawn_neighbourhoods() {
     // Flat: every neighbour ties with the centre, all eight count as 1.
     let flat = Image::<Rgb8, W, H>::filled([90, 90, 90]);
-    assert_eq!(lbp_code(&flat, 10, 10), 8);
-    assert_eq!(lbp_code(&flat, 0, 0), 8, "border replicated");
+    assert_eq!(lbp_code(&flat, 10, 10, 1), 8);
+    assert_eq!(lbp_code(&flat, 0, 0, 1), 8, "border replicated");
     // A bright dot is a local maximum (no neighbour as bright), a dark one a minimum.
     let mut dot = flat.clone();
     dot.set(10, 10, [200, 200, 200]);
     dot.set(30, 10, [10, 10, 10]);
-    assert_eq!(lbp_code(&dot, 10, 10), 0);
-    assert_eq!(lbp_code(&dot, 30, 10), 8);
+    assert_eq!(lbp_code(&dot, 10, 10, 1), 0);
+    assert_eq!(lbp_code(&dot, 30, 10, 1), 8);
     // Vertical edge, bright on the right from x = 20: on its bright side the three left
     // neighbours are darker (one run of 0s, two transitions): 5.
     let mut edge = flat.clone();
@@ -66,8 +66,12 @@ fn local_binary_patterns_of_hand_drawn_neighbourhoods() {
             edge.set(x, y, [180, 180, 180]);
         }
     }
-    assert_eq!(lbp_code(&edge, 20, 10), 5);
-    assert_eq!(lbp_code(&edge, 19, 10), 8);
+    assert_eq!(lbp_code(&edge, 20, 10, 1), 5);
+    assert_eq!(lbp_code(&edge, 19, 10, 1), 8);
+    // The ring at distance 2 reaches across the edge from one pixel farther.
+    assert_eq!(lbp_code(&edge, 21, 10, 2), 5);
+    assert_eq!(lbp_code(&edge, 21, 10, 1), 8);
+    assert_eq!(lbp_code(&edge, 18, 10, 2), 8);
     // A checkerboard's bright squares see dark 4-neighbours and bright diagonals: eight
     // transitions, the non-uniform bin.
     let mut check = flat.clone();
@@ -78,15 +82,18 @@ fn local_binary_patterns_of_hand_drawn_neighbourhoods() {
             }
         }
     }
-    assert_eq!(lbp_code(&check, 10, 10), APPEARANCE_LBP_BINS - 1);
-    assert_eq!(lbp_code(&check, 11, 10), 8);
+    assert_eq!(lbp_code(&check, 10, 10, 1), APPEARANCE_LBP_BINS - 1);
+    assert_eq!(lbp_code(&check, 11, 10, 1), 8);
+    // At distance 2 every neighbour is of the centre's colour.
+    assert_eq!(lbp_code(&check, 10, 10, 2), 8);
     // The histogram is normalised: a 7x7 window on the checkerboard, 25 bright, 24 dark.
     let mut f = [0.0; APPEARANCE_FEATURES];
     features(&check, 10, 10, 3, &mut f);
     assert!((f[LBP_FIRST + APPEARANCE_LBP_BINS - 1] - 25.0 / 49.0).abs() < 1e-6);
     assert!((f[LBP_FIRST + 8] - 24.0 / 49.0).abs() < 1e-6);
+    assert_eq!(f[LBP_FIRST + APPEARANCE_LBP_BINS + 8], 1.0, "distance 2");
     let total: f32 = f[LBP_FIRST..].iter().sum();
-    assert!((total - 1.0).abs() < 1e-6);
+    assert!((total - APPEARANCE_LBP_RINGS as f32).abs() < 1e-6);
 }
 
 #[test]
