@@ -4,9 +4,15 @@
 //! Features of a pixel, over the `(2r+1)²` window around it (clipped at the frame border):
 //! normalised histograms (`APPEARANCE_BINS` bins each) of normalised `r, g, b` (`c / (R+G+B)`)
 //! and of BT.601 full-range `Y, Cb, Cr`, then the standard deviation of `Y` and the mean
-//! gradient magnitude of `Y` (8-bit units), [`APPEARANCE_FEATURES`] values in all.
+//! gradient magnitude of `Y` (8-bit units), then the normalised histograms of the pixels' local
+//! binary patterns ([`lbp_code`], `APPEARANCE_LBP_BINS` bins) on the rings at distance 1 and 2
+//! (`APPEARANCE_LBP_RINGS`), [`APPEARANCE_FEATURES`] values in all. The local binary patterns (Ojala, Pietikäinen and Mäenpää 2002, rotation-invariant
+//! uniform codes of the 8-neighbourhood) describe texture by the order of neighbouring
+//! brightnesses only, so they do not change with the illumination's gain and offset (shading
+//! across a curved organ, a veil of smoke) as the standard deviation and gradient do.
 //! The forest is evaluated on a grid of step `stride` and bilinearly upsampled, so the work is
-//! `(W/stride)·(H/stride)·((2r+1)² + trees·depth)`, the same for every frame.
+//! `W·H + (W/stride)·(H/stride)·((2r+1)² + trees·depth)` (`Y` and the local binary patterns
+//! are computed once per pixel, in the workspace), the same for every frame.
 //!
 //! The forest ([`Forest`]) borrows flat node arrays, as a host-side trainer exports them
 //! (scikit-learn's `tree_` layout): per node a feature index (`LEAF` at leaves), a threshold
@@ -15,10 +21,16 @@
 
 use super::Rgb8;
 use crate::config::{
-    APPEARANCE_BINS, APPEARANCE_FEATURES, MAX_APPEARANCE_RADIUS, MAX_TREE_DEPTH, TISSUE_CLASSES,
+    APPEARANCE_BINS, APPEARANCE_CHANNELS, APPEARANCE_FEATURES, APPEARANCE_LBP_BINS,
+    APPEARANCE_LBP_RINGS, APPEARANCE_TEXTURE_FEATURES, MAX_APPEARANCE_RADIUS, MAX_TREE_DEPTH,
+    TISSUE_CLASSES,
 };
 use crate::image::{Image, ImageF32};
 use core::fmt;
+
+/// Index of the first bin of the local binary pattern histograms in a feature vector (ring
+/// `k`'s histogram starts at `LBP_FIRST + k · APPEARANCE_LBP_BINS`).
+pub const LBP_FIRST: usize = APPEARANCE_CHANNELS * APPEARANCE_BINS + APPEARANCE_TEXTURE_FEATURES;
 
 /// Feature index marking a leaf node.
 pub const LEAF: u16 = u16::MAX;
@@ -194,6 +206,72 @@ fn bin(v: f32, full: f32) -> usize {
     ((v / full * APPEARANCE_BINS as f32) as usize).min(APPEARANCE_BINS - 1)
 }
 
+/// Offsets of the 8 neighbours of a local binary pattern, in order around the ring.
+const LBP_RING: [(isize, isize); 8] = [
+    (1, 0),
+    (1, 1),
+    (0, 1),
+    (-1, 1),
+    (-1, 0),
+    (-1, -1),
+    (0, -1),
+    (1, -1),
+];
+
+/// The rotation-invariant uniform local binary pattern of pixel `(x, y)` on `Y`, in
+/// `0..APPEARANCE_LBP_BINS`: with the 8 neighbours at `distance` (the ring of offsets
+/// `(±d, 0), (0, ±d), (±d, ±d)`; replicated at the frame border) marked 1
+/// where `Y` is at least the centre's, the count of 1s if the ring has at most two 0/1
+/// transitions, else `APPEARANCE_LBP_BINS - 1`.
+pub fn lbp_code<const W: usize, const H: usize>(
+    frame: &Image<Rgb8, W, H>,
+    x: usize,
+    y: usize,
+    distance: usize,
+) -> usize {
+    lbp_code_of(|xx, yy| luma(frame, xx, yy), (W, H), (x, y), distance)
+}
+
+/// The codes of pixel `(x, y)` on the rings at distance `1..=APPEARANCE_LBP_RINGS`.
+#[inline]
+fn lbp_codes(
+    luma: impl Fn(usize, usize) -> f32,
+    size: (usize, usize),
+    at: (usize, usize),
+) -> [u8; APPEARANCE_LBP_RINGS] {
+    core::array::from_fn(|k| lbp_code_of(&luma, size, at, k + 1) as u8)
+}
+
+#[inline]
+fn luma<const W: usize, const H: usize>(frame: &Image<Rgb8, W, H>, x: usize, y: usize) -> f32 {
+    ycbcr(frame.get(x, y).unwrap_or([0; 3]))[0]
+}
+
+/// [`lbp_code`] on any `Y` of a `w × h` frame.
+#[inline]
+fn lbp_code_of(
+    luma: impl Fn(usize, usize) -> f32,
+    (w, h): (usize, usize),
+    (x, y): (usize, usize),
+    distance: usize,
+) -> usize {
+    let centre = luma(x, y);
+    let mut bits = [false; 8];
+    for (b, &(dx, dy)) in bits.iter_mut().zip(&LBP_RING) {
+        let d = distance as isize;
+        let xx = x.saturating_add_signed(dx * d).min(w - 1);
+        let yy = y.saturating_add_signed(dy * d).min(h - 1);
+        *b = luma(xx, yy) >= centre;
+    }
+    let ones = bits.iter().filter(|&&b| b).count();
+    let transitions = (0..8).filter(|&i| bits[i] != bits[(i + 1) % 8]).count();
+    if transitions <= 2 {
+        ones
+    } else {
+        APPEARANCE_LBP_BINS - 1
+    }
+}
+
 /// The features of pixel `(x, y)` over a `(2r+1)²` window (see the module docs).
 pub fn features<const W: usize, const H: usize>(
     frame: &Image<Rgb8, W, H>,
@@ -202,9 +280,26 @@ pub fn features<const W: usize, const H: usize>(
     radius: usize,
     out: &mut [f32; APPEARANCE_FEATURES],
 ) {
+    window_features(
+        frame,
+        |xx, yy| luma(frame, xx, yy),
+        |xx, yy| lbp_codes(|a, b| luma(frame, a, b), (W, H), (xx, yy)),
+        (x, y, radius),
+        out,
+    );
+}
+
+/// [`features`], reading `Y` and the local binary patterns through `luma` and `code` (computed
+/// on the fly, or looked up in a workspace: the same values either way).
+fn window_features<const W: usize, const H: usize>(
+    frame: &Image<Rgb8, W, H>,
+    luma: impl Fn(usize, usize) -> f32,
+    code: impl Fn(usize, usize) -> [u8; APPEARANCE_LBP_RINGS],
+    (x, y, radius): (usize, usize, usize),
+    out: &mut [f32; APPEARANCE_FEATURES],
+) {
     out.fill(0.0);
     let r = radius.min(MAX_APPEARANCE_RADIUS);
-    let luma = |xx: usize, yy: usize| ycbcr(frame.get(xx, yy).unwrap_or([0; 3]))[0];
     let (mut n, mut sy, mut syy, mut sgrad) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
     for yy in y.saturating_sub(r)..(y + r + 1).min(H) {
         for xx in x.saturating_sub(r)..(x + r + 1).min(W) {
@@ -225,6 +320,10 @@ pub fn features<const W: usize, const H: usize>(
             let gx = 0.5 * (luma((xx + 1).min(W - 1), yy) - luma(xx.saturating_sub(1), yy));
             let gy = 0.5 * (luma(xx, (yy + 1).min(H - 1)) - luma(xx, yy.saturating_sub(1)));
             sgrad += libm::sqrtf(gx * gx + gy * gy);
+            for (k, &c) in code(xx, yy).iter().enumerate() {
+                let c = (c as usize).min(APPEARANCE_LBP_BINS - 1);
+                out[LBP_FIRST + k * APPEARANCE_LBP_BINS + c] += 1.0;
+            }
             sy += yc[0];
             syy += yc[0] * yc[0];
             n += 1.0;
@@ -240,10 +339,17 @@ pub fn features<const W: usize, const H: usize>(
     let mean = sy / n;
     out[hist] = libm::sqrtf((syy / n - mean * mean).max(0.0));
     out[hist + 1] = sgrad / n;
+    for v in out[LBP_FIRST..].iter_mut() {
+        *v /= n;
+    }
 }
 
-/// Scratch memory of the appearance cue: the forest's output on the grid.
+/// Scratch memory of the appearance cue: `Y` and the local binary pattern of every pixel
+/// (computed once per frame, where each pixel lies in the windows of about `((2r+1)/stride)²`
+/// grid points) and the forest's output on the grid.
 pub struct AppearanceWorkspace<const W: usize, const H: usize> {
+    luma: ImageF32<W, H>,
+    lbp: Image<[u8; APPEARANCE_LBP_RINGS], W, H>,
     grid_k: ImageF32<W, H>,
     grid_t: ImageF32<W, H>,
 }
@@ -252,9 +358,46 @@ impl<const W: usize, const H: usize> AppearanceWorkspace<W, H> {
     /// An empty workspace. Usable in a `static`; all-zero bits are the same value.
     pub const fn new() -> Self {
         Self {
+            luma: Image::filled(0.0),
+            lbp: Image::filled([0; APPEARANCE_LBP_RINGS]),
             grid_k: Image::filled(0.0),
             grid_t: Image::filled(0.0),
         }
+    }
+}
+
+impl<const W: usize, const H: usize> AppearanceWorkspace<W, H> {
+    /// Fills `luma` and `lbp` from `frame`.
+    fn prepare(&mut self, frame: &Image<Rgb8, W, H>) {
+        for y in 0..H {
+            for x in 0..W {
+                self.luma.set(x, y, luma(frame, x, y));
+            }
+        }
+        for y in 0..H {
+            for x in 0..W {
+                let c = lbp_codes(|a, b| self.luma.get(a, b).unwrap_or(0.0), (W, H), (x, y));
+                self.lbp.set(x, y, c);
+            }
+        }
+    }
+
+    /// [`features`] of `frame`, which [`Self::prepare`] was last given.
+    fn features(
+        &self,
+        frame: &Image<Rgb8, W, H>,
+        x: usize,
+        y: usize,
+        radius: usize,
+        out: &mut [f32; APPEARANCE_FEATURES],
+    ) {
+        window_features(
+            frame,
+            |a, b| self.luma.get(a, b).unwrap_or(0.0),
+            |a, b| self.lbp.get(a, b).unwrap_or([0; APPEARANCE_LBP_RINGS]),
+            (x, y, radius),
+            out,
+        );
     }
 }
 
@@ -279,10 +422,11 @@ pub fn tissue_probabilities<const W: usize, const H: usize>(
         return Err(AppearanceError::InvalidParams);
     }
     let (gw, gh) = ((W - 1) / s + 1, (H - 1) / s + 1);
+    ws.prepare(frame);
     let mut f = [0.0f32; APPEARANCE_FEATURES];
     for gy in 0..gh {
         for gx in 0..gw {
-            features(frame, gx * s, gy * s, params.radius, &mut f);
+            ws.features(frame, gx * s, gy * s, params.radius, &mut f);
             let p = forest.predict(&f)?;
             ws.grid_k.set(gx, gy, p[1]);
             ws.grid_t.set(gx, gy, p[2]);
