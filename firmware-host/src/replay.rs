@@ -125,6 +125,83 @@ impl Latency {
     }
 }
 
+/// Smallest latency a [`LatencyHistogram`] tells apart, ms (1 µs).
+const HIST_MIN_MS: f64 = 1e-3;
+/// Relative width of a [`LatencyHistogram`] bin: 0.1 %.
+const HIST_REL: f64 = 1e-3;
+/// Bins of a [`LatencyHistogram`]: 1 µs to beyond 1000 s.
+const HIST_BINS: usize = 20_800;
+
+/// Latency percentiles in constant memory, for replays of any length: counts in log-spaced
+/// bins 0.1 % wide (about 83 KB), the largest value exact. A percentile is the upper edge of the
+/// bin that holds its nearest rank (never above the largest value), so it is at most 0.1 % above
+/// [`Latency::of`] of the same values.
+pub struct LatencyHistogram {
+    counts: Vec<u32>,
+    n: u64,
+    max: f64,
+}
+
+impl Default for LatencyHistogram {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl LatencyHistogram {
+    /// An empty histogram.
+    pub fn new() -> Self {
+        Self {
+            counts: vec![0; HIST_BINS],
+            n: 0,
+            max: 0.0,
+        }
+    }
+
+    fn bin(ms: f64) -> usize {
+        // NaN and values at or below the smallest bin go to bin 0.
+        if ms.is_nan() || ms <= HIST_MIN_MS {
+            return 0;
+        }
+        let i = ((ms / HIST_MIN_MS).ln() / HIST_REL.ln_1p()).floor();
+        (i as usize).min(HIST_BINS - 1)
+    }
+
+    /// Counts one latency, ms.
+    pub fn add(&mut self, ms: f64) {
+        let b = Self::bin(ms);
+        self.counts[b] = self.counts[b].saturating_add(1);
+        self.n += 1;
+        if ms > self.max {
+            self.max = ms;
+        }
+    }
+
+    /// The percentiles (all zero when empty).
+    pub fn latency(&self) -> Latency {
+        if self.n == 0 {
+            return Latency::default();
+        }
+        let rank = |q: f64| -> f64 {
+            let r = ((q * self.n as f64).ceil() as u64).clamp(1, self.n);
+            let mut seen = 0u64;
+            for (i, &c) in self.counts.iter().enumerate() {
+                seen += u64::from(c);
+                if seen >= r {
+                    let hi = HIST_MIN_MS * (HIST_REL.ln_1p() * (i + 1) as f64).exp();
+                    return hi.min(self.max);
+                }
+            }
+            self.max
+        };
+        Latency {
+            p50: rank(0.5),
+            p99: rank(0.99),
+            max: self.max,
+        }
+    }
+}
+
 /// One frame that produced no centerline.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Event {
@@ -172,8 +249,6 @@ pub struct Report {
     /// Host time of the reconstruction alone (no simulated acquisition, no queueing) of the
     /// `ok` pairs, ms.
     pub reconstruct_ms: Latency,
-    /// Each reconstructed pair's latency, ms, as `[frame, latency]`, in frame order.
-    pub pair_latency_ms: Vec<(u32, f64)>,
     /// Whether triggers were paced by the host clock.
     pub realtime: bool,
     /// The fault seed.
@@ -220,7 +295,9 @@ impl Report {
 }
 
 /// Replays `rec` with `opts`, reconstructing each good pair with `recon` and writing into `out`
-/// (created if needed) the centerlines and `report.json`. Frames must be `W × H`.
+/// (created if needed) the centerlines, `report.json` and `pair_latency.csv` (`frame,latency_ms` of
+/// each reconstructed pair, streamed as they come, so that memory stays constant). Frames must
+/// be `W × H`.
 pub fn replay<R: Reconstruct<W, H>, const W: usize, const H: usize>(
     rec: &Recording,
     out: &Path,
@@ -292,7 +369,7 @@ pub fn replay<R: Reconstruct<W, H>, const W: usize, const H: usize>(
             &mut report,
         )?
     };
-    report.latency_ms = Latency::of(&latencies);
+    report.latency_ms = latencies;
     let path = out.join("report.json");
     let text = serde_json::to_string_pretty(&report).map_err(cli_err)?;
     std::fs::write(&path, text + "\n")
@@ -361,7 +438,7 @@ fn run<C, D, R, const W: usize, const H: usize>(
     opts: &Options,
     recon: &mut R,
     report: &mut Report,
-) -> CliResult<Vec<f64>>
+) -> CliResult<Latency>
 where
     C: Clock + Clone + Send,
     D: DelayNs + Send,
@@ -382,8 +459,14 @@ where
     let (acq_tx, acq_rx) = sync_channel::<Acquired<W, H>>(QUEUE_DEPTH);
     let (out_tx, out_rx) = sync_channel::<Output>(QUEUE_DEPTH);
     let bar = progress_bar(opts.progress, rec.len());
-    let mut latencies = Vec::with_capacity(rec.len());
-    let mut host = Vec::with_capacity(rec.len());
+    // Constant memory whatever the length: percentiles from histograms, each pair's latency
+    // streamed to `pair_latency.csv`.
+    let mut latencies = LatencyHistogram::new();
+    let mut host = LatencyHistogram::new();
+    let pairs_path = out.join("pair_latency.csv");
+    let pairs_file = std::fs::File::create(&pairs_path)
+        .map_err(|e| cli_err(format!("cannot write {}: {e}", pairs_path.display())))?;
+    let mut pairs = std::io::BufWriter::new(pairs_file);
     std::thread::scope(|s| {
         s.spawn(move || {
             let mut spare: Option<Buffers<W, H>> = None;
@@ -418,6 +501,10 @@ where
         let latencies = &mut latencies;
         let host = &mut host;
         let writer = s.spawn(move || -> CliResult {
+            use std::io::Write as _;
+            let pairs_err =
+                |e: std::io::Error| cli_err(format!("cannot write {}: {e}", pairs_path.display()));
+            writeln!(pairs, "frame,latency_ms").map_err(pairs_err)?;
             for o in out_rx {
                 match o {
                     Output::Centerline {
@@ -431,9 +518,9 @@ where
                             cli_err(format!("cannot write {}: {e}", path.display()))
                         })?;
                         report.ok += 1;
-                        latencies.push(latency_ms);
-                        report.pair_latency_ms.push((frame, latency_ms));
-                        host.push(host_ms);
+                        latencies.add(latency_ms);
+                        writeln!(pairs, "{frame},{latency_ms:.3}").map_err(pairs_err)?;
+                        host.add(host_ms);
                     }
                     Output::Event(e) => {
                         report.count(e.outcome);
@@ -443,6 +530,7 @@ where
                 bar.inc(1);
             }
             bar.finish_and_clear();
+            pairs.flush().map_err(pairs_err)?;
             Ok(())
         });
         for msg in acq_rx {
@@ -488,8 +576,8 @@ where
             .join()
             .unwrap_or_else(|p| std::panic::resume_unwind(p))
     })?;
-    report.reconstruct_ms = Latency::of(&host);
-    Ok(latencies)
+    report.reconstruct_ms = host.latency();
+    Ok(latencies.latency())
 }
 
 /// A progress bar for replays of at least [`PROGRESS_MIN_PAIRS`] pairs when `show` and stderr is

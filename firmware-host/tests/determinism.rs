@@ -90,11 +90,11 @@ fn reconstruct_gives_the_same_bytes_across_runs_and_thread_counts() {
     assert_eq!(outputs[0], outputs[2], "one thread against two");
 }
 
-/// `report.json` without the host-measured latencies.
+/// `report.json` without the host-measured latency percentiles.
 fn report_without_latencies(bytes: &[u8]) -> serde_json::Value {
     let mut v: serde_json::Value = serde_json::from_slice(bytes).unwrap();
     let m = v.as_object_mut().unwrap();
-    for k in ["latency_ms", "reconstruct_ms", "pair_latency_ms"] {
+    for k in ["latency_ms", "reconstruct_ms"] {
         assert!(m.remove(k).is_some(), "report has {k}");
     }
     v
@@ -126,6 +126,14 @@ fn replay_gives_the_same_bytes_across_runs_and_thread_counts() {
         ]);
         let mut f = files(&out);
         let report = report_without_latencies(&f.remove("report.json").unwrap());
+        // Each pair's host-measured latency: the frames are the centerlines', the times vary.
+        let pairs = String::from_utf8(f.remove("pair_latency.csv").unwrap()).unwrap();
+        let frames: Vec<&str> = pairs
+            .lines()
+            .map(|l| l.split(',').next().unwrap())
+            .collect();
+        assert_eq!(frames[0], "frame");
+        assert_eq!(frames.len() - 1, f.len(), "one latency per centerline");
         outputs.push((f, report));
     }
     let (centerlines, report) = &outputs[0];

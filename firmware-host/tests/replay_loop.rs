@@ -7,7 +7,9 @@ use common::{tagged_recording, tmp, TagReader};
 use std::collections::BTreeSet;
 use vesselnav_core::image::ImageU16;
 use vesselnav_firmware_host::centerline::{read_csv, Branch};
-use vesselnav_firmware_host::replay::{parse_faults, replay, Latency, Options, Reconstruct};
+use vesselnav_firmware_host::replay::{
+    parse_faults, replay, Latency, LatencyHistogram, Options, Reconstruct,
+};
 
 fn opts(spec: &str, seed: u64) -> Options {
     Options {
@@ -170,6 +172,31 @@ fn fault_specs_are_checked() {
     assert!(parse_faults("jitter=0.1").is_err());
     assert!(parse_faults("drop=0.6,corrupt=0.6").is_err());
     assert_eq!(parse_faults("").unwrap(), Default::default());
+}
+
+/// The constant-memory histogram gives the nearest-rank percentiles to within its 0.1 % bins,
+/// never below them, and the largest value exactly.
+#[test]
+fn latency_histogram_matches_the_nearest_rank() {
+    let mut h = LatencyHistogram::new();
+    assert_eq!(h.latency(), Latency::default());
+    let mut x = 0x2545_f491_4f6c_dd1du64;
+    let v: Vec<f64> = (0..5000)
+        .map(|_| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            5.0 + (x % 100_000) as f64 / 1000.0 * if x.is_multiple_of(97) { 40.0 } else { 1.0 }
+        })
+        .collect();
+    for &ms in &v {
+        h.add(ms);
+    }
+    let (exact, approx) = (Latency::of(&v), h.latency());
+    assert_eq!(approx.max, exact.max);
+    for (a, e) in [(approx.p50, exact.p50), (approx.p99, exact.p99)] {
+        assert!(a >= e && a <= e * 1.001 + 1e-9, "{a} against {e}");
+    }
 }
 
 #[test]

@@ -52,7 +52,7 @@ impl Reconstruct<W, H> for HostRecon {
 pub struct Args {
     /// Recording folder (`recording.json` and its frames; `vesselnav simulate --frames N` writes one).
     pub recording: PathBuf,
-    /// Output folder (created if needed): `centerline_NNNN.csv` per reconstructed pair, `report.json`.
+    /// Output folder (created if needed): `centerline_NNNN.csv` per reconstructed pair, `report.json`, `pair_latency.csv`.
     #[arg(long)]
     pub out: PathBuf,
     /// Fire the triggers at the recording's frame times on the host clock (default: simulated time).
