@@ -12,7 +12,9 @@
 //!    or a marker do not raise their own surround;
 //! 3. its mean over a `(2r+1)²` window (`r` = [`crate::vesselness::FrangiParams::noise_radius`]);
 //! 4. the gain `g = local mean / median of the local means`, bounded to `[1, max_gain]`: only
-//!    regions noisier than the view's typical level are made less sensitive.
+//!    regions noisier than the view's typical level are made less sensitive (the lower quartile
+//!    as the reference, which makes more regions less sensitive, cost the real angiograms 0.04
+//!    Dice).
 //!
 //! The map holds `1 / g²`, the factor of `S² / 2c²` in Frangi's structure term, which is the
 //! same as a `c` of `g · c` at that pixel.
@@ -20,11 +22,7 @@
 use crate::config::MAX_C_SAMPLES;
 use crate::guided::box_mean;
 use crate::image::{ImageF32, Mask};
-use crate::vesselness::{median_strength, quantile_strength};
-
-/// Quantile of the local noise levels that is the view's reference level (gain 1). The median;
-/// the lower quartile (more regions made less sensitive) costs the real angiograms 0.04 Dice.
-pub const REFERENCE_QUANTILE: f32 = 0.5;
+use crate::vesselness::median_strength;
 
 /// `|d|` above this multiple of its median is clipped before the local mean.
 pub const CLIP_FACTOR: f32 = 4.0;
@@ -88,7 +86,7 @@ pub fn inverse_gain_squared<const W: usize, const H: usize>(
     for (t, &o) in tmp.as_mut_slice().iter_mut().zip(out.as_slice()) {
         *t = o * o;
     }
-    let ml = quantile_strength(tmp, excluded, samples, REFERENCE_QUANTILE);
+    let ml = median_strength(tmp, excluded, samples);
     if !(ml > 0.0) {
         out.fill(1.0);
         return;
@@ -101,13 +99,13 @@ pub fn inverse_gain_squared<const W: usize, const H: usize>(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     extern crate std;
     use std::boxed::Box;
 
-    /// A deterministic pseudo-random value in `[-0.5, 0.5)`.
-    fn hash_noise(i: usize) -> f32 {
+    /// A deterministic pseudo-random value in `[-0.5, 0.5)` (also the segmenter's tests').
+    pub(crate) fn hash_noise(i: usize) -> f32 {
         let mut x = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x5851_F42D_4C95_7F2D;
         x ^= x >> 31;
         x = x.wrapping_mul(0xBF58_476D_1CE4_E5B9);
@@ -115,20 +113,21 @@ mod tests {
         (x >> 40) as f32 / (1u64 << 24) as f32 - 0.5
     }
 
-    struct Scratch {
-        samples: [f32; MAX_C_SAMPLES],
-        tmp: ImageF32<64, 64>,
-        tmp2: ImageF32<64, 64>,
-        out: ImageF32<64, 64>,
-    }
-
-    fn scratch() -> Box<Scratch> {
-        Box::new(Scratch {
-            samples: [0.0; MAX_C_SAMPLES],
-            tmp: ImageF32::filled(0.0),
-            tmp2: ImageF32::filled(0.0),
-            out: ImageF32::filled(0.0),
-        })
+    /// `1 / g²` of `img` with `radius` and a largest gain of 8, on fresh scratch.
+    fn gain_map(img: &ImageF32<64, 64>, radius: usize) -> Box<ImageF32<64, 64>> {
+        let mut samples = Box::new([0.0; MAX_C_SAMPLES]);
+        let (mut tmp, mut tmp2) = (
+            Box::new(ImageF32::filled(0.0)),
+            Box::new(ImageF32::filled(0.0)),
+        );
+        let mut out = Box::new(ImageF32::filled(0.0));
+        let scratch = GainScratch {
+            samples: &mut samples,
+            tmp: &mut tmp,
+            tmp2: &mut tmp2,
+        };
+        inverse_gain_squared(img, None, (radius, 8.0), scratch, &mut out);
+        out
     }
 
     #[test]
@@ -141,20 +140,7 @@ mod tests {
                 img.row_mut(y)[x] = 0.3 + 0.002 * x as f32 + amp * hash_noise(y * 64 + x);
             }
         }
-        let mut s = scratch();
-        let Scratch {
-            samples,
-            tmp,
-            tmp2,
-            out,
-        } = &mut *s;
-        inverse_gain_squared(
-            &img,
-            None,
-            (6, 8.0),
-            GainScratch { samples, tmp, tmp2 },
-            out,
-        );
+        let out = gain_map(&img, 6);
         // Far from the boundary: the quiet side is at gain 1; the noisy side's gain is the
         // ratio of its noise to the median noise, which lies between the two levels.
         let quiet = out.row(32)[8];
@@ -167,32 +153,13 @@ mod tests {
     #[test]
     fn flat_view_and_disabled_map_are_one() {
         let img = Box::new(ImageF32::<64, 64>::filled(0.4));
-        let mut s = scratch();
-        let Scratch {
-            samples,
-            tmp,
-            tmp2,
-            out,
-        } = &mut *s;
-        inverse_gain_squared(
-            &img,
-            None,
-            (6, 8.0),
-            GainScratch { samples, tmp, tmp2 },
-            out,
-        );
+        let out = gain_map(&img, 6);
         assert!(out.as_slice().iter().all(|&v| v == 1.0));
         let mut noisy = Box::new(ImageF32::<64, 64>::filled(0.0));
         for (i, v) in noisy.as_mut_slice().iter_mut().enumerate() {
             *v = 0.5 + 0.1 * hash_noise(i);
         }
-        inverse_gain_squared(
-            &noisy,
-            None,
-            (0, 8.0),
-            GainScratch { samples, tmp, tmp2 },
-            out,
-        );
+        let out = gain_map(&noisy, 0);
         assert!(out.as_slice().iter().all(|&v| v == 1.0));
     }
 
@@ -207,20 +174,7 @@ mod tests {
                 img.row_mut(y)[x] = 0.2 + bar + 0.03 * hash_noise(y * 64 + x);
             }
         }
-        let mut s = scratch();
-        let Scratch {
-            samples,
-            tmp,
-            tmp2,
-            out,
-        } = &mut *s;
-        inverse_gain_squared(
-            &img,
-            None,
-            (20, 8.0),
-            GainScratch { samples, tmp, tmp2 },
-            out,
-        );
+        let out = gain_map(&img, 20);
         // Unclipped, the bar's high-pass (about 9 times the noise's) would double the gain.
         let g = 1.0 / out.row(32)[32].sqrt();
         assert!(g < 1.6, "gain on the bar {g}");

@@ -175,14 +175,7 @@ fn fov_surround_found_on_dark_corners() {
     );
 }
 
-/// A deterministic pseudo-random value in `[-0.5, 0.5)`.
-fn hash_noise(i: usize) -> f32 {
-    let mut x = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x5851_F42D_4C95_7F2D;
-    x ^= x >> 31;
-    x = x.wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    x ^= x >> 29;
-    (x >> 40) as f32 / (1u64 << 24) as f32 - 0.5
-}
+use crate::noise_map::tests::hash_noise;
 
 /// Regression: with `c` relative to the view's median structure, a region whose noise the
 /// de-haze amplified (a dense part of the patient, low transmission) was segmented as a mesh of

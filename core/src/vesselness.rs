@@ -708,16 +708,6 @@ pub(crate) fn median_strength<const W: usize, const H: usize>(
     excluded: Option<&Mask<W, H>>,
     samples: &mut [f32; MAX_C_SAMPLES],
 ) -> f32 {
-    quantile_strength(s2, excluded, samples, 0.5)
-}
-
-/// Like [`median_strength`], the `q`-quantile (`q` in `[0, 1]`; sample `⌊n·q⌋` in order).
-pub(crate) fn quantile_strength<const W: usize, const H: usize>(
-    s2: &ImageF32<W, H>,
-    excluded: Option<&Mask<W, H>>,
-    samples: &mut [f32; MAX_C_SAMPLES],
-    q: f32,
-) -> f32 {
     let step = sample_step::<W, H>();
     let mut n = 0usize;
     for y in (step / 2..H).step_by(step) {
@@ -730,20 +720,15 @@ pub(crate) fn quantile_strength<const W: usize, const H: usize>(
             }
         }
     }
-    quantile_of(&mut samples[..n], q)
+    median_of(&mut samples[..n])
 }
 
 /// `√` of the median of the `S²` samples; 0 for none.
 fn median_of(samples: &mut [f32]) -> f32 {
-    quantile_of(samples, 0.5)
-}
-
-/// `√` of the `q`-quantile (sample `⌊n·q⌋` in order) of the `S²` samples; 0 for none.
-fn quantile_of(samples: &mut [f32], q: f32) -> f32 {
     if samples.is_empty() {
         return 0.0;
     }
-    let mid = ((samples.len() as f32 * q) as usize).min(samples.len() - 1);
+    let mid = samples.len() / 2;
     let (_, m, _) = samples.select_nth_unstable_by(mid, f32::total_cmp);
     sqrt_nonneg(*m)
 }

@@ -4,38 +4,19 @@
 mod support;
 
 use nalgebra::{Point2, Point3};
-use support::synth::camera;
+use support::big_stack;
+use support::synth::{camera, project};
 use vesselnav_core::epipolar::{distance_to_line, epipolar_line, fundamental_matrix};
-use vesselnav_core::geometry::{BiplaneGeometry, Camera};
+use vesselnav_core::geometry::BiplaneGeometry;
 use vesselnav_core::matching::{match_views, MatchParams, MatchWorkspace, Matches};
 use vesselnav_core::paths::{NodeKind, PathSet};
 use vesselnav_core::triangulate::triangulate_midpoint;
-
-/// Runs `f` on a thread with a stack large enough for debug builds' temporaries of the big
-/// workspaces.
-fn big_stack<F: FnOnce() + Send + 'static>(f: F) {
-    std::thread::Builder::new()
-        .stack_size(256 << 20)
-        .spawn(f)
-        .unwrap()
-        .join()
-        .unwrap();
-}
 
 /// A straight segment sampled every 0.2 mm (about one pixel at the isocentre).
 fn segment(p: Point3<f64>, q: Point3<f64>) -> Vec<Point3<f64>> {
     let n = ((q - p).norm() / 0.2).ceil() as usize;
     (0..=n)
         .map(|k| p + (q - p) * (k as f64 / n as f64))
-        .collect()
-}
-
-fn project(cam: &Camera, pts: &[Point3<f64>]) -> Vec<[f32; 2]> {
-    pts.iter()
-        .map(|p| {
-            let q = cam.project(p).unwrap();
-            [q.x as f32, q.y as f32]
-        })
         .collect()
 }
 

@@ -5,22 +5,12 @@
 mod support;
 
 use nalgebra::{Point2, Point3};
-use support::synth::camera;
-use vesselnav_core::geometry::{BiplaneGeometry, Camera};
+use support::big_stack;
+use support::synth::{camera, project};
+use vesselnav_core::geometry::BiplaneGeometry;
 use vesselnav_core::matching::{match_views, MatchParams, MatchWorkspace, Matches};
 use vesselnav_core::paths::{NodeKind, PathSet};
 use vesselnav_core::triangulate::triangulate_midpoint;
-
-/// Runs `f` on a thread with a stack large enough for debug builds' temporaries of the big
-/// workspaces.
-fn big_stack<F: FnOnce() + Send + 'static>(f: F) {
-    std::thread::Builder::new()
-        .stack_size(256 << 20)
-        .spawn(f)
-        .unwrap()
-        .join()
-        .unwrap();
-}
 
 /// Curve sampling step, mm (about one pixel at the isocentre).
 const STEP_MM: f64 = 0.2;
@@ -43,15 +33,6 @@ fn tree(spread: f64, late: f64) -> [Vec<Point3<f64>>; 3] {
             .collect()
     };
     [trunk, branch(1.0), branch(-1.0)]
-}
-
-fn project(cam: &Camera, pts: &[Point3<f64>]) -> Vec<[f32; 2]> {
-    pts.iter()
-        .map(|p| {
-            let q = cam.project(p).unwrap();
-            [q.x as f32, q.y as f32]
-        })
-        .collect()
 }
 
 struct Case {

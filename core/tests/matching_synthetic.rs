@@ -4,6 +4,7 @@
 
 mod support;
 
+use support::big_stack;
 use support::synth::{self, Degrade, Rng, Tree, CLEAN};
 use vesselnav_core::geometry::BiplaneGeometry;
 use vesselnav_core::matching::{match_views, MatchError, MatchParams, MatchWorkspace, Matches};
@@ -11,17 +12,6 @@ use vesselnav_core::paths::{NodeKind, PathSet};
 use vesselnav_core::reconstruct::{
     reconstruct, ReconstructError, ReconstructParams, Reconstruction,
 };
-
-/// Runs `f` on a thread with a stack large enough for debug builds' temporaries of the big
-/// workspaces.
-fn big_stack<F: FnOnce() + Send + 'static>(f: F) {
-    std::thread::Builder::new()
-        .stack_size(256 << 20)
-        .spawn(f)
-        .unwrap()
-        .join()
-        .unwrap();
-}
 
 struct Buffers {
     ws: Box<MatchWorkspace>,

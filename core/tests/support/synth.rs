@@ -365,3 +365,13 @@ pub fn accuracy(tree: &Tree, degrade: &Degrade, rec: &Reconstruction) -> Accurac
         points: pts.len(),
     }
 }
+
+/// The points projected into `cam`, as path points.
+pub fn project(cam: &Camera, pts: &[Point3<f64>]) -> Vec<[f32; 2]> {
+    pts.iter()
+        .map(|p| {
+            let q = cam.project(p).unwrap();
+            [q.x as f32, q.y as f32]
+        })
+        .collect()
+}
