@@ -246,14 +246,7 @@ impl Search<'_> {
     /// Share of the B points of pair `(i, j)`'s cached alignment whose 3D point is unique and
     /// on path `i` of A (from [`Self::fill_unique`]); 0 without a cached alignment.
     fn unique_share(&self, ws: &MatchWorkspace, i: usize, j: usize) -> f32 {
-        let Some([b0, b1]) = cached_b_range(ws, i, j) else {
-            return 0.0;
-        };
-        let n = ws.unique_a[b0..=b1]
-            .iter()
-            .filter(|u| usize::from(**u) == i)
-            .count();
-        n as f32 / (b1 - b0 + 1) as f32
+        share_of(&ws.unique_a, cached_b_range(ws, i, j), i)
     }
 
     /// The mirror of [`Self::fill_unique`]: for every point of A, the only path of B its
@@ -270,14 +263,7 @@ impl Search<'_> {
     /// Share of the A points of pair `(i, j)`'s cached alignment whose 3D point is unique and
     /// on path `j` of B (from [`Self::fill_unique_b`]); 0 without a cached alignment.
     fn unique_share_a(&self, ws: &MatchWorkspace, i: usize, j: usize) -> f32 {
-        let Some([a0, a1]) = cached_a_range(ws, i, j) else {
-            return 0.0;
-        };
-        let n = ws.unique_b[a0..=a1]
-            .iter()
-            .filter(|u| usize::from(**u) == j)
-            .count();
-        n as f32 / (a1 - a0 + 1) as f32
+        share_of(&ws.unique_b, cached_a_range(ws, i, j), j)
     }
 
     /// Lists the cheapest valid pairs that align at least [`MatchParams::seed_min_points`]
@@ -429,4 +415,17 @@ impl Search<'_> {
         }
         Ok(())
     }
+}
+
+/// Share of the points `range` (first and last, absolute) whose only crossing in `unique` is
+/// path `path`; 0 without a range.
+fn share_of(unique: &[u16], range: Option<[usize; 2]>, path: usize) -> f32 {
+    let Some([p0, p1]) = range else {
+        return 0.0;
+    };
+    let n = unique[p0..=p1]
+        .iter()
+        .filter(|u| usize::from(**u) == path)
+        .count();
+    n as f32 / (p1 - p0 + 1) as f32
 }
