@@ -4,6 +4,8 @@ one centerline file per good pair, and the resident memory after warm-up stays f
 
     tools/soak_check.py OUT/report.json OUT.rss.csv
 
+Reads the events from OUT/events.csv, next to the report.
+
 Prints the figures; exits non-zero if a check fails. Standard library only.
 """
 
@@ -31,12 +33,15 @@ def main() -> int:
     total = sum(r[c] for c in counts)
     print("frames", r["frames"], {c: r[c] for c in counts})
     check(total == r["frames"], f"outcome counts add up: {total} == {r['frames']}")
-    injected = [(i["frame"], OUTCOME_OF_FAULT.get(i["fault"], i["fault"])) for i in r["injected"]]
-    events = [(e["frame"], e["outcome"]) for e in r["events"] if e["outcome"] != "recon_error"]
-    check(events == injected, f"{len(injected)} injected faults are the {len(events)} fault events, frame by frame")
-    recon_errors = [e for e in r["events"] if e["outcome"] == "recon_error"]
-    check(r["errors"] == len(recon_errors), f"{len(recon_errors)} failed reconstructions are the {r['errors']} errors")
     out = os.path.dirname(report_path)
+    with open(os.path.join(out, "events.csv"), newline="") as f:
+        all_events = [(int(e["frame"]), e["outcome"]) for e in csv.DictReader(f)]
+    check(len(all_events) == r["events"], f"{len(all_events)} lines of events.csv, {r['events']} in the report")
+    injected = [(i["frame"], OUTCOME_OF_FAULT.get(i["fault"], i["fault"])) for i in r["injected"]]
+    events = [e for e in all_events if e[1] != "recon_error"]
+    check(events == injected, f"{len(injected)} injected faults are the {len(events)} fault events, frame by frame")
+    recon_errors = [e for e in all_events if e[1] == "recon_error"]
+    check(r["errors"] == len(recon_errors), f"{len(recon_errors)} failed reconstructions are the {r['errors']} errors")
     files = sum(1 for n in os.listdir(out) if n.startswith("centerline_"))
     check(files == r["ok"], f"{files} centerline files for {r['ok']} good pairs")
     lat = r["latency_ms"]

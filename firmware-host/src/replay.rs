@@ -5,7 +5,7 @@
 //! with `realtime`), run `BiplaneAcquisition::acquire` on the [`vesselnav_hal_sim::rig`] (replay
 //! grabbers behind the seeded fault wrappers), then reconstruct a good pair with the caller's
 //! [`Reconstruct`] and write `centerline_NNNN.csv` (`NNNN` = `k`). A fault or a failed
-//! reconstruction produces no file and one [`Event`] at its frame. The outcome counts satisfy
+//! reconstruction produces no file and one [`Event`] at its frame (a line of `events.csv`). The outcome counts satisfy
 //! `ok + dropped + desync + corrupt + late + duplicated + errors == frames`.
 //!
 //! The loop runs in three stages joined by bounded queues (see [`QUEUE_DEPTH`]): acquisition on
@@ -253,10 +253,65 @@ pub struct Report {
     pub realtime: bool,
     /// The fault seed.
     pub seed: u64,
-    /// Every frame without a centerline, in order.
-    pub events: Vec<Event>,
-    /// The faults injected, in order.
+    /// Frames without a centerline, each listed in `events.csv` (see [`read_events`]).
+    pub events: u32,
+    /// The faults injected, in order (the schedule, fixed before the first frame).
     pub injected: Vec<Injected>,
+}
+
+/// Every outcome an [`Event`] can have.
+pub const EVENT_OUTCOMES: [&str; 7] = [
+    "dropped",
+    "desync",
+    "corrupt",
+    "late",
+    "duplicated",
+    "error",
+    "recon_error",
+];
+
+/// `events.csv`'s header.
+pub const EVENTS_HEADER: &str = "frame,outcome,message";
+
+/// One line of `events.csv`: the message quoted as CSV quotes (`"` doubled), on one line.
+fn event_line(e: &Event) -> String {
+    let message = e.message.replace(['\n', '\r'], " ").replace('"', "\"\"");
+    format!("{},{},\"{message}\"", e.frame, e.outcome)
+}
+
+/// Reads the `events.csv` a replay wrote: every frame without a centerline, in order.
+pub fn read_events(path: &Path) -> CliResult<Vec<Event>> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| cli_err(format!("cannot read {}: {e}", path.display())))?;
+    let mut lines = text.lines();
+    if lines.next() != Some(EVENTS_HEADER) {
+        return Err(cli_err(format!(
+            "{}: the first line is not `{EVENTS_HEADER}`",
+            path.display()
+        )));
+    }
+    lines
+        .enumerate()
+        .map(|(i, line)| {
+            let bad = || cli_err(format!("{} line {}: not an event", path.display(), i + 2));
+            let (frame, rest) = line.split_once(',').ok_or_else(bad)?;
+            let (outcome, message) = rest.split_once(',').ok_or_else(bad)?;
+            let outcome = EVENT_OUTCOMES
+                .into_iter()
+                .find(|o| *o == outcome)
+                .ok_or_else(bad)?;
+            let message = message
+                .strip_prefix('"')
+                .and_then(|m| m.strip_suffix('"'))
+                .ok_or_else(bad)?
+                .replace("\"\"", "\"");
+            Ok(Event {
+                frame: frame.parse().map_err(|_| bad())?,
+                outcome,
+                message,
+            })
+        })
+        .collect()
 }
 
 fn outcome_name(e: &AcquireError) -> &'static str {
@@ -295,9 +350,10 @@ impl Report {
 }
 
 /// Replays `rec` with `opts`, reconstructing each good pair with `recon` and writing into `out`
-/// (created if needed) the centerlines, `report.json` and `pair_latency.csv` (`frame,latency_ms` of
-/// each reconstructed pair, streamed as they come, so that memory stays constant). Frames must
-/// be `W × H`.
+/// (created if needed) the centerlines, `report.json`, `pair_latency.csv` (`frame,latency_ms` of
+/// each reconstructed pair) and `events.csv` (`frame,outcome,message` of each frame without a
+/// centerline, [`read_events`]); both are streamed as they come, so that memory stays constant
+/// whatever the length and the faults. Frames must be `W × H`.
 pub fn replay<R: Reconstruct<W, H>, const W: usize, const H: usize>(
     rec: &Recording,
     out: &Path,
@@ -467,6 +523,10 @@ where
     let pairs_file = std::fs::File::create(&pairs_path)
         .map_err(|e| cli_err(format!("cannot write {}: {e}", pairs_path.display())))?;
     let mut pairs = std::io::BufWriter::new(pairs_file);
+    let events_path = out.join("events.csv");
+    let events_file = std::fs::File::create(&events_path)
+        .map_err(|e| cli_err(format!("cannot write {}: {e}", events_path.display())))?;
+    let mut events = std::io::BufWriter::new(events_file);
     std::thread::scope(|s| {
         s.spawn(move || {
             let mut spare: Option<Buffers<W, H>> = None;
@@ -504,7 +564,10 @@ where
             use std::io::Write as _;
             let pairs_err =
                 |e: std::io::Error| cli_err(format!("cannot write {}: {e}", pairs_path.display()));
+            let events_err =
+                |e: std::io::Error| cli_err(format!("cannot write {}: {e}", events_path.display()));
             writeln!(pairs, "frame,latency_ms").map_err(pairs_err)?;
+            writeln!(events, "{EVENTS_HEADER}").map_err(events_err)?;
             for o in out_rx {
                 match o {
                     Output::Centerline {
@@ -524,13 +587,15 @@ where
                     }
                     Output::Event(e) => {
                         report.count(e.outcome);
-                        report.events.push(e);
+                        report.events += 1;
+                        writeln!(events, "{}", event_line(&e)).map_err(events_err)?;
                     }
                 }
                 bar.inc(1);
             }
             bar.finish_and_clear();
             pairs.flush().map_err(pairs_err)?;
+            events.flush().map_err(events_err)?;
             Ok(())
         });
         for msg in acq_rx {

@@ -133,13 +133,15 @@ fn replay_gives_the_same_bytes_across_runs_and_thread_counts() {
             .map(|l| l.split(',').next().unwrap())
             .collect();
         assert_eq!(frames[0], "frame");
+        let events = f.remove("events.csv").unwrap();
         assert_eq!(frames.len() - 1, f.len(), "one latency per centerline");
+        f.insert("events.csv".into(), events);
         outputs.push((f, report));
     }
     let (centerlines, report) = &outputs[0];
     assert!(centerlines.len() >= 3, "{} centerlines", centerlines.len());
     assert!(
-        !report["events"].as_array().unwrap().is_empty(),
+        report["events"].as_u64().unwrap() > 0,
         "faults were injected"
     );
     assert_eq!(outputs[0], outputs[1], "two runs, two threads");

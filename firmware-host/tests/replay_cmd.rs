@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 use vesselnav_firmware_host::centerline::read_csv;
 use vesselnav_firmware_host::cmd::replay::{run, Args};
+use vesselnav_firmware_host::replay::read_events;
 use vesselnav_hal_sim::phantom::case::CaseParams;
 use vesselnav_hal_sim::phantom::sequence::{write_recording, SequenceParams};
 use vesselnav_hal_sim::phantom::tree::Kind;
@@ -50,12 +51,9 @@ fn a_simulated_recording_replays_into_centerlines_and_a_report() {
     ];
     assert_eq!(n("ok") + faults.iter().map(|k| n(k)).sum::<u64>(), 6);
     assert!(n("ok") >= 1, "{report}");
-    let bad: Vec<u64> = report["events"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|e| e["frame"].as_u64().unwrap())
-        .collect();
+    let events = read_events(&out.join("events.csv")).unwrap();
+    assert_eq!(events.len() as u64, n("events"));
+    let bad: Vec<u64> = events.iter().map(|e| u64::from(e.frame)).collect();
     for k in 0..6u64 {
         let path = out.join(format!("centerline_{k:04}.csv"));
         assert_eq!(path.exists(), !bad.contains(&k), "frame {k}");

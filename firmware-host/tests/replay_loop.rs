@@ -8,7 +8,7 @@ use std::collections::BTreeSet;
 use vesselnav_core::image::ImageU16;
 use vesselnav_firmware_host::centerline::{read_csv, Branch};
 use vesselnav_firmware_host::replay::{
-    parse_faults, replay, Latency, LatencyHistogram, Options, Reconstruct,
+    parse_faults, read_events, replay, Latency, LatencyHistogram, Options, Reconstruct,
 };
 
 fn opts(spec: &str, seed: u64) -> Options {
@@ -53,15 +53,15 @@ fn every_frame_is_a_centerline_or_one_event_at_its_frame() {
             (f.frame, outcome)
         })
         .collect();
-    let events: Vec<(u32, &str)> = r
-        .events
+    let all_events = read_events(&out.join("events.csv")).unwrap();
+    assert_eq!(all_events.len(), r.events as usize);
+    let events: Vec<(u32, &str)> = all_events
         .iter()
         .filter(|e| e.outcome != "recon_error")
         .map(|e| (e.frame, e.outcome))
         .collect();
     assert_eq!(events, injected);
-    let recon_errors: Vec<u32> = r
-        .events
+    let recon_errors: Vec<u32> = all_events
         .iter()
         .filter(|e| e.outcome == "recon_error")
         .map(|e| e.frame)
@@ -71,9 +71,16 @@ fn every_frame_is_a_centerline_or_one_event_at_its_frame() {
         .filter(|f| !injected.iter().any(|i| i.0 == *f))
         .collect();
     assert_eq!(recon_errors, expected);
+    for e in all_events.iter().filter(|e| e.outcome == "recon_error") {
+        let tag = e.frame;
+        assert_eq!(
+            e.message,
+            format!("no vessel found in frame {tag}, \"tag\" {tag}")
+        );
+    }
     assert_eq!(r.errors as usize, expected.len());
     // One file per good pair, holding that frame's own result.
-    let bad: BTreeSet<u32> = r.events.iter().map(|e| e.frame).collect();
+    let bad: BTreeSet<u32> = all_events.iter().map(|e| e.frame).collect();
     let mut files = 0;
     for k in 0..300u32 {
         let path = out.join(format!("centerline_{k:04}.csv"));
@@ -133,7 +140,8 @@ fn the_same_seed_gives_the_same_outputs() {
         },
     )
     .unwrap();
-    assert_eq!(r1.events, r2.events);
+    let events = |dir: &std::path::Path| read_events(&dir.join("events.csv")).unwrap();
+    assert_eq!(events(&o1), events(&o2));
     assert_eq!(
         (r1.ok, r1.dropped, r1.desync, r1.corrupt),
         (r2.ok, r2.dropped, r2.desync, r2.corrupt)
@@ -146,9 +154,10 @@ fn the_same_seed_gives_the_same_outputs() {
             "{name}"
         );
     }
-    let r3 = replay(
+    let o3 = tmp("replay_out_60c");
+    let _r3 = replay(
         &rec,
-        &tmp("replay_out_60c"),
+        &o3,
         &opts("drop=0.1,desync=0.1,corrupt=0.1", 6),
         &mut TagReader {
             fail: vec![],
@@ -156,7 +165,7 @@ fn the_same_seed_gives_the_same_outputs() {
         },
     )
     .unwrap();
-    assert_ne!(r1.events, r3.events, "another seed, other faults");
+    assert_ne!(events(&o1), events(&o3), "another seed, other faults");
 }
 
 #[test]
@@ -228,9 +237,10 @@ fn a_recording_of_another_size_is_refused() {
 fn a_realtime_replay_takes_the_recording_time_and_sees_the_same_faults() {
     let rec = tagged_recording("replay_rec_rt", 12);
     let mut o = opts("drop=0.15,desync=0.15,corrupt=0.15,late=0.1", 2);
-    let sim = replay(
+    let (sim_out, rt_out) = (tmp("replay_out_rt_sim"), tmp("replay_out_rt"));
+    let _sim = replay(
         &rec,
-        &tmp("replay_out_rt_sim"),
+        &sim_out,
         &o,
         &mut TagReader {
             fail: vec![],
@@ -242,7 +252,7 @@ fn a_realtime_replay_takes_the_recording_time_and_sees_the_same_faults() {
     let t0 = std::time::Instant::now();
     let rt = replay(
         &rec,
-        &tmp("replay_out_rt"),
+        &rt_out,
         &o,
         &mut TagReader {
             fail: vec![],
@@ -254,15 +264,16 @@ fn a_realtime_replay_takes_the_recording_time_and_sees_the_same_faults() {
     // 11 frame periods of 66.667 ms pass before the last trigger.
     assert!(took >= 11.0 * 0.066_667, "{took} s");
     assert!(rt.realtime);
-    let outcomes = |r: &vesselnav_firmware_host::replay::Report| {
-        r.events
+    let outcomes = |dir: &std::path::Path| {
+        read_events(&dir.join("events.csv"))
+            .unwrap()
             .iter()
             .map(|e| (e.frame, e.outcome))
             .collect::<Vec<_>>()
     };
     // Every fault of the simulated run shows at its frame; on a busy host a poll that wakes up
     // very late can only add a late pair, nothing else.
-    let (rt_events, sim_events) = (outcomes(&rt), outcomes(&sim));
+    let (rt_events, sim_events) = (outcomes(&rt_out), outcomes(&sim_out));
     for e in &sim_events {
         assert!(rt_events.contains(e), "{e:?} missing from {rt_events:?}");
     }

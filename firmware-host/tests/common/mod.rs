@@ -64,7 +64,8 @@ impl Reconstruct<N, N> for TagReader {
     ) -> Result<Vec<Branch>, String> {
         let (ta, tb) = (a.as_slice()[0], b.as_slice()[0]);
         if self.fail.contains(&ta) {
-            return Err(format!("no vessel found in frame {ta}"));
+            // Quotes and a comma: `events.csv` must carry them through.
+            return Err(format!("no vessel found in frame {ta}, \"tag\" {ta}"));
         }
         let p = |j: usize| [f64::from(ta), f64::from(tb - B_TAG), j as f64];
         Ok(vec![Branch {
