@@ -672,20 +672,31 @@ fn accumulate_level<const W: usize, const H: usize>(
         }
     }
     let inv = 1.0 / (1u32 << s) as f32;
+    // Each level row is interpolated along x once for the `2^s` frame rows that share it.
+    let (mut top, mut bot) = ([0.0f32; W], [0.0f32; W]);
+    let mut cached: Option<usize> = None;
+    let lerp_row = |yl: usize, out: &mut [f32; W]| {
+        for (x, o) in out.iter_mut().enumerate() {
+            let fx = ((x as f32 + 0.5) * inv - 0.5).clamp(0.0, (g.w - 1) as f32);
+            let x0 = fx as usize;
+            let x1 = (x0 + 1).min(g.w - 1);
+            let tx = fx - x0 as f32;
+            *o = tmp[g.at(x0, yl)] * (1.0 - tx) + tmp[g.at(x1, yl)] * tx;
+        }
+    };
     for y in 0..H {
         let fy = ((y as f32 + 0.5) * inv - 0.5).clamp(0.0, (g.h - 1) as f32);
         let y0 = fy as usize;
         let y1 = (y0 + 1).min(g.h - 1);
         let ty = fy - y0 as f32;
+        if cached != Some(y0) {
+            lerp_row(y0, &mut top);
+            lerp_row(y1, &mut bot);
+            cached = Some(y0);
+        }
         let row = ws.lframe.row_mut(y);
-        for (x, o) in row.iter_mut().enumerate() {
-            let fx = ((x as f32 + 0.5) * inv - 0.5).clamp(0.0, (g.w - 1) as f32);
-            let x0 = fx as usize;
-            let x1 = (x0 + 1).min(g.w - 1);
-            let tx = fx - x0 as f32;
-            let top = tmp[g.at(x0, y0)] * (1.0 - tx) + tmp[g.at(x1, y0)] * tx;
-            let bot = tmp[g.at(x0, y1)] * (1.0 - tx) + tmp[g.at(x1, y1)] * tx;
-            *o += top * (1.0 - ty) + bot * ty;
+        for ((o, &t), &b) in row.iter_mut().zip(&top).zip(&bot) {
+            *o += t * (1.0 - ty) + b * ty;
         }
     }
 }

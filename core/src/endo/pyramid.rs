@@ -123,7 +123,46 @@ pub fn convolve_sep_in_place(buf: &mut [f32], tmp: &mut [f32], g: Geom, k: &[f32
 }
 
 /// The horizontal pass of [`convolve_sep`]: `dst = src ⊛ k` along rows, replicate borders.
+/// Each output sums its taps in kernel order, so the interior (tap by tap over the whole row,
+/// which vectorises) and the clamped borders give the same bits as [`convolve_rows_reference`].
 fn convolve_rows(src: &[f32], dst: &mut [f32], g: Geom, k: &[f32]) {
+    let r = k.len() / 2;
+    let w = g.w;
+    for y in 0..g.h {
+        let row = g.at(0, y);
+        let s = &src[row..row + w];
+        let d = &mut dst[row..row + w];
+        let clamped = |x: usize| {
+            let mut acc = 0.0f32;
+            for (j, &kj) in k.iter().enumerate() {
+                acc += kj * s[(x + j).saturating_sub(r).min(w - 1)];
+            }
+            acc
+        };
+        if w <= 2 * r {
+            for (x, o) in d.iter_mut().enumerate() {
+                *o = clamped(x);
+            }
+            continue;
+        }
+        let n = w - 2 * r;
+        let inner = &mut d[r..w - r];
+        inner.fill(0.0);
+        for (j, &kj) in k.iter().enumerate() {
+            for (o, &v) in inner.iter_mut().zip(&s[j..j + n]) {
+                *o += kj * v;
+            }
+        }
+        for x in (0..r).chain(w - r..w) {
+            d[x] = clamped(x);
+        }
+    }
+}
+
+/// The horizontal pass pixel by pixel, every tap's index clamped: what [`convolve_rows`] must
+/// equal.
+#[cfg(test)]
+fn convolve_rows_reference(src: &[f32], dst: &mut [f32], g: Geom, k: &[f32]) {
     let r = k.len() / 2;
     for y in 0..g.h {
         let row = g.at(0, y);
@@ -138,19 +177,19 @@ fn convolve_rows(src: &[f32], dst: &mut [f32], g: Geom, k: &[f32]) {
     }
 }
 
-/// The vertical pass of [`convolve_sep`]: `dst = src ⊛ k` along columns, replicate borders.
+/// The vertical pass of [`convolve_sep`]: `dst = src ⊛ k` along columns, replicate borders;
+/// row by row, each tap over the whole row.
 fn convolve_columns(src: &[f32], dst: &mut [f32], g: Geom, k: &[f32]) {
     let r = k.len() / 2;
+    let w = g.w;
     for y in 0..g.h {
         let row = g.at(0, y);
-        for x in 0..g.w {
-            dst[row + x] = 0.0;
-        }
+        let d = &mut dst[row..row + w];
+        d.fill(0.0);
         for (j, &kj) in k.iter().enumerate() {
-            let yy = (y + j).saturating_sub(r).min(g.h - 1);
-            let srow = g.at(0, yy);
-            for x in 0..g.w {
-                dst[row + x] += kj * src[srow + x];
+            let srow = g.at(0, (y + j).saturating_sub(r).min(g.h - 1));
+            for (o, &v) in d.iter_mut().zip(&src[srow..srow + w]) {
+                *o += kj * v;
             }
         }
     }
@@ -222,5 +261,39 @@ mod tests {
         let n = gaussian_kernel(2.0, &mut k);
         assert_eq!(n, 9);
         assert!((k[..n].iter().sum::<f32>() - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn row_pass_gives_the_bits_of_the_clamped_reference() {
+        // Level 2 of a 64 × 16 pyramid (a level inside a wider buffer), and rows narrower
+        // than the kernel.
+        let mut buf = [0.0f32; 64 * 16];
+        let mut h = 0x9e37_79b9u32;
+        for v in buf.iter_mut() {
+            h ^= h << 13;
+            h ^= h >> 17;
+            h ^= h << 5;
+            *v = (h >> 8) as f32 / (1u32 << 24) as f32 - 0.5;
+        }
+        let mut k = [0.0; 2 * MAX_PULSE_DENOISE_RADIUS + 1];
+        for sigma in [0.0, 0.8, 2.0, 3.5] {
+            let n = gaussian_kernel(sigma, &mut k);
+            for g in [
+                level_geom::<64, 16>(0),
+                level_geom::<64, 16>(2),
+                Geom {
+                    base: 3,
+                    w: 5,
+                    h: 4,
+                    stride: 64,
+                },
+            ] {
+                let (mut fast, mut slow) = ([7.0f32; 64 * 16], [7.0f32; 64 * 16]);
+                convolve_rows(&buf, &mut fast, g, &k[..n]);
+                convolve_rows_reference(&buf, &mut slow, g, &k[..n]);
+                let bits = |a: &[f32]| a.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&fast), bits(&slow), "sigma {sigma}, {g:?}");
+            }
+        }
     }
 }
