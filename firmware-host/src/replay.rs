@@ -33,6 +33,7 @@ use std::sync::Arc;
 use std::time::Instant;
 use vesselnav_core::clock::Clock;
 use vesselnav_core::image::ImageU16;
+use vesselnav_core::pipeline::StageTimings;
 use vesselnav_drivers::acquisition::AcquireError;
 use vesselnav_drivers::heap::boxed_zeroed_resident;
 use vesselnav_hal_sim::clock::{SimClock, WallClock, WallDelay};
@@ -49,6 +50,38 @@ pub trait Reconstruct<const W: usize, const H: usize> {
         a: &ImageU16<W, H>,
         b: &ImageU16<W, H>,
     ) -> Result<Vec<Branch>, String>;
+
+    /// Per-stage times of the last successful [`Self::reconstruct`], where the reconstructor
+    /// measures them (`pair_latency.csv` then lists them); `None` by default.
+    fn last_stages(&self) -> Option<StageTimings> {
+        None
+    }
+}
+
+/// `pair_latency.csv`'s header: the frame, its trigger-to-centerline latency, the host time of
+/// the reconstruction, then (where the reconstructor measures them, empty otherwise) its stages:
+/// equalisation, each view's chain (on its own thread), matching, triangulation.
+pub const PAIR_LATENCY_HEADER: &str =
+    "frame,latency_ms,host_ms,equalize_ms,view_a_ms,view_b_ms,matching_ms,triangulate_ms";
+
+fn pair_latency_line(
+    frame: u32,
+    latency_ms: f64,
+    host_ms: f64,
+    s: Option<&StageTimings>,
+) -> String {
+    let ms = |us: u64| us as f64 / 1000.0;
+    match s {
+        Some(s) => format!(
+            "{frame},{latency_ms:.3},{host_ms:.3},{:.3},{:.3},{:.3},{:.3},{:.3}",
+            ms(s.equalize_us),
+            ms(s.views[0].total_us()),
+            ms(s.views[1].total_us()),
+            ms(s.matching_us),
+            ms(s.reconstruct_us)
+        ),
+        None => format!("{frame},{latency_ms:.3},{host_ms:.3},,,,,"),
+    }
 }
 
 /// How to replay.
@@ -350,8 +383,8 @@ impl Report {
 }
 
 /// Replays `rec` with `opts`, reconstructing each good pair with `recon` and writing into `out`
-/// (created if needed) the centerlines, `report.json`, `pair_latency.csv` (`frame,latency_ms` of
-/// each reconstructed pair) and `events.csv` (`frame,outcome,message` of each frame without a
+/// (created if needed) the centerlines, `report.json`, `pair_latency.csv` (each reconstructed
+/// pair's latency and stage times, [`PAIR_LATENCY_HEADER`]) and `events.csv` (`frame,outcome,message` of each frame without a
 /// centerline, [`read_events`]); both are streamed as they come, so that memory stays constant
 /// whatever the length and the faults. Frames must be `W × H`.
 pub fn replay<R: Reconstruct<W, H>, const W: usize, const H: usize>(
@@ -466,6 +499,7 @@ enum Output {
         branches: Vec<Branch>,
         latency_ms: f64,
         host_ms: f64,
+        stages: Option<StageTimings>,
     },
     Event(Event),
 }
@@ -566,7 +600,7 @@ where
                 |e: std::io::Error| cli_err(format!("cannot write {}: {e}", pairs_path.display()));
             let events_err =
                 |e: std::io::Error| cli_err(format!("cannot write {}: {e}", events_path.display()));
-            writeln!(pairs, "frame,latency_ms").map_err(pairs_err)?;
+            writeln!(pairs, "{PAIR_LATENCY_HEADER}").map_err(pairs_err)?;
             writeln!(events, "{EVENTS_HEADER}").map_err(events_err)?;
             for o in out_rx {
                 match o {
@@ -575,6 +609,7 @@ where
                         branches,
                         latency_ms,
                         host_ms,
+                        stages,
                     } => {
                         let path = out.join(format!("centerline_{frame:04}.csv"));
                         std::fs::write(&path, to_csv(&branches)).map_err(|e| {
@@ -582,7 +617,8 @@ where
                         })?;
                         report.ok += 1;
                         latencies.add(latency_ms);
-                        writeln!(pairs, "{frame},{latency_ms:.3}").map_err(pairs_err)?;
+                        let line = pair_latency_line(frame, latency_ms, host_ms, stages.as_ref());
+                        writeln!(pairs, "{line}").map_err(pairs_err)?;
                         host.add(host_ms);
                     }
                     Output::Event(e) => {
@@ -622,6 +658,7 @@ where
                             branches,
                             latency_ms: done_us as f64 / 1000.0,
                             host_ms: host_us as f64 / 1000.0,
+                            stages: recon.last_stages(),
                         },
                         Err(message) => Output::Event(Event {
                             frame,

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use vesselnav_firmware_host::centerline::read_csv;
 use vesselnav_firmware_host::cmd::replay::{run, Args};
-use vesselnav_firmware_host::replay::read_events;
+use vesselnav_firmware_host::replay::{read_events, PAIR_LATENCY_HEADER};
 use vesselnav_hal_sim::phantom::case::CaseParams;
 use vesselnav_hal_sim::phantom::sequence::{write_recording, SequenceParams};
 use vesselnav_hal_sim::phantom::tree::Kind;
@@ -51,6 +51,22 @@ fn a_simulated_recording_replays_into_centerlines_and_a_report() {
     ];
     assert_eq!(n("ok") + faults.iter().map(|k| n(k)).sum::<u64>(), 6);
     assert!(n("ok") >= 1, "{report}");
+    // Each pair's latency with the reconstruction's stages, which fit inside its host time.
+    let pairs = std::fs::read_to_string(out.join("pair_latency.csv")).unwrap();
+    let mut lines = pairs.lines();
+    assert_eq!(lines.next(), Some(PAIR_LATENCY_HEADER));
+    let mut rows = 0;
+    for line in lines {
+        let v: Vec<f64> = line.split(',').map(|f| f.parse().unwrap()).collect();
+        assert_eq!(v.len(), 8, "{line}");
+        let (latency, host) = (v[1], v[2]);
+        assert!(host > 0.0 && host <= latency, "{line}");
+        assert!(v[3..].iter().all(|&t| t >= 0.0), "{line}");
+        // Equalisation, the slower view (the two run side by side), matching, triangulation.
+        assert!(v[3] + v[4].max(v[5]) + v[6] + v[7] <= host + 0.01, "{line}");
+        rows += 1;
+    }
+    assert_eq!(rows, n("ok"));
     let events = read_events(&out.join("events.csv")).unwrap();
     assert_eq!(events.len() as u64, n("events"));
     let bad: Vec<u64> = events.iter().map(|e| u64::from(e.frame)).collect();

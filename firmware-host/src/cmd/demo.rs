@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 use vesselnav_core::config::{PIPELINE_HEIGHT as H, PIPELINE_WIDTH as W};
 use vesselnav_core::geometry::BiplaneGeometry;
 use vesselnav_core::image::ImageU16;
+use vesselnav_core::pipeline::StageTimings;
 use vesselnav_hal_sim::phantom::case::CaseParams;
 use vesselnav_hal_sim::phantom::sequence::{write_recording, SequenceParams};
 use vesselnav_hal_sim::phantom::tree::Kind;
@@ -86,6 +87,13 @@ impl Reconstruct<W, H> for PipelineReplay {
         self.reports.push(report);
         self.last_ok = true;
         Ok(to_centerline(&branches(&self.rec.output)))
+    }
+
+    fn last_stages(&self) -> Option<StageTimings> {
+        self.reports
+            .last()
+            .filter(|_| self.last_ok)
+            .map(|r| r.timings)
     }
 }
 

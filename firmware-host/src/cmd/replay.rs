@@ -5,17 +5,19 @@
 use crate::centerline::Branch;
 use crate::cmd::reconstruct::{branches, params_for, to_centerline, Method};
 use crate::error::{cli_err, CliResult};
-use crate::recon::{Frame, HostReconstructor};
+use crate::recon::{Frame, HostReconstructor, RunReport};
 use crate::replay::{parse_faults, replay, Options, Reconstruct};
 use std::path::PathBuf;
 use vesselnav_core::config::{PIPELINE_HEIGHT as H, PIPELINE_WIDTH as W};
 use vesselnav_core::geometry::BiplaneGeometry;
+use vesselnav_core::pipeline::StageTimings;
 use vesselnav_hal_sim::recording::Recording;
 
 /// The host reconstructor (two threads for the two views) as the replay loop's reconstruction.
 pub struct HostRecon {
     rec: HostReconstructor,
     geometry: BiplaneGeometry,
+    last: Option<RunReport>,
 }
 
 impl HostRecon {
@@ -30,20 +32,28 @@ impl HostRecon {
         Self {
             rec: HostReconstructor::new(params_for(Method::Dlt), threads == 2),
             geometry,
+            last: None,
         }
     }
 }
 
 impl Reconstruct<W, H> for HostRecon {
     fn reconstruct(&mut self, a: &Frame, b: &Frame) -> Result<Vec<Branch>, String> {
-        self.rec
+        self.last = None;
+        let report = self
+            .rec
             .run(a, b, &self.geometry)
             .map_err(|e| format!("no centerline: {e}"))?;
+        self.last = Some(report);
         let out = branches(&self.rec.output);
         if out.is_empty() {
             return Err("no centerline: nothing matched between the views".into());
         }
         Ok(to_centerline(&out))
+    }
+
+    fn last_stages(&self) -> Option<StageTimings> {
+        self.last.map(|r| r.timings)
     }
 }
 
@@ -52,7 +62,7 @@ impl Reconstruct<W, H> for HostRecon {
 pub struct Args {
     /// Recording folder (`recording.json` and its frames; `vesselnav simulate --frames N` writes one).
     pub recording: PathBuf,
-    /// Output folder (created if needed): `centerline_NNNN.csv` per reconstructed pair, `report.json`, `pair_latency.csv`.
+    /// Output folder (created if needed): `centerline_NNNN.csv` per reconstructed pair, `report.json`, `pair_latency.csv` (each pair's latency and stage times), `events.csv` (each frame without a centerline).
     #[arg(long)]
     pub out: PathBuf,
     /// Fire the triggers at the recording's frame times on the host clock (default: simulated time).
