@@ -309,6 +309,10 @@ fn evaluate<const W: usize, const H: usize>(
         kidney_cost: 0.0,
     };
     let margin = libm::ceilf(eps) as usize + 1;
+    // `φ` is read within `eps` of the boundary and, for the normal, up to 1 + √2 pixels
+    // further (one more across the boundary's two half-pixel sides): exact to `eps + 4` is
+    // enough; beyond, only its sign matters.
+    let exact = libm::ceilf(eps) as usize + 4;
     for (s, model) in models.used().iter().enumerate() {
         let n = model.n_vertices;
         for i in 0..n {
@@ -329,7 +333,7 @@ fn evaluate<const W: usize, const H: usize>(
                 ];
             }
             ws.sil
-                .render(&ws.pix[..n], &model.faces[..model.n_faces], margin)?;
+                .render_band(&ws.pix[..n], &model.faces[..model.n_faces], margin, exact)?;
             let b = ws.sil.bbox;
             let cost = &ws.cost[m][s];
             let mut e = 0.0f32;
