@@ -211,25 +211,28 @@ impl<const W: usize, const H: usize> Silhouette<W, H> {
                 continue;
             }
             let inv = 1.0 / area;
-            let x0 = clampi(libm::ceilf(a[0].min(bb[0]).min(c[0])), W).max(b.x0);
-            let x1 = clampi(libm::floorf(a[0].max(bb[0]).max(c[0])) + 1.0, W).min(b.x1);
-            let y0 = clampi(libm::ceilf(a[1].min(bb[1]).min(c[1])), H).max(b.y0);
-            let y1 = clampi(libm::floorf(a[1].max(bb[1]).max(c[1])) + 1.0, H).min(b.y1);
+            let x0 = ceil_in(a[0].min(bb[0]).min(c[0]), W).max(b.x0);
+            let x1 = end_in(a[0].max(bb[0]).max(c[0]), W).min(b.x1);
+            let y0 = ceil_in(a[1].min(bb[1]).min(c[1]), H).max(b.y0);
+            let y1 = end_in(a[1].max(bb[1]).max(c[1]), H).min(b.y1);
+            // Each barycentric weight is linear along a row, `w = c0 + c1·x`, with `c1` the
+            // face's own: the span where all three are ≥ 0 bounds the columns visited (a long
+            // thin triangle's box is mostly empty). The span takes `c1`'s reciprocal (its
+            // 10⁻³ px slack covers the rounding); the per-pixel test decides.
+            let k1 = (c[1] - a[1]) * inv;
+            let m1 = -(bb[1] - a[1]) * inv;
+            let slopes = [k1, m1, -k1 - m1];
+            let recip = slopes.map(|c1| if c1.abs() > 1e-12 { 1.0 / c1 } else { 0.0 });
             for y in y0..y1 {
                 let py = y as f32;
-                // Each barycentric weight is linear along the row, `w = k0 + k1·x`: the span
-                // where all three are ≥ 0 bounds the columns visited (a long thin triangle's
-                // box is mostly empty).
-                let k1 = (c[1] - a[1]) * inv;
                 let k0 = (-a[0] * (c[1] - a[1]) - (py - a[1]) * (c[0] - a[0])) * inv;
-                let m1 = -(bb[1] - a[1]) * inv;
                 let m0 = ((bb[0] - a[0]) * (py - a[1]) + (bb[1] - a[1]) * a[0]) * inv;
                 let (mut lo, mut hi) = (x0 as f32, x1 as f32 - 1.0);
-                for (c0, c1) in [(k0, k1), (m0, m1), (1.0 - k0 - m0, -k1 - m1)] {
+                for ((c0, c1), r) in [k0, m0, 1.0 - k0 - m0].into_iter().zip(slopes).zip(recip) {
                     if c1 > 1e-12 {
-                        lo = lo.max(-c0 / c1 - 1e-3);
+                        lo = lo.max(-c0 * r - 1e-3);
                     } else if c1 < -1e-12 {
-                        hi = hi.min(-c0 / c1 + 1e-3);
+                        hi = hi.min(-c0 * r + 1e-3);
                     } else if c0 < 0.0 {
                         hi = lo - 1.0;
                     }
@@ -237,8 +240,9 @@ impl<const W: usize, const H: usize> Silhouette<W, H> {
                 if hi < lo {
                     continue;
                 }
-                let xs = libm::ceilf(lo).max(x0 as f32) as usize;
-                let xe = (libm::floorf(hi) as usize + 1).min(x1);
+                // `0 ≤ x0 ≤ lo ≤ hi`: truncation is the floor.
+                let xs = (lo as usize + usize::from((lo as usize as f32) < lo)).max(x0);
+                let xe = (hi as usize + 1).min(x1);
                 for x in xs..xe {
                     let px = x as f32;
                     let w1 = k0 + k1 * px;
@@ -471,6 +475,24 @@ impl<const W: usize, const H: usize> Default for Silhouette<W, H> {
     }
 }
 
+/// `⌈v⌉` clamped to `0..=n` (`v` finite), without a library call.
+#[inline]
+fn ceil_in(v: f32, n: usize) -> usize {
+    let v = v.clamp(0.0, n as f32);
+    let t = v as usize;
+    t + usize::from((t as f32) < v)
+}
+
+/// `⌊v⌋ + 1` clamped to `0..=n` (`v` finite), without a library call.
+#[inline]
+fn end_in(v: f32, n: usize) -> usize {
+    if v < 0.0 {
+        0
+    } else {
+        (v.min(n as f32) as usize + 1).min(n)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -561,6 +583,98 @@ mod tests {
                         b.to_bits(),
                         "case {case} at ({x}, {y}): {a} vs {b}"
                     );
+                }
+            }
+        }
+    }
+
+    /// The rasteriser pixel by pixel: every face's box from the library's floor and ceiling,
+    /// every pixel of it tested with the same weights, the faces in order.
+    fn rasterise_reference<const W: usize, const H: usize>(
+        pix: &[[f32; 3]],
+        faces: &[[u16; 3]],
+    ) -> (Image<u32, W, H>, ImageF32<W, H>) {
+        let (mut face, mut depth) = (Image::filled(0u32), Image::filled(0.0f32));
+        let clampi = |v: f32, n: usize| -> usize { v.clamp(0.0, n as f32) as usize };
+        for (fi, f) in faces.iter().enumerate() {
+            let (a, bb, c) = (pix[f[0] as usize], pix[f[1] as usize], pix[f[2] as usize]);
+            let area = (bb[0] - a[0]) * (c[1] - a[1]) - (bb[1] - a[1]) * (c[0] - a[0]);
+            if area.abs() < 1e-9 {
+                continue;
+            }
+            let inv = 1.0 / area;
+            let x0 = clampi(libm::ceilf(a[0].min(bb[0]).min(c[0])), W);
+            let x1 = clampi(libm::floorf(a[0].max(bb[0]).max(c[0])) + 1.0, W);
+            let y0 = clampi(libm::ceilf(a[1].min(bb[1]).min(c[1])), H);
+            let y1 = clampi(libm::floorf(a[1].max(bb[1]).max(c[1])) + 1.0, H);
+            for y in y0..y1 {
+                let py = y as f32;
+                let k1 = (c[1] - a[1]) * inv;
+                let k0 = (-a[0] * (c[1] - a[1]) - (py - a[1]) * (c[0] - a[0])) * inv;
+                let m1 = -(bb[1] - a[1]) * inv;
+                let m0 = ((bb[0] - a[0]) * (py - a[1]) + (bb[1] - a[1]) * a[0]) * inv;
+                for x in x0..x1 {
+                    let px = x as f32;
+                    let (w1, w2) = (k0 + k1 * px, m0 + m1 * px);
+                    let w0 = 1.0 - w1 - w2;
+                    if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
+                        continue;
+                    }
+                    let z = w0 * a[2] + w1 * bb[2] + w2 * c[2];
+                    if face.row(y)[x] == 0 || z < depth.row(y)[x] {
+                        face.row_mut(y)[x] = fi as u32 + 1;
+                        depth.row_mut(y)[x] = z;
+                    }
+                }
+            }
+        }
+        (face, depth)
+    }
+
+    #[test]
+    fn rasterising_gives_the_faces_and_depths_of_the_pixel_by_pixel_reference() {
+        // Random triangle soups: tiny, thin and large faces, vertices off the grid and on
+        // pixel centres (weights exactly 0), overlapping at different depths.
+        let mut h = 0x1234_5677u32;
+        let mut next = move || {
+            h ^= h << 13;
+            h ^= h >> 17;
+            h ^= h << 5;
+            h
+        };
+        for case in 0..60 {
+            let n = 3 + (next() % 40) as usize;
+            let pix: std::vec::Vec<[f32; 3]> = (0..n)
+                .map(|_| {
+                    let mut q = |m: u32| (next() % (m * 4)) as f32 / 4.0;
+                    let z = 5.0 + q(20);
+                    if case % 3 == 0 {
+                        // On the pixel grid.
+                        [(next() % 40) as f32 - 4.0, (next() % 36) as f32 - 4.0, z]
+                    } else {
+                        [q(44) - 6.0, q(40) - 6.0, z]
+                    }
+                })
+                .collect();
+            let faces: std::vec::Vec<[u16; 3]> = (0..2 * n)
+                .map(|_| {
+                    let mut v = || (next() % n as u32) as u16;
+                    [v(), v(), v()]
+                })
+                .collect();
+            let mut s: Silhouette<32, 28> = Silhouette::new();
+            s.render(&pix, &faces, 2).unwrap();
+            let (face, depth) = rasterise_reference::<32, 28>(&pix, &faces);
+            for y in 0..28 {
+                for x in 0..32 {
+                    assert_eq!(s.face.row(y)[x], face.row(y)[x], "case {case} ({x}, {y})");
+                    if face.row(y)[x] != 0 {
+                        assert_eq!(
+                            s.depth.row(y)[x].to_bits(),
+                            depth.row(y)[x].to_bits(),
+                            "case {case} ({x}, {y})"
+                        );
+                    }
                 }
             }
         }
