@@ -97,6 +97,8 @@ pub struct Structure {
     pub hu: f32,
     /// The mesh.
     pub mesh: Mesh,
+    /// Its orientation ([`MeshStats::orientation`]).
+    pub orientation: i8,
 }
 
 /// Reads `DIR/models.json` and every mesh it names; refuses unknown or repeated labels, a missing
@@ -125,13 +127,14 @@ pub fn read_models(dir: &Path) -> CliResult<Vec<Structure>> {
         }
         let path = dir.join(&e.mesh);
         let mesh = read_mesh(&path)?;
-        check(&mesh).map_err(|m| cli_err(format!("{}: {m}", path.display())))?;
+        let stats = check(&mesh).map_err(|m| cli_err(format!("{}: {m}", path.display())))?;
         out.push(Structure {
             label,
             name: e.label.clone(),
             path,
             hu: e.hounsfield()?,
             mesh,
+            orientation: stats.orientation,
         });
     }
     if !out.iter().any(|s| s.label == 1) {
@@ -239,6 +242,10 @@ fn ply_mesh(ply: &ply_rs_bw::ply::Ply<ply_rs_bw::ply::DefaultElement>) -> Result
 pub struct MeshStats {
     /// Edges on one face only (an open boundary; 0 for a closed surface).
     pub boundary_edges: usize,
+    /// `1`: closed, every edge run once each way by its two faces, enclosing a positive volume
+    /// (the faces turn counter-clockwise seen from outside); `−1`: the same turning clockwise;
+    /// `0`: open or inconsistently oriented.
+    pub orientation: i8,
 }
 
 /// Checks a mesh: not empty, finite coordinates, face indices in range and distinct, no edge
@@ -278,9 +285,61 @@ pub fn check(mesh: &Mesh) -> Result<MeshStats, String> {
             e.0, e.1
         ));
     }
+    let boundary_edges = edges.values().filter(|&&c| c == 1).count();
     Ok(MeshStats {
-        boundary_edges: edges.values().filter(|&&c| c == 1).count(),
+        boundary_edges,
+        orientation: orientation(mesh),
     })
+}
+
+/// [`MeshStats::orientation`]: on the surface with coincident vertices taken as one (a
+/// latitude-longitude sphere repeats its poles, up to rounding) and the faces that collapse dropped, closed and
+/// consistent means every edge is run once each way; the sign is the enclosed volume's.
+fn orientation(mesh: &Mesh) -> i8 {
+    // Coincident: equal on a grid of a millionth of the mesh's extent.
+    let extent = mesh
+        .vertices
+        .iter()
+        .flatten()
+        .fold(0.0f64, |m, &c| m.max(f64::from(c).abs()));
+    let cell = (extent * 1e-6).max(f64::MIN_POSITIVE);
+    let mut first: HashMap<[i64; 3], u32> = HashMap::new();
+    let canon: Vec<u32> = mesh
+        .vertices
+        .iter()
+        .enumerate()
+        .map(|(i, v)| {
+            let key = v.map(|c| (f64::from(c) / cell).round() as i64);
+            *first.entry(key).or_insert(i as u32)
+        })
+        .collect();
+    let mut directed: HashMap<(u32, u32), u32> = HashMap::new();
+    let mut volume6 = 0.0f64;
+    for f in &mesh.faces {
+        let g = f.map(|i| canon[i as usize]);
+        if g[0] == g[1] || g[1] == g[2] || g[0] == g[2] {
+            continue;
+        }
+        for j in 0..3 {
+            *directed.entry((g[j], g[(j + 1) % 3])).or_default() += 1;
+        }
+        let [p, q, r] = g.map(|i| mesh.vertices[i as usize].map(f64::from));
+        volume6 += p[0] * (q[1] * r[2] - q[2] * r[1]) - p[1] * (q[0] * r[2] - q[2] * r[0])
+            + p[2] * (q[0] * r[1] - q[1] * r[0]);
+    }
+    let consistent = !directed.is_empty()
+        && directed
+            .iter()
+            .all(|(&(a, b), &c)| c == 1 && directed.get(&(b, a)) == Some(&1));
+    if consistent && volume6 != 0.0 {
+        if volume6 > 0.0 {
+            1
+        } else {
+            -1
+        }
+    } else {
+        0
+    }
 }
 
 #[cfg(test)]
@@ -344,6 +403,29 @@ mod tests {
             }
         }
         std::fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
+    fn orientation_is_known_only_for_closed_consistent_meshes() {
+        let e = vesselnav_hal_sim::endo::models::ellipsoid([0.0; 3], [30.0, 50.0, 20.0], 8, 12);
+        let mut m = Mesh {
+            vertices: e.vertices,
+            faces: e.faces,
+        };
+        // The simulator's meshes turn counter-clockwise seen from outside.
+        assert_eq!(check(&m).unwrap().orientation, 1);
+        let flipped: Vec<[u32; 3]> = m.faces.iter().map(|f| [f[0], f[2], f[1]]).collect();
+        let mut inside_out = m.clone();
+        inside_out.faces = flipped;
+        assert_eq!(check(&inside_out).unwrap().orientation, -1);
+        // One face turned: inconsistent.
+        m.faces[3] = [m.faces[3][0], m.faces[3][2], m.faces[3][1]];
+        assert_eq!(check(&m).unwrap().orientation, 0);
+        // One face gone: open.
+        m.faces.remove(3);
+        let stats = check(&m).unwrap();
+        assert!(stats.boundary_edges > 0);
+        assert_eq!(stats.orientation, 0);
     }
 
     #[test]

@@ -310,13 +310,14 @@ mod tests {
             vertices: e.vertices,
             faces: e.faces,
         };
-        check(&mesh).unwrap();
+        let orientation = check(&mesh).unwrap().orientation;
         Structure {
             label: 1,
             name: "kidney".into(),
             path: "kidney.ply".into(),
             hu,
             mesh,
+            orientation,
         }
     }
 

@@ -207,6 +207,13 @@ fn dirac(phi: f32, eps: f32) -> f32 {
 }
 
 #[inline]
+fn det3(r: &[[f32; 3]; 3]) -> f32 {
+    r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1])
+        - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
+        + r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0])
+}
+
+#[inline]
 fn cross(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
     [
         a[1] * b[2] - a[2] * b[1],
@@ -309,10 +316,11 @@ fn evaluate<const W: usize, const H: usize>(
         kidney_cost: 0.0,
     };
     let margin = libm::ceilf(eps) as usize + 1;
-    // `φ` is read within `eps` of the boundary and, for the normal, up to 1 + √2 pixels
-    // further (one more across the boundary's two half-pixel sides): exact to `eps + 4` is
-    // enough; beyond, only its sign matters.
-    let exact = libm::ceilf(eps) as usize + 4;
+    // `φ` is read where `|φ| < eps` and, for the normal, at offsets of chamfer length up to
+    // 1 + √2 from there; `|φ|` changes by at most a step's length per step (also across the
+    // boundary, whose two sides sit at ±½), so values below `eps + 1 + √2` must be exact;
+    // beyond, only the sign matters.
+    let exact = libm::ceilf(eps + 1.0 + core::f32::consts::SQRT_2) as usize;
     for (s, model) in models.used().iter().enumerate() {
         let n = model.n_vertices;
         for i in 0..n {
@@ -323,6 +331,11 @@ fn evaluate<const W: usize, const H: usize>(
                 continue;
             }
             let cam = &view.camera;
+            // A face turning counter-clockwise seen from outside projects with a negative
+            // signed area (x right, y down, looking along +z) when it faces the camera; a
+            // mirroring camera (`fx·fy < 0` or `det R < 0`) turns that round.
+            let front =
+                -f32::from(model.orientation) * (cam.fx * cam.fy).signum() * det3(&cam.r).signum();
             for i in 0..n {
                 let x = cam.to_view(ws.reference[i]);
                 let iz = 1.0 / x[2];
@@ -332,8 +345,13 @@ fn evaluate<const W: usize, const H: usize>(
                     x[2],
                 ];
             }
-            ws.sil
-                .render_band(&ws.pix[..n], &model.faces[..model.n_faces], margin, exact)?;
+            ws.sil.render_front(
+                &ws.pix[..n],
+                &model.faces[..model.n_faces],
+                margin,
+                exact,
+                front,
+            )?;
             let b = ws.sil.bbox;
             let cost = &ws.cost[m][s];
             let mut e = 0.0f32;

@@ -159,8 +159,19 @@ fn the_gradient_matches_finite_differences() {
 
 #[test]
 fn alignment_recovers_pose_and_mode_from_an_offset_start() {
-    big(|| {
-        let m = models(true);
+    // Every face rasterised, and (the test's meshes are closed and turn counter-clockwise seen
+    // from outside) the front faces only.
+    for orientation in [0, 1] {
+        recovers_pose_and_mode(orientation);
+    }
+}
+
+fn recovers_pose_and_mode(orientation: i8) {
+    big(move || {
+        let mut m = models(true);
+        for s in m.structures.iter_mut().take(m.count) {
+            s.orientation = orientation;
+        }
         let [pk, pt] = cues(&m);
         let views = [AlignView {
             camera: camera(),

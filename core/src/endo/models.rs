@@ -70,6 +70,11 @@ pub struct StructureModel {
     pub modes: [[[f32; 3]; ALIGN_MAX_VERTICES]; ALIGN_MAX_MODES],
     /// Standard deviation of each mode's weight.
     pub sigma: [f32; ALIGN_MAX_MODES],
+    /// `1` for a closed mesh whose faces turn counter-clockwise seen from outside, `−1` for one
+    /// that turns clockwise, `0` when not known (open, inconsistent, or never said): with `±1`
+    /// the alignment rasterises only the faces towards the camera. [`Self::set_mesh`] resets
+    /// it; the caller that checked the mesh sets it.
+    pub orientation: i8,
 }
 
 impl StructureModel {
@@ -84,6 +89,7 @@ impl StructureModel {
             faces: [[0; 3]; ALIGN_MAX_FACES],
             modes: [[[0.0; 3]; ALIGN_MAX_VERTICES]; ALIGN_MAX_MODES],
             sigma: [0.0; ALIGN_MAX_MODES],
+            orientation: 0,
         }
     }
 
@@ -117,6 +123,7 @@ impl StructureModel {
         self.n_vertices = vertices.len();
         self.n_faces = faces.len();
         self.n_modes = 0;
+        self.orientation = 0;
         self.vertices[..vertices.len()].copy_from_slice(vertices);
         for (d, s) in self.faces.iter_mut().zip(faces) {
             *d = [s[0] as u16, s[1] as u16, s[2] as u16];

@@ -180,6 +180,21 @@ impl<const W: usize, const H: usize> Silhouette<W, H> {
         margin: usize,
         exact_px: usize,
     ) -> Result<(), RasterError> {
+        self.render_front(pix, faces, margin, exact_px, 0.0)
+    }
+
+    /// [`Self::render_band`] of the faces that face the camera only: those whose projected
+    /// signed area has the sign of `front` (`0`: every face). For a closed, consistently
+    /// oriented mesh seen from outside, the nearest surface at every pixel is a front face, so
+    /// the silhouette and the front face of each pixel are the same, at about half the work.
+    pub fn render_front(
+        &mut self,
+        pix: &[[f32; 3]],
+        faces: &[[u16; 3]],
+        margin: usize,
+        exact_px: usize,
+        front: f32,
+    ) -> Result<(), RasterError> {
         self.clear();
         let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
         for p in pix {
@@ -207,7 +222,7 @@ impl<const W: usize, const H: usize> Silhouette<W, H> {
         for (fi, f) in faces.iter().enumerate() {
             let (a, bb, c) = (pix[f[0] as usize], pix[f[1] as usize], pix[f[2] as usize]);
             let area = (bb[0] - a[0]) * (c[1] - a[1]) - (bb[1] - a[1]) * (c[0] - a[0]);
-            if area.abs() < 1e-9 {
+            if area.abs() < 1e-9 || area * front < 0.0 {
                 continue;
             }
             let inv = 1.0 / area;
@@ -678,5 +693,64 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn front_faces_alone_give_the_silhouette_and_the_nearest_surface() {
+        // An octahedron whose faces turn counter-clockwise seen from outside, turned and seen
+        // from 60 mm along +z (x right, y down): its front faces project with negative area.
+        let verts: [[f32; 3]; 6] = [
+            [10.0, 0.0, 0.0],
+            [-10.0, 0.0, 0.0],
+            [0.0, 10.0, 0.0],
+            [0.0, -10.0, 0.0],
+            [0.0, 0.0, 10.0],
+            [0.0, 0.0, -10.0],
+        ];
+        let faces: [[u16; 3]; 8] = [
+            [0, 2, 4],
+            [2, 1, 4],
+            [1, 3, 4],
+            [3, 0, 4],
+            [2, 0, 5],
+            [1, 2, 5],
+            [3, 1, 5],
+            [0, 3, 5],
+        ];
+        let (c, s) = (0.6f32.cos(), 0.6f32.sin());
+        let (c2, s2) = (0.4f32.cos(), 0.4f32.sin());
+        let pix: std::vec::Vec<[f32; 3]> = verts
+            .iter()
+            .map(|v| {
+                // About x, then about y, then 60 mm out.
+                let (y, z) = (c * v[1] - s * v[2], s * v[1] + c * v[2]);
+                let (x, z) = (c2 * v[0] + s2 * z, -s2 * v[0] + c2 * z);
+                let z = z + 60.0;
+                [60.0 * x / z + 24.0, 60.0 * y / z + 20.0, z]
+            })
+            .collect();
+        let mut all: Silhouette<48, 40> = Silhouette::new();
+        all.render(&pix, &faces, 2).unwrap();
+        let mut front: Silhouette<48, 40> = Silhouette::new();
+        front
+            .render_front(&pix, &faces, 2, usize::MAX, -1.0)
+            .unwrap();
+        let mut back: Silhouette<48, 40> = Silhouette::new();
+        back.render_front(&pix, &faces, 2, usize::MAX, 1.0).unwrap();
+        assert!(all.area > 100, "{}", all.area);
+        assert_eq!(front.area, all.area);
+        let mut farther = 0;
+        for y in 0..40 {
+            for x in 0..48 {
+                assert_eq!(front.inside(x, y), all.inside(x, y), "({x}, {y})");
+                if all.inside(x, y) {
+                    assert_eq!(front.face.row(y)[x], all.face.row(y)[x], "({x}, {y})");
+                    assert_eq!(front.sdm.row(y)[x], all.sdm.row(y)[x]);
+                    farther += usize::from(back.depth.row(y)[x] > all.depth.row(y)[x] + 1.0);
+                }
+            }
+        }
+        // The other sign keeps the far side.
+        assert!(farther * 2 > all.area, "{farther} of {}", all.area);
     }
 }

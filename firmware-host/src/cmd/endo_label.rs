@@ -117,6 +117,7 @@ pub fn load_models(dir: &Path) -> CliResult<LoadedModels> {
         let slot = models.push().map_err(cli_err)?;
         slot.set_mesh(s.label, &s.mesh.vertices, &s.mesh.faces)
             .map_err(|e| cli_err(format!("{}: {e}", s.path.display())))?;
+        slot.orientation = s.orientation;
         for (flat, &sigma) in m.modes.iter().zip(&m.sigma_mm) {
             slot.push_mode(flat, sigma)
                 .map_err(|e| cli_err(format!("{}: {e}", s.path.display())))?;
