@@ -283,9 +283,47 @@ impl<const W: usize, const H: usize> Silhouette<W, H> {
     /// reverse) start at ±½ px, then a two-pass chamfer (weights 1 and √2) spreads the distance;
     /// the sign is + inside. Neighbours beyond the box are ignored, so where the box is cut by
     /// the frame the frame's edge is no boundary.
+    /// The distance map's start: `½` on the pixels with a 4-neighbour on the other side of the
+    /// boundary, far elsewhere; counts the area.
+    fn seed_edges(&mut self) {
+        let b = self.bbox;
+        let (x0, x1) = (b.x0, b.x1);
+        let mut area = 0;
+        for y in b.y0..b.y1 {
+            let row = &self.face.row(y)[x0..x1];
+            let up = (y > b.y0).then(|| &self.face.row(y - 1)[x0..x1]);
+            let dn = (y + 1 < b.y1).then(|| &self.face.row(y + 1)[x0..x1]);
+            let out = &mut self.sdm.row_mut(y)[x0..x1];
+            let n = row.len();
+            for i in 0..n {
+                let inn = row[i] != 0;
+                area += inn as usize;
+                let edge = (i > 0 && (row[i - 1] != 0) != inn)
+                    || (i + 1 < n && (row[i + 1] != 0) != inn)
+                    || up.is_some_and(|u| (u[i] != 0) != inn)
+                    || dn.is_some_and(|d| (d[i] != 0) != inn);
+                out[i] = if edge { 0.5 } else { SDM_FAR };
+            }
+        }
+        self.area = area;
+    }
+
+    /// The distance map's end: negative outside the silhouette.
+    fn sign_outside(&mut self) {
+        let b = self.bbox;
+        for y in b.y0..b.y1 {
+            let f = &self.face.row(y)[b.x0..b.x1];
+            let out = &mut self.sdm.row_mut(y)[b.x0..b.x1];
+            for (d, &fc) in out.iter_mut().zip(f) {
+                if fc == 0 {
+                    *d = -*d;
+                }
+            }
+        }
+    }
+
     fn distance_map(&mut self, exact_px: usize) {
         const DIAG: f32 = core::f32::consts::SQRT_2;
-        const FAR: f32 = 1e9;
         #[inline(always)]
         fn min2(a: f32, b: f32) -> f32 {
             if b < a {
@@ -318,26 +356,9 @@ impl<const W: usize, const H: usize> Silhouette<W, H> {
                 }
             }
         }
+        self.seed_edges();
         let b = self.bbox;
         let (x0, x1) = (b.x0, b.x1);
-        let mut area = 0;
-        for y in b.y0..b.y1 {
-            let row = &self.face.row(y)[x0..x1];
-            let up = (y > b.y0).then(|| &self.face.row(y - 1)[x0..x1]);
-            let dn = (y + 1 < b.y1).then(|| &self.face.row(y + 1)[x0..x1]);
-            let out = &mut self.sdm.row_mut(y)[x0..x1];
-            let n = row.len();
-            for i in 0..n {
-                let inn = row[i] != 0;
-                area += inn as usize;
-                let edge = (i > 0 && (row[i - 1] != 0) != inn)
-                    || (i + 1 < n && (row[i + 1] != 0) != inn)
-                    || up.is_some_and(|u| (u[i] != 0) != inn)
-                    || dn.is_some_and(|d| (d[i] != 0) != inn);
-                out[i] = if edge { 0.5 } else { FAR };
-            }
-        }
-        self.area = area;
         let n = x1 - x0;
         // Two chamfer passes (steps 1 and √2). Each row takes the row before (after) it first,
         // tap by tap over the whole row (vectorises), then its own left (right) neighbour: in
@@ -384,15 +405,7 @@ impl<const W: usize, const H: usize> Silhouette<W, H> {
                 }
             }
         }
-        for y in b.y0..b.y1 {
-            let f = &self.face.row(y)[x0..x1];
-            let out = &mut self.sdm.row_mut(y)[x0..x1];
-            for (d, &fc) in out.iter_mut().zip(f) {
-                if fc == 0 {
-                    *d = -*d;
-                }
-            }
-        }
+        self.sign_outside();
     }
 
     #[cfg(test)]
@@ -400,7 +413,6 @@ impl<const W: usize, const H: usize> Silhouette<W, H> {
     /// [`Self::distance_map`] must equal bit for bit.
     fn distance_map_reference(&mut self) {
         const DIAG: f32 = core::f32::consts::SQRT_2;
-        const FAR: f32 = 1e9;
         #[inline(always)]
         fn min2(a: f32, b: f32) -> f32 {
             if b < a {
@@ -409,26 +421,9 @@ impl<const W: usize, const H: usize> Silhouette<W, H> {
                 a
             }
         }
+        self.seed_edges();
         let b = self.bbox;
         let (x0, x1) = (b.x0, b.x1);
-        let mut area = 0;
-        for y in b.y0..b.y1 {
-            let row = &self.face.row(y)[x0..x1];
-            let up = (y > b.y0).then(|| &self.face.row(y - 1)[x0..x1]);
-            let dn = (y + 1 < b.y1).then(|| &self.face.row(y + 1)[x0..x1]);
-            let out = &mut self.sdm.row_mut(y)[x0..x1];
-            let n = row.len();
-            for i in 0..n {
-                let inn = row[i] != 0;
-                area += inn as usize;
-                let edge = (i > 0 && (row[i - 1] != 0) != inn)
-                    || (i + 1 < n && (row[i + 1] != 0) != inn)
-                    || up.is_some_and(|u| (u[i] != 0) != inn)
-                    || dn.is_some_and(|d| (d[i] != 0) != inn);
-                out[i] = if edge { 0.5 } else { FAR };
-            }
-        }
-        self.area = area;
         let n = x1 - x0;
         for y in b.y0..b.y1 {
             let (above, here) = self.sdm.rows_mut().split_at_mut(y);
@@ -472,15 +467,7 @@ impl<const W: usize, const H: usize> Silhouette<W, H> {
                 cur[i] = d;
             }
         }
-        for y in b.y0..b.y1 {
-            let f = &self.face.row(y)[x0..x1];
-            let out = &mut self.sdm.row_mut(y)[x0..x1];
-            for (d, &fc) in out.iter_mut().zip(f) {
-                if fc == 0 {
-                    *d = -*d;
-                }
-            }
-        }
+        self.sign_outside();
     }
 }
 
@@ -489,6 +476,9 @@ impl<const W: usize, const H: usize> Default for Silhouette<W, H> {
         Self::new()
     }
 }
+
+/// The distance map's value far from any boundary, before the chamfer passes.
+const SDM_FAR: f32 = 1e9;
 
 /// `⌈v⌉` clamped to `0..=n` (`v` finite), without a library call.
 #[inline]
