@@ -502,6 +502,16 @@ fn end_in(v: f32, n: usize) -> usize {
 mod tests {
     use super::*;
 
+    /// Marsaglia's xorshift32: the tests' reproducible noise.
+    fn xorshift(mut h: u32) -> impl FnMut() -> u32 {
+        move || {
+            h ^= h << 13;
+            h ^= h >> 17;
+            h ^= h << 5;
+            h
+        }
+    }
+
     #[test]
     fn a_square_fills_its_pixels_and_its_distance_map_is_signed() {
         let mut s: Silhouette<32, 32> = Silhouette::new();
@@ -545,13 +555,7 @@ mod tests {
     #[test]
     fn the_distance_map_has_the_bits_of_the_serial_reference_and_the_band_below_its_width() {
         // Random blobs (union of discs), touching the box edge or not, and one-pixel shapes.
-        let mut h = 0x2545_f491u32;
-        let mut next = move || {
-            h ^= h << 13;
-            h ^= h >> 17;
-            h ^= h << 5;
-            h
-        };
+        let mut next = xorshift(0x2545_f491u32);
         for case in 0..40 {
             let mut s: Silhouette<48, 40> = Silhouette::new();
             let discs = 1 + next() % 5;
@@ -640,13 +644,7 @@ mod tests {
     fn rasterising_gives_the_faces_and_depths_of_the_pixel_by_pixel_reference() {
         // Random triangle soups: tiny, thin and large faces, vertices off the grid and on
         // pixel centres (weights exactly 0), overlapping at different depths.
-        let mut h = 0x1234_5677u32;
-        let mut next = move || {
-            h ^= h << 13;
-            h ^= h >> 17;
-            h ^= h << 5;
-            h
-        };
+        let mut next = xorshift(0x1234_5677u32);
         for case in 0..60 {
             let n = 3 + (next() % 40) as usize;
             let pix: std::vec::Vec<[f32; 3]> = (0..n)
