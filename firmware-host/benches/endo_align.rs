@@ -1,15 +1,15 @@
 //! The alignment of `endo-label` on one core: a simulated partial-nephrectomy scene (seed 201,
-//! 4 s at 480×270, as in the README), its cues computed once (pulsation, appearance), then
-//! `align` from the scene's initial pose on the 240×135 grid, rigid and with the six vibration
-//! modes per structure. Target: ≤ 100 ms per alignment.
+//! 4 s at 480×270, as in the README), its cues computed once (pulsation, appearance), then the
+//! alignment from the scene's initial pose (the coarse levels on the 120×67 grid, the last on
+//! the 240×135 grid), rigid and with the six vibration modes per structure. Target: ≤ 100 ms
+//! per alignment.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
-use vesselnav_core::endo::alignment::{AlignParams, AlignWorkspace};
-use vesselnav_drivers::heap::boxed_zeroed;
+use vesselnav_core::endo::alignment::AlignParams;
 use vesselnav_firmware_host::cmd::endo_cues::compute_endo;
 use vesselnav_firmware_host::cmd::endo_label::{
-    cue_args, load_models, read_pose, run_alignment, view_cues, GH, GW,
+    cue_args, load_models, read_pose, run_alignment, view_cues, AlignWorkspaces,
 };
 use vesselnav_firmware_host::endo_scene::SceneDir;
 use vesselnav_hal_sim::endo::scene::{EndoScene, EndoSceneParams};
@@ -25,7 +25,7 @@ fn bench(c: &mut Criterion) {
     let init = read_pose(&dir.join("init_pose.json")).expect("initial pose");
     let cues = compute_endo(&scene, &cue_args(&dir, &dir.join("out"), false)).expect("cues");
     let view = view_cues(&scene, &cues, None);
-    let mut ws: Box<AlignWorkspace<GW, GH>> = boxed_zeroed();
+    let mut ws = AlignWorkspaces::new();
     let mut g = c.benchmark_group("endo_align_240x135");
     g.sample_size(20);
     for (name, deform) in [("rigid", false), ("modes", true)] {

@@ -10,15 +10,13 @@
 //! translation error under `--reach-mm`.
 
 use super::endo_label::{
-    cue_args, labels_of, load_models, params, read_pose, run_alignment, view_cues, AlignArgs, GH,
-    GW,
+    cue_args, labels_of, load_models, params, read_pose, run_alignment, view_cues, AlignArgs,
+    AlignWorkspaces,
 };
 use crate::endo_scene::SceneDir;
 use crate::error::{cli_err, CliResult};
 use std::path::PathBuf;
-use vesselnav_core::endo::alignment::AlignWorkspace;
 use vesselnav_core::endo::models::{mat_mul, mat_vec, rotation_angle_between, rotation_exp, Pose};
-use vesselnav_drivers::heap::boxed_zeroed;
 use vesselnav_hal_sim::phantom::rng::Rng;
 
 /// Arguments of `eval-endo-label`.
@@ -108,7 +106,7 @@ pub fn run(args: &Args) -> CliResult {
         )));
     }
     let p = params(&args.align);
-    let mut ws: Box<AlignWorkspace<GW, GH>> = boxed_zeroed();
+    let mut ws = AlignWorkspaces::new();
     let mut rng = Rng::stream(args.seed, 0x6576_616c);
     println!(
         "scene,start,kidney,tumour,artery,vein,vessels,rot_err_deg,trans_err_mm,converged,align_ms,\
