@@ -23,7 +23,7 @@ use crate::error::{cli_err, CliResult};
 use crate::imageio::{write_png_rgb, write_png_u8};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
-use vesselnav_core::config::{ENDO_HEIGHT as H, ENDO_WIDTH as W};
+use vesselnav_core::config::{ALIGN_MAX_LEVELS, ENDO_HEIGHT as H, ENDO_WIDTH as W};
 use vesselnav_core::endo::alignment::{
     align, AlignParams, AlignReport, AlignState, AlignView, AlignWorkspace, RegionTerm,
 };
@@ -273,10 +273,12 @@ pub fn run_alignment(
     let t0 = std::time::Instant::now();
     let mut start = AlignState::rigid(*init);
     let mut p = *p;
+    let levels = p.levels.clamp(1, ALIGN_MAX_LEVELS);
+    let mut coarse_report = None;
     // Coarse to fine in resolution too: every level but the last on a grid of half the size
     // (cues averaged over 2×2, blur radii halved, rounded up), then the last level from there.
     // Measured on the held-out scenes: the same Dice, 1.6-1.8x faster, and the levels converge.
-    if p.levels >= 2 {
+    if levels >= 2 {
         let coarse_p: Vec<[Option<Box<ImageF32<QW, QH>>>; 4]> = views
             .iter()
             .map(|v| probabilities(v, &models.structures).map(|o| o.map(|i| half(i, |q| q))))
@@ -290,18 +292,44 @@ pub fn run_alignment(
             })
             .collect();
         let mut pc = p;
-        pc.levels = p.levels - 1;
+        pc.levels = levels - 1;
         for l in 0..pc.levels {
             pc.blur_px[l] = p.blur_px[l].div_ceil(2);
         }
-        let (st, _) = align(&models.models, &coarse_views, &start, &pc, &mut ws.coarse)
+        let (st, r) = align(&models.models, &coarse_views, &start, &pc, &mut ws.coarse)
             .map_err(|e| cli_err(format!("alignment: {e}")))?;
         start = st;
-        p.blur_px[0] = p.blur_px[p.levels - 1];
+        coarse_report = Some(r);
+        p.blur_px[0] = p.blur_px[levels - 1];
         p.levels = 1;
     }
-    let (st, rep) = align(&models.models, &av, &start, &p, &mut ws.fine)
+    let (st, mut rep) = align(&models.models, &av, &start, &p, &mut ws.fine)
         .map_err(|e| cli_err(format!("alignment: {e}")))?;
+    if let Some(c) = coarse_report {
+        // One report for both grids: the steps of all levels, converged only if every level
+        // did, and the initial energy of the starting pose itself on the last level's cost
+        // maps (a run of no steps from it).
+        rep.iterations += c.iterations;
+        rep.evaluations += c.evaluations;
+        rep.converged &= c.converged;
+        let p0 = AlignParams {
+            max_iterations: 0,
+            ..p
+        };
+        rep.initial_energy = match align(
+            &models.models,
+            &av,
+            &AlignState::rigid(*init),
+            &p0,
+            &mut ws.fine,
+        ) {
+            Ok((_, r0)) => {
+                rep.evaluations += r0.evaluations;
+                r0.initial_energy
+            }
+            Err(_) => f32::NAN,
+        };
+    }
     Ok((st, rep, 1e3 * t0.elapsed().as_secs_f64()))
 }
 

@@ -75,3 +75,37 @@ fn bad_models_and_poses_are_refused_clearly() {
     assert!(e.contains("non-manifold"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn the_two_grid_alignment_reports_every_level_and_takes_any_level_count() {
+    let dir = scene_dir("levels");
+    let scene = SceneDir::open(&dir).unwrap();
+    let models = load_models(&dir.join("models")).unwrap();
+    let init = read_pose(&dir.join("init_pose.json")).unwrap();
+    // This short scene has no tumour patch: kidney and other tissue only.
+    let mut cue = cue_args(&dir, &dir.join("out"), true);
+    cue.no_tumour = true;
+    let cues = compute_endo(&scene, &cue).unwrap();
+    let view = view_cues(&scene, &cues, None);
+    let mut ws = AlignWorkspaces::new();
+    for levels in [1, 3, 9] {
+        let p = AlignParams {
+            levels,
+            max_iterations: 3,
+            deform: false,
+            ..AlignParams::new()
+        };
+        let (_, rep, _) = run_alignment(&models, &[&view], &init, &p, &mut ws).unwrap();
+        let used = levels.clamp(1, ALIGN_MAX_LEVELS);
+        // One to three steps per level, the coarse grid's levels counted too.
+        assert!(
+            (used..=3 * used).contains(&rep.iterations),
+            "{levels} levels: {rep:?}"
+        );
+        assert!(
+            rep.initial_energy.is_finite() && rep.energy.is_finite(),
+            "{rep:?}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
