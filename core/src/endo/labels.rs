@@ -69,9 +69,9 @@ pub fn render_labels<const W: usize, const H: usize>(
                 x[2],
             ];
         }
-        // Only the faces and depths are read: no distance band.
+        // Only the faces and depths are read: no distance band; every face.
         ws.sil
-            .render_band(&ws.pix[..n], &model.faces[..model.n_faces], 0, 0)
+            .render_front(&ws.pix[..n], &model.faces[..model.n_faces], 0, 0, 0.0)
             .map_err(|_| AlignError::OutOfView)?;
         let b = ws.sil.bbox;
         for y in b.y0..b.y1 {

@@ -166,27 +166,18 @@ impl<const W: usize, const H: usize> Silhouette<W, H> {
         faces: &[[u16; 3]],
         margin: usize,
     ) -> Result<(), RasterError> {
-        self.render_band(pix, faces, margin, usize::MAX)
+        self.render_front(pix, faces, margin, usize::MAX, 0.0)
     }
 
-    /// [`Self::render`] with `|φ|` exact only below `exact_px` pixels (chamfer distance), at
-    /// least `exact_px` elsewhere (the sign always right): what a narrow-band energy needs, and
-    /// cheaper, since each row's own neighbours are then taken in `exact_px` whole-row passes
-    /// instead of one serial scan.
-    pub fn render_band(
-        &mut self,
-        pix: &[[f32; 3]],
-        faces: &[[u16; 3]],
-        margin: usize,
-        exact_px: usize,
-    ) -> Result<(), RasterError> {
-        self.render_front(pix, faces, margin, exact_px, 0.0)
-    }
-
-    /// [`Self::render_band`] of the faces that face the camera only: those whose projected
-    /// signed area has the sign of `front` (`0`: every face). For a closed, consistently
-    /// oriented mesh seen from outside, the nearest surface at every pixel is a front face, so
-    /// the silhouette and the front face of each pixel are the same, at about half the work.
+    /// [`Self::render`] with two economies for a narrow-band energy:
+    /// - `|φ|` is exact only below `exact_px` pixels (chamfer distance) and at least `exact_px`
+    ///   elsewhere, the sign always right; each row's own neighbours are then taken in
+    ///   `exact_px` whole-row passes instead of one serial scan (`usize::MAX`: exact
+    ///   everywhere);
+    /// - only the faces that face the camera are rasterised: those whose projected signed area
+    ///   has the sign of `front` (`0`: every face). For a closed, consistently oriented mesh
+    ///   seen from outside, the nearest surface at every pixel is a front face, so the
+    ///   silhouette and the front face of each pixel are the same, at about half the work.
     pub fn render_front(
         &mut self,
         pix: &[[f32; 3]],
