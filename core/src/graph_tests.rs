@@ -1,6 +1,7 @@
 use super::*;
 use crate::config::MAX_PATHS;
 use crate::skeleton::{skeletonize, SkeletonParams, SkeletonWorkspace};
+use crate::test_support::big_stack;
 use proptest::prelude::*;
 
 /// Draws a one-pixel 8-connected digital line from `a` to `b` (both included).
@@ -220,17 +221,6 @@ fn shortest_path_takes_the_short_branch() {
     assert_eq!(g.shortest_path(a, 999, &mut out), Err(GraphError::BadNode));
     assert_eq!(g.shortest_path(a, a, &mut out), Ok(0.0));
     assert_eq!(out.num_edges(), 0);
-}
-
-/// Runs `f` on a thread with a large stack: debug builds construct the 256×256 workspace on the
-/// stack before boxing it.
-fn big_stack(f: impl FnOnce() + Send + 'static) {
-    std::thread::Builder::new()
-        .stack_size(64 << 20)
-        .spawn(f)
-        .unwrap()
-        .join()
-        .unwrap();
 }
 
 #[test]

@@ -72,3 +72,6 @@ pub mod skeleton;
 pub mod threshold;
 pub mod triangulate;
 pub mod vesselness;
+
+#[cfg(test)]
+mod test_support;

@@ -185,12 +185,7 @@ use crate::noise_map::tests::hash_noise;
 #[test]
 fn amplified_noise_region_is_not_vessel() {
     // Debug builds construct the 128×128 workspace on the stack before boxing it.
-    std::thread::Builder::new()
-        .stack_size(32 << 20)
-        .spawn(amplified_noise_region_is_not_vessel_body)
-        .unwrap()
-        .join()
-        .unwrap();
+    crate::test_support::big_stack(amplified_noise_region_is_not_vessel_body);
 }
 
 fn amplified_noise_region_is_not_vessel_body() {

@@ -2,18 +2,9 @@ use super::*;
 use crate::endo::labels::{render_labels, LabelWorkspace};
 use crate::endo::models::{rotation_angle_between, rotation_exp, StructureModel};
 use crate::image::ImageU8;
+use crate::test_support::big_stack as big;
 use std::boxed::Box;
 use std::vec::Vec;
-
-/// Runs `f` on a thread with a stack large enough for the models built in place.
-fn big(f: impl FnOnce() + Send + 'static) {
-    std::thread::Builder::new()
-        .stack_size(256 << 20)
-        .spawn(f)
-        .unwrap()
-        .join()
-        .unwrap();
-}
 
 const W: usize = 192;
 const H: usize = 144;

@@ -2,6 +2,7 @@
 //! sub-pixel at the heart rate, a static band and a band of camera noise.
 
 use super::*;
+use crate::test_support::big_stack as with_big_stack;
 
 const W: usize = 64;
 const H: usize = 64;
@@ -105,16 +106,6 @@ fn region_mean(img: &ImageF32<W, H>, which: Region, inset: usize) -> f32 {
     }
     assert!(n > 0, "region {which:?} is empty");
     s / n as f32
-}
-
-/// Runs `body` on a thread with a stack large enough for the test-sized state.
-fn with_big_stack(body: impl FnOnce() + Send + 'static) {
-    std::thread::Builder::new()
-        .stack_size(64 << 20)
-        .spawn(body)
-        .expect("spawn")
-        .join()
-        .expect("test thread");
 }
 
 /// Pushes `frames` frames of the scene, returns `P_v` and the summary.

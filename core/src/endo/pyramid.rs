@@ -268,12 +268,9 @@ mod tests {
         // Level 2 of a 64 × 16 pyramid (a level inside a wider buffer), and rows narrower
         // than the kernel.
         let mut buf = [0.0f32; 64 * 16];
-        let mut h = 0x9e37_79b9u32;
+        let mut next = crate::test_support::xorshift(0x9e37_79b9);
         for v in buf.iter_mut() {
-            h ^= h << 13;
-            h ^= h >> 17;
-            h ^= h << 5;
-            *v = (h >> 8) as f32 / (1u32 << 24) as f32 - 0.5;
+            *v = (next() >> 8) as f32 / (1u32 << 24) as f32 - 0.5;
         }
         let mut k = [0.0; 2 * MAX_PULSE_DENOISE_RADIUS + 1];
         for sigma in [0.0, 0.8, 2.0, 3.5] {

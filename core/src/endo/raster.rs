@@ -492,16 +492,7 @@ fn end_in(v: f32, n: usize) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// Marsaglia's xorshift32: the tests' reproducible noise.
-    fn xorshift(mut h: u32) -> impl FnMut() -> u32 {
-        move || {
-            h ^= h << 13;
-            h ^= h >> 17;
-            h ^= h << 5;
-            h
-        }
-    }
+    use crate::test_support::xorshift;
 
     #[test]
     fn a_square_fills_its_pixels_and_its_distance_map_is_signed() {
