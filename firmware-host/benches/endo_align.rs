@@ -9,7 +9,7 @@ use std::hint::black_box;
 use vesselnav_core::endo::alignment::AlignParams;
 use vesselnav_firmware_host::cmd::endo_cues::compute_endo;
 use vesselnav_firmware_host::cmd::endo_label::{
-    cue_args, load_models, read_pose, run_alignment, view_cues, AlignWorkspaces,
+    cue_args, load_models, read_pose, rigid_vessels, run_alignment, view_cues, AlignWorkspaces,
 };
 use vesselnav_firmware_host::endo_scene::SceneDir;
 use vesselnav_hal_sim::endo::scene::{EndoScene, EndoSceneParams};
@@ -29,8 +29,10 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("endo_align_240x135");
     g.sample_size(20);
     for (name, deform) in [("rigid", false), ("modes", true)] {
+        // As `endo-label` runs by default: the vessels rigid when the others deform.
         let p = AlignParams {
             deform,
+            rigid_structures: rigid_vessels(&models.structures),
             ..AlignParams::new()
         };
         g.bench_function(name, |b| {

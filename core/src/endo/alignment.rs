@@ -7,7 +7,9 @@
 //! the paper or, by default, the log-odds `ln((1 − P)/P)` ([`RegionTerm`]: the paper's term is
 //! zero at `P ≈ 0.61`, which shrinks silhouettes inside blurred boundaries), from the cue of the
 //! structure (the caller says which probability image each structure follows, blurred per
-//! level), and a smoothed Heaviside of width [`AlignParams::eps_px`]. Its gradient (eq. 9–12) is
+//! level), and a smoothed Heaviside of width [`AlignParams::eps_px`]. Structures that follow one
+//! cue can form one region ([`AlignView::region`]), scored on the union of their silhouettes,
+//! `1 − Π(1 − H_ε(φ))`, so that none gains by covering another's pixels. Its gradient (eq. 9–12) is
 //! `∂E/∂ξ = −Σ c·δ_ε(φ)·∇φ·∂x/∂ξ` over the band `|φ| < ε`, where `∂x/∂ξ` is the image
 //! velocity of the model point under the pixel (the front face's barycentric point, or the
 //! nearest inside pixel's face for the band outside), through eq. 12's pinhole derivative, for
@@ -90,6 +92,9 @@ pub struct AlignParams {
     pub mode_limit_sd: f32,
     /// Estimate the mode weights (default true); false keeps the models rigid.
     pub deform: bool,
+    /// Structures (in the models' order) kept rigid even when [`Self::deform`] is on: their
+    /// mode weights stay those of the initial state (default: none).
+    pub rigid_structures: [bool; ALIGN_MAX_STRUCTURES],
 }
 
 impl AlignParams {
@@ -112,6 +117,7 @@ impl AlignParams {
             region: RegionTerm::LogOdds,
             mode_limit_sd: 3.0,
             deform: true,
+            rigid_structures: [false; ALIGN_MAX_STRUCTURES],
         }
     }
 }
@@ -129,6 +135,30 @@ pub struct AlignView<'a, const W: usize, const H: usize> {
     pub camera: Camera,
     /// Probability per structure.
     pub probability: [Option<&'a ImageF32<W, H>>; ALIGN_MAX_STRUCTURES],
+    /// Region per structure: structures with the same number are scored as one region, the
+    /// union of their silhouettes, with the region term of the first of them (for structures
+    /// that follow one cue, such as artery and vein the pulsation: scored apart, each could
+    /// cover the other's pixels and count them twice). [`AlignView::new`] gives each structure
+    /// its own.
+    pub region: [u8; ALIGN_MAX_STRUCTURES],
+}
+
+impl<'a, const W: usize, const H: usize> AlignView<'a, W, H> {
+    /// A view in which every structure is scored on its own.
+    pub fn new(
+        camera: Camera,
+        probability: [Option<&'a ImageF32<W, H>>; ALIGN_MAX_STRUCTURES],
+    ) -> Self {
+        let mut region = [0u8; ALIGN_MAX_STRUCTURES];
+        for (i, r) in region.iter_mut().enumerate() {
+            *r = i as u8;
+        }
+        Self {
+            camera,
+            probability,
+            region,
+        }
+    }
 }
 
 /// What [`align`] reports.
@@ -152,16 +182,17 @@ pub struct AlignReport {
     pub kidney_mean_cost: f32,
 }
 
-/// Scratch of [`align`]: the blurred cost maps, a silhouette, projected vertices.
+/// Scratch of [`align`]: the blurred cost maps, the structures' silhouettes, projected
+/// vertices.
 pub struct AlignWorkspace<const W: usize, const H: usize> {
     /// Region terms per view and structure at the current level.
     pub cost: [[ImageF32<W, H>; ALIGN_MAX_STRUCTURES]; ALIGN_MAX_VIEWS],
     tmp: ImageF32<W, H>,
     tmp2: ImageF32<W, H>,
-    /// The silhouette of the last structure rendered.
-    pub sil: Silhouette<W, H>,
-    reference: [[f32; 3]; ALIGN_MAX_VERTICES],
-    pix: [[f32; 3]; ALIGN_MAX_VERTICES],
+    /// The silhouette of each structure in the last view evaluated.
+    pub sil: [Silhouette<W, H>; ALIGN_MAX_STRUCTURES],
+    reference: [[[f32; 3]; ALIGN_MAX_VERTICES]; ALIGN_MAX_STRUCTURES],
+    pix: [[[f32; 3]; ALIGN_MAX_VERTICES]; ALIGN_MAX_STRUCTURES],
 }
 
 impl<const W: usize, const H: usize> AlignWorkspace<W, H> {
@@ -172,9 +203,9 @@ impl<const W: usize, const H: usize> AlignWorkspace<W, H> {
                 ALIGN_MAX_VIEWS],
             tmp: ImageF32::filled(0.0),
             tmp2: ImageF32::filled(0.0),
-            sil: Silhouette::new(),
-            reference: [[0.0; 3]; ALIGN_MAX_VERTICES],
-            pix: [[0.0; 3]; ALIGN_MAX_VERTICES],
+            sil: [const { Silhouette::new() }; ALIGN_MAX_STRUCTURES],
+            reference: [[[0.0; 3]; ALIGN_MAX_VERTICES]; ALIGN_MAX_STRUCTURES],
+            pix: [[[0.0; 3]; ALIGN_MAX_VERTICES]; ALIGN_MAX_STRUCTURES],
         }
     }
 }
@@ -321,46 +352,85 @@ fn evaluate<const W: usize, const H: usize>(
     // boundary, whose two sides sit at ±½), so values below `eps + 1 + √2` must be exact;
     // beyond, only the sign matters.
     let exact = libm::ceilf(eps + 1.0 + core::f32::consts::SQRT_2) as usize;
-    for (s, model) in models.used().iter().enumerate() {
-        let n = model.n_vertices;
-        for i in 0..n {
-            ws.reference[i] = st.pose.apply(model.deformed(i, &st.weights[s]));
+    let used = models.used();
+    for (s, model) in used.iter().enumerate() {
+        for i in 0..model.n_vertices {
+            ws.reference[s][i] = st.pose.apply(model.deformed(i, &st.weights[s]));
         }
-        for (m, view) in views.iter().enumerate() {
+    }
+    for (m, view) in views.iter().enumerate() {
+        let cam = &view.camera;
+        // Every structure the view uses is rendered before any is scored: a region of several
+        // structures scores their union.
+        for (s, model) in used.iter().enumerate() {
             if view.probability[s].is_none() {
                 continue;
             }
-            let cam = &view.camera;
+            let n = model.n_vertices;
             // A face turning counter-clockwise seen from outside projects with a negative
             // signed area (x right, y down, looking along +z) when it faces the camera; a
             // mirroring camera (`fx·fy < 0` or `det R < 0`) turns that round.
             let front =
                 -f32::from(model.orientation) * (cam.fx * cam.fy).signum() * det3(&cam.r).signum();
             for i in 0..n {
-                let x = cam.to_view(ws.reference[i]);
+                let x = cam.to_view(ws.reference[s][i]);
                 let iz = 1.0 / x[2];
-                ws.pix[i] = [
+                ws.pix[s][i] = [
                     cam.fx * x[0] * iz + cam.cx,
                     cam.fy * x[1] * iz + cam.cy,
                     x[2],
                 ];
             }
-            ws.sil.render_front(
-                &ws.pix[..n],
+            ws.sil[s].render_front(
+                &ws.pix[s][..n],
                 &model.faces[..model.n_faces],
                 margin,
                 exact,
                 front,
             )?;
-            let b = ws.sil.bbox;
-            let cost = &ws.cost[m][s];
+        }
+        for (s, model) in used.iter().enumerate() {
+            if view.probability[s].is_none() {
+                continue;
+            }
+            // The other structures of the region, and its first (whose region term it takes).
+            let mut others = [0usize; ALIGN_MAX_STRUCTURES];
+            let mut n_others = 0;
+            let mut first = s;
+            for o in 0..used.len() {
+                if o != s && view.probability[o].is_some() && view.region[o] == view.region[s] {
+                    others[n_others] = o;
+                    n_others += 1;
+                    first = first.min(o);
+                }
+            }
+            let others = &others[..n_others];
+            let sil = &ws.sil[s];
+            let (pix, reference) = (&ws.pix[s], &ws.reference[s]);
+            let b = sil.bbox;
+            let cost = &ws.cost[m][first];
             let mut e = 0.0f32;
             let mut inside_cost = 0.0f32;
             for y in b.y0..b.y1 {
                 let crow = cost.row(y);
                 for (x, &c) in crow.iter().enumerate().take(b.x1).skip(b.x0) {
-                    let phi = ws.sil.sdm.row(y)[x];
-                    e += c * heaviside(phi, eps);
+                    let phi = sil.sdm.row(y)[x];
+                    // The union `1 − Π(1 − H)`: the share of the pixel the structures before
+                    // this one leave (so no pixel counts twice) and the share all the others
+                    // leave (what this structure's boundary moves).
+                    let (mut before, mut rest) = (1.0f32, 1.0f32);
+                    for &o in others {
+                        let so = &ws.sil[o];
+                        let bo = so.bbox;
+                        if x >= bo.x0 && x < bo.x1 && y >= bo.y0 && y < bo.y1 {
+                            let left = 1.0 - heaviside(so.sdm.row(y)[x], eps);
+                            rest *= left;
+                            if o < s {
+                                before *= left;
+                            }
+                        }
+                    }
+                    e += c * heaviside(phi, eps) * before;
                     if phi > 0.0 {
                         inside_cost += c;
                     }
@@ -368,15 +438,15 @@ fn evaluate<const W: usize, const H: usize>(
                         continue;
                     };
                     let d = dirac(phi, eps);
-                    if d == 0.0 || c == 0.0 {
+                    if d == 0.0 || c == 0.0 || rest == 0.0 {
                         continue;
                     }
-                    let sd = |xx: usize, yy: usize| ws.sil.sdm.row(yy)[xx];
+                    let sd = |xx: usize, yy: usize| sil.sdm.row(yy)[xx];
                     let (xl, xr) = (x.saturating_sub(1).max(b.x0), (x + 1).min(b.x1 - 1));
                     let (yu, yd) = (y.saturating_sub(1).max(b.y0), (y + 1).min(b.y1 - 1));
-                    let (gx, gy, len) = normal(&ws.sil.sdm, b, x, y);
+                    let (gx, gy, len) = normal(&sil.sdm, b, x, y);
                     // The face under the pixel, or (outside) under the neighbour deepest inside.
-                    let mut face = ws.sil.face.row(y)[x];
+                    let mut face = sil.face.row(y)[x];
                     if face == 0 {
                         let mut best = 0.0f32;
                         for (xx, yy) in [
@@ -389,7 +459,7 @@ fn evaluate<const W: usize, const H: usize>(
                             (xl, yd),
                             (xr, yd),
                         ] {
-                            let f = ws.sil.face.row(yy)[xx];
+                            let f = sil.face.row(yy)[xx];
                             if f != 0 && sd(xx, yy) > best {
                                 best = sd(xx, yy);
                                 face = f;
@@ -400,11 +470,7 @@ fn evaluate<const W: usize, const H: usize>(
                         }
                     }
                     let f = model.faces[face as usize - 1];
-                    let (pa, pb, pc) = (
-                        ws.pix[f[0] as usize],
-                        ws.pix[f[1] as usize],
-                        ws.pix[f[2] as usize],
-                    );
+                    let (pa, pb, pc) = (pix[f[0] as usize], pix[f[1] as usize], pix[f[2] as usize]);
                     let area =
                         (pb[0] - pa[0]) * (pc[1] - pa[1]) - (pb[1] - pa[1]) * (pc[0] - pa[0]);
                     if area.abs() < 1e-9 {
@@ -418,7 +484,7 @@ fn evaluate<const W: usize, const H: usize>(
                     let bw = [1.0 - w1 - w2, w1, w2];
                     let mut xr3 = [0.0f32; 3];
                     for (j, &vi) in f.iter().enumerate() {
-                        let q = ws.reference[vi as usize];
+                        let q = reference[vi as usize];
                         xr3 = [
                             xr3[0] + bw[j] * q[0],
                             xr3[1] + bw[j] * q[1],
@@ -427,9 +493,10 @@ fn evaluate<const W: usize, const H: usize>(
                     }
                     let xv = cam.to_view(xr3);
                     let iz = 1.0 / xv[2];
-                    // −c·δ·∇φ·(∂x/∂ξ) through eq. 12; `len` turns the band's pixel count into
-                    // boundary length whatever the boundary's direction.
-                    let k = -c * d * len;
+                    // −c·δ·∇φ·(∂x/∂ξ) through eq. 12, on the share of the pixel the region's
+                    // other structures leave; `len` turns the band's pixel count into boundary
+                    // length whatever the boundary's direction.
+                    let k = -c * rest * d * len;
                     let mut push = |idx: usize, dref: [f32; 3]| {
                         let a = mat_vec(&cam.r, dref);
                         let du = cam.fx * iz * (a[0] - xv[0] * iz * a[2]);
@@ -459,8 +526,8 @@ fn evaluate<const W: usize, const H: usize>(
             }
             out.energy += e;
             if s == 0 && m == 0 {
-                out.kidney_area = ws.sil.area;
-                out.kidney_cost = inside_cost / ws.sil.area.max(1) as f32;
+                out.kidney_area = sil.area;
+                out.kidney_cost = inside_cost / sil.area.max(1) as f32;
             }
         }
     }
@@ -553,7 +620,7 @@ pub fn align<const W: usize, const H: usize>(
     scale[3..6].fill(p.trans_scale_mm);
     for (s, m) in models.used().iter().enumerate() {
         for k in 0..m.n_modes {
-            scale[6 + s * ALIGN_MAX_MODES + k] = if p.deform {
+            scale[6 + s * ALIGN_MAX_MODES + k] = if p.deform && !p.rigid_structures[s] {
                 p.mode_scale_sd * m.sigma[k]
             } else {
                 0.0

@@ -81,10 +81,7 @@ fn the_gradient_matches_finite_differences() {
     big(|| {
         let m = models(false);
         let [pk, _] = cues(&m);
-        let views = [AlignView {
-            camera: camera(),
-            probability: [Some(&*pk), None, None, None],
-        }];
+        let views = [AlignView::new(camera(), [Some(&*pk), None, None, None])];
         let mut ws: Box<AlignWorkspace<W, H>> = Box::default();
         prepare_costs(&views, 1, 3, &AlignParams::new(), &mut ws);
         let mut st = truth();
@@ -164,10 +161,10 @@ fn recovers_pose_and_mode(orientation: i8) {
             s.orientation = orientation;
         }
         let [pk, pt] = cues(&m);
-        let views = [AlignView {
-            camera: camera(),
-            probability: [Some(&*pk), Some(&*pt), None, None],
-        }];
+        let views = [AlignView::new(
+            camera(),
+            [Some(&*pk), Some(&*pt), None, None],
+        )];
         let mut ws: Box<AlignWorkspace<W, H>> = Box::default();
         let t = truth();
         let mut init = AlignState::rigid(Pose {
@@ -197,6 +194,16 @@ fn recovers_pose_and_mode(orientation: i8) {
         assert!(st.weights[0][0] > 0.5, "mode weight {}", st.weights[0][0]);
         assert!(ang < 8.9 && rep.converged);
         assert!(st.weights[0][0].abs() <= 3.0 + 1e-6);
+        // A structure kept rigid keeps the initial weights while the pose is estimated.
+        let mut held = init;
+        held.weights[0][0] = 0.25;
+        let rigid_kidney = AlignParams {
+            rigid_structures: [true, false, false, false],
+            ..p
+        };
+        let (st2, rep2) = align(&m, &views, &held, &rigid_kidney, &mut ws).unwrap();
+        assert_eq!(st2.weights[0][0], 0.25);
+        assert!(rep2.energy < rep2.initial_energy && st2.pose != held.pose);
     });
 }
 
@@ -205,10 +212,7 @@ fn out_of_view_and_bad_input_are_errors() {
     big(|| {
         let m = models(false);
         let [pk, _] = cues(&m);
-        let views = [AlignView {
-            camera: camera(),
-            probability: [Some(&*pk), None, None, None],
-        }];
+        let views = [AlignView::new(camera(), [Some(&*pk), None, None, None])];
         let mut ws: Box<AlignWorkspace<W, H>> = Box::default();
         let mut far = truth();
         far.pose.t[0] += 400.0;
@@ -243,5 +247,134 @@ fn out_of_view_and_bad_input_are_errors() {
         };
         let (_, rep) = align(&m, &views, &off, &capped, &mut ws).unwrap();
         assert!(!rep.converged);
+    });
+}
+
+/// Kidney plus two vessels (tubes as thin ellipsoids) that follow one cue; `overlap` puts the
+/// second vessel on the first.
+fn vessel_models(overlap: bool) -> Box<AlignModels> {
+    let mut m = models(false);
+    let (v, f) = ellipsoid([2.0, -4.0, -12.0], [12.0, 2.5, 2.5]);
+    let a: &mut StructureModel = m.push().unwrap();
+    a.set_mesh(3, &v, &f).unwrap();
+    // A bend along y as the artery's mode.
+    let bend: Vec<f32> = v
+        .iter()
+        .flat_map(|p| [0.0, (p[0] - 2.0) * (p[0] - 2.0) / 144.0, 0.0])
+        .collect();
+    a.push_mode(&bend, 2.0).unwrap();
+    let shift = if overlap { 0.0 } else { 6.0 };
+    let (v, f) = ellipsoid([2.0, -4.0 + shift, -12.0], [12.0, 2.5, 2.5]);
+    m.push().unwrap().set_mesh(4, &v, &f).unwrap();
+    m
+}
+
+#[test]
+fn structures_of_one_region_score_their_union() {
+    big(|| {
+        let st = truth();
+        let c = st.pose.apply(vessel_models(true).structures[0].centroid());
+        let pv = Box::new(ImageF32::<W, H>::filled(0.9));
+        let energy = |overlap: bool, region: [u8; 4]| {
+            let m = vessel_models(overlap);
+            let view = AlignView {
+                region,
+                ..AlignView::new(camera(), [None, Some(&*pv), Some(&*pv), None])
+            };
+            let mut ws: Box<AlignWorkspace<W, H>> = Box::default();
+            prepare_costs(
+                core::slice::from_ref(&view),
+                4,
+                0,
+                &AlignParams::new(),
+                &mut ws,
+            );
+            // A sharp Heaviside, so that a pixel is either in or out (with a smooth one, the
+            // union `1 − (1 − H)²` of two equal boundaries is a little wider than `H`).
+            evaluate(&m, &[view], &st, c, 0.05, &mut ws, None)
+                .unwrap()
+                .energy
+        };
+        let (apart, joined) = ([0, 1, 2, 3], [0, 1, 1, 3]);
+        // Scored apart, a vessel on top of the other counts its pixels twice; in one region,
+        // once: the same energy as the first vessel alone.
+        let twice = energy(true, apart);
+        let once = energy(true, joined);
+        assert!(
+            once < 0.0 && (twice / once - 2.0).abs() < 1e-3,
+            "{twice} vs {once}"
+        );
+        // Side by side (not overlapping), the union is the sum.
+        let (a, b) = (energy(false, apart), energy(false, joined));
+        assert!((a - b).abs() <= 1e-3 * a.abs(), "{a} vs {b}");
+    });
+}
+
+#[test]
+fn the_gradient_of_a_union_matches_finite_differences() {
+    big(|| {
+        let m = vessel_models(true);
+        // The vessels' cue: high along a band the shifted artery partly covers.
+        let mut pv = Box::new(ImageF32::<W, H>::filled(0.1));
+        for y in 60..95 {
+            pv.row_mut(y).fill(0.9);
+        }
+        let view = AlignView {
+            region: [0, 1, 1, 3],
+            ..AlignView::new(camera(), [None, Some(&*pv), Some(&*pv), None])
+        };
+        let views = [view];
+        let mut ws: Box<AlignWorkspace<W, H>> = Box::default();
+        prepare_costs(&views, 4, 3, &AlignParams::new(), &mut ws);
+        let mut st = truth();
+        st.weights[0][0] = 0.0;
+        st.weights[1][0] = 3.0;
+        st.pose.t[1] += 2.0;
+        let c = st.pose.apply(m.structures[0].centroid());
+        let mut g = [0.0f32; ALIGN_PARAMS];
+        evaluate(&m, &views, &st, c, 1.5, &mut ws, Some(&mut g)).unwrap();
+        // The artery's bend (both vessels' share of the band depends on it) and the
+        // translations.
+        let artery_mode = 6 + ALIGN_MAX_MODES;
+        let largest = [3, 4, artery_mode]
+            .iter()
+            .map(|&i| g[i].abs())
+            .fold(0.0f32, f32::max);
+        assert!(largest > 0.0);
+        for (idx, h) in [(3usize, 0.5f32), (4, 0.5), (artery_mode, 0.5)] {
+            let fd = {
+                let mut d = [0.0f32; ALIGN_PARAMS];
+                d[idx] = h;
+                let up = evaluate(
+                    &m,
+                    &views,
+                    &step(&m, &st, &d, c, 10.0),
+                    c,
+                    1.5,
+                    &mut ws,
+                    None,
+                )
+                .unwrap()
+                .energy;
+                d[idx] = -h;
+                let down = evaluate(
+                    &m,
+                    &views,
+                    &step(&m, &st, &d, c, 10.0),
+                    c,
+                    1.5,
+                    &mut ws,
+                    None,
+                )
+                .unwrap()
+                .energy;
+                (up - down) / (2.0 * h)
+            };
+            assert!(
+                (g[idx] - fd).abs() < 0.2 * largest,
+                "parameter {idx}: analytic {} vs finite difference {fd} (largest {largest})",
+                g[idx]
+            );
+        }
     });
 }

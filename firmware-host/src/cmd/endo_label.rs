@@ -23,7 +23,9 @@ use crate::error::{cli_err, CliResult};
 use crate::imageio::{write_png_rgb, write_png_u8};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
-use vesselnav_core::config::{ALIGN_MAX_LEVELS, ENDO_HEIGHT as H, ENDO_WIDTH as W};
+use vesselnav_core::config::{
+    ALIGN_MAX_LEVELS, ALIGN_MAX_STRUCTURES, ENDO_HEIGHT as H, ENDO_WIDTH as W,
+};
 use vesselnav_core::endo::alignment::{
     align, AlignParams, AlignReport, AlignState, AlignView, AlignWorkspace, RegionTerm,
 };
@@ -49,6 +51,11 @@ pub struct AlignArgs {
     /// Keep the models rigid (no vibration modes).
     #[arg(long)]
     pub rigid: bool,
+    /// Estimate the vessels' modes too (by default arteries and veins keep their
+    /// pre-operative shape: the pulsation cue places them but does not outline them well
+    /// enough to deform them).
+    #[arg(long, conflicts_with = "rigid")]
+    pub deform_vessels: bool,
     /// Paper B's region term 2(-ln P) - 1 instead of the log-odds.
     #[arg(long)]
     pub paper_region: bool,
@@ -216,10 +223,40 @@ fn probabilities<'a>(
     p
 }
 
-/// Alignment parameters from the arguments.
-pub fn params(a: &AlignArgs) -> AlignParams {
+/// The alignment region of each structure: arteries and veins follow the one pulsation cue, so
+/// they are scored as one region, the union of their silhouettes (scored apart, each vessel
+/// could move onto the other's pixels and count them twice); kidney and tumour each alone.
+fn regions(structures: &[Structure]) -> [u8; ALIGN_MAX_STRUCTURES] {
+    let mut out = [0u8; ALIGN_MAX_STRUCTURES];
+    for (i, (r, s)) in out.iter_mut().zip(structures).enumerate() {
+        *r = if s.label >= 3 {
+            ALIGN_MAX_STRUCTURES as u8
+        } else {
+            i as u8
+        };
+    }
+    out
+}
+
+/// Structures kept rigid by default when the models deform: the vessels (see
+/// [`AlignArgs::deform_vessels`]).
+pub fn rigid_vessels(structures: &[Structure]) -> [bool; ALIGN_MAX_STRUCTURES] {
+    let mut out = [false; ALIGN_MAX_STRUCTURES];
+    for (r, s) in out.iter_mut().zip(structures) {
+        *r = s.label >= 3;
+    }
+    out
+}
+
+/// Alignment parameters from the arguments, for `structures`.
+pub fn params(a: &AlignArgs, structures: &[Structure]) -> AlignParams {
     AlignParams {
         deform: !a.rigid,
+        rigid_structures: if a.deform_vessels {
+            [false; ALIGN_MAX_STRUCTURES]
+        } else {
+            rigid_vessels(structures)
+        },
         region: if a.paper_region {
             RegionTerm::PaperLog
         } else {
@@ -266,8 +303,8 @@ pub fn run_alignment(
     let av: Vec<AlignView<'_, GW, GH>> = views
         .iter()
         .map(|v| AlignView {
-            camera: v.camera,
-            probability: probabilities(v, &models.structures),
+            region: regions(&models.structures),
+            ..AlignView::new(v.camera, probabilities(v, &models.structures))
         })
         .collect();
     let t0 = std::time::Instant::now();
@@ -287,8 +324,8 @@ pub fn run_alignment(
             .iter()
             .zip(&coarse_p)
             .map(|(v, pr)| AlignView {
-                camera: v.camera.scaled(0.5),
-                probability: [0, 1, 2, 3].map(|i| pr[i].as_deref()),
+                region: regions(&models.structures),
+                ..AlignView::new(v.camera.scaled(0.5), [0, 1, 2, 3].map(|i| pr[i].as_deref()))
             })
             .collect();
         let mut pc = p;
@@ -457,7 +494,7 @@ pub fn run(args: &Args) -> CliResult {
         right_cues = view_cues(&rscene, &rc, Some(ext));
         views.push(&right_cues);
     }
-    let p = params(&args.align);
+    let p = params(&args.align, &models.structures);
     let mut ws = AlignWorkspaces::new();
     let (st, rep, ms) = run_alignment(&models, &views, &init, &p, &mut ws)?;
     let (labels, front) = labels_of(&models.models, &st, &left.camera_full)?;

@@ -24,6 +24,7 @@ fn err_of(dir: &Path) -> String {
         out: dir.join("out"),
         align: AlignArgs {
             rigid: false,
+            deform_vessels: false,
             paper_region: false,
             stereo: false,
             iterations: 5,
@@ -107,5 +108,30 @@ fn the_two_grid_alignment_reports_every_level_and_takes_any_level_count() {
             "{rep:?}"
         );
     }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn vessels_are_one_region_and_keep_their_shape_unless_asked() {
+    let dir = scene_dir("regions");
+    let loaded = load_models(&dir.join("models")).unwrap();
+    let labels: Vec<u8> = loaded.structures.iter().map(|s| s.label).collect();
+    assert_eq!(labels, [1, 2, 3, 4]);
+    // Kidney and tumour each alone; artery and vein (one pulsation cue) one region.
+    let r = regions(&loaded.structures);
+    assert!(r[0] != r[1] && r[1] != r[2] && r[0] != r[2]);
+    assert_eq!(r[2], r[3]);
+    let mut a = AlignArgs {
+        rigid: false,
+        deform_vessels: false,
+        paper_region: false,
+        stereo: false,
+        iterations: 5,
+    };
+    let p = params(&a, &loaded.structures);
+    assert!(p.deform);
+    assert_eq!(p.rigid_structures, [false, false, true, true]);
+    a.deform_vessels = true;
+    assert_eq!(params(&a, &loaded.structures).rigid_structures, [false; 4]);
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -105,7 +105,6 @@ pub fn run(args: &Args) -> CliResult {
             args.scenes.display()
         )));
     }
-    let p = params(&args.align);
     let mut ws = AlignWorkspaces::new();
     let mut rng = Rng::stream(args.seed, 0x6576_616c);
     println!(
@@ -117,6 +116,7 @@ pub fn run(args: &Args) -> CliResult {
         let t0 = std::time::Instant::now();
         let scene = SceneDir::open(dir)?;
         let models = load_models(&dir.join("models"))?;
+        let p = params(&args.align, &models.structures);
         let truth = read_pose(&dir.join("true_pose.json"))?;
         let init = read_pose(&dir.join("init_pose.json"))?;
         let cues = super::endo_cues::compute_endo(&scene, &cue_args(dir, dir, false))?;
