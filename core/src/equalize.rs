@@ -10,6 +10,7 @@
 
 use crate::config::{EQUALIZE_BINS, EQUALIZE_QUANTILES};
 use crate::image::{Image, ImageF32};
+use crate::pipeline::View;
 use core::fmt;
 
 /// Grey values of a 16-bit frame per histogram bin.
@@ -206,6 +207,21 @@ impl MidwayState {
         out_b: &mut ImageF32<W, H>,
         ws: &mut EqualizeWorkspace,
     ) -> Result<(), EqualizeError> {
+        self.prepare_pair(a, b, ws)?;
+        self.equalize_view(View::A, a, out_a, ws);
+        self.equalize_view(View::B, b, out_b, ws);
+        Ok(())
+    }
+
+    /// The first half of [`Self::equalize_pair`]: the pair's histograms and the running target,
+    /// without writing either view; [`Self::equalize_view`] then maps each view (one at a time,
+    /// into one buffer if the caller wishes), with the same result as [`Self::equalize_pair`].
+    pub fn prepare_pair<const W: usize, const H: usize>(
+        &mut self,
+        a: &Image<u16, W, H>,
+        b: &Image<u16, W, H>,
+        ws: &mut EqualizeWorkspace,
+    ) -> Result<(), EqualizeError> {
         if self.params.window == 0 {
             return Err(EqualizeError::BadParams);
         }
@@ -229,12 +245,25 @@ impl MidwayState {
             };
         }
         self.frames = self.frames.saturating_add(1);
-        let stretch = self.params.stretch;
-        build_lut(&ws.hist_a, total, &self.target, stretch, &mut ws.lut);
-        apply(a, &ws.lut, out_a);
-        build_lut(&ws.hist_b, total, &self.target, stretch, &mut ws.lut);
-        apply(b, &ws.lut, out_b);
         Ok(())
+    }
+
+    /// Maps `frame`, view `view` of the pair last given to [`Self::prepare_pair`], onto the
+    /// pair's target into `out`.
+    pub fn equalize_view<const W: usize, const H: usize>(
+        &self,
+        view: View,
+        frame: &Image<u16, W, H>,
+        out: &mut ImageF32<W, H>,
+        ws: &mut EqualizeWorkspace,
+    ) {
+        let total = (W * H) as u32;
+        let hist = match view {
+            View::A => &ws.hist_a,
+            View::B => &ws.hist_b,
+        };
+        build_lut(hist, total, &self.target, self.params.stretch, &mut ws.lut);
+        apply(frame, &ws.lut, out);
     }
 }
 
@@ -346,5 +375,26 @@ mod tests {
             st.equalize_pair(&ok, &ok, &mut oa, &mut ob, &mut ws),
             Err(EqualizeError::BadParams)
         );
+    }
+
+    #[test]
+    fn views_one_at_a_time_match_the_pair_at_once() {
+        // A sequence of three pairs: the running target carries over in both forms.
+        let mut pair = MidwayState::new(MidwayParams::new());
+        let mut single = MidwayState::new(MidwayParams::new());
+        let (mut ws1, mut ws2) = (EqualizeWorkspace::new(), EqualizeWorkspace::new());
+        let (mut oa, mut ob) = (ImageF32::filled(0.0), ImageF32::filled(0.0));
+        let mut one = ImageF32::filled(0.0);
+        for k in 0..3 {
+            let a = ramp(20_000.0 + 5_000.0 * k as f32, 1000.0);
+            let b = ramp(50_000.0 - 9_000.0 * k as f32, 9000.0);
+            pair.equalize_pair(&a, &b, &mut oa, &mut ob, &mut ws1)
+                .unwrap();
+            single.prepare_pair(&a, &b, &mut ws2).unwrap();
+            single.equalize_view(View::A, &a, &mut one, &mut ws2);
+            assert!(one == oa, "pair {k}, view A");
+            single.equalize_view(View::B, &b, &mut one, &mut ws2);
+            assert!(one == ob, "pair {k}, view B");
+        }
     }
 }

@@ -102,6 +102,18 @@ impl PathSet {
         }
     }
 
+    /// Makes this set a copy of `other`, in place (copying only the stored points and paths;
+    /// no set-sized value on the stack).
+    pub fn copy_from(&mut self, other: &PathSet) {
+        let (np, nq) = (other.num_paths(), other.num_points());
+        self.points[..nq].copy_from_slice(&other.points[..nq]);
+        self.start[..np].copy_from_slice(&other.start[..np]);
+        self.len[..np].copy_from_slice(&other.len[..np]);
+        self.ends[..np].copy_from_slice(&other.ends[..np]);
+        self.n_paths = other.n_paths;
+        self.n_points = other.n_points;
+    }
+
     /// Removes every path.
     pub fn clear(&mut self) {
         self.n_paths = 0;

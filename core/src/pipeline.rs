@@ -228,6 +228,27 @@ pub struct ReconstructorWorkspace<const W: usize, const H: usize> {
     match_ws: MatchWorkspace,
 }
 
+/// Scratch of the whole pipeline for a controller short of memory: one view's workspace that
+/// both views use in turn (A, then B), and a copy of view A's paths for the matching; about half
+/// of a [`ReconstructorWorkspace`] (see `docs/memory.md`), for views that run one after the other
+/// on one core. [`BiplaneReconstructor::reconstruct_compact`] gives the same result as
+/// [`BiplaneReconstructor::reconstruct`]. All-zero is a valid state.
+pub struct CompactWorkspace<const W: usize, const H: usize> {
+    /// The view being processed; after a reconstruction, view B's.
+    pub view: ViewWorkspace<W, H>,
+    /// View A's refined paths, kept while view B runs.
+    pub paths_a: PathSet,
+    /// The correspondences of the last run.
+    pub matches: Matches,
+    /// What matching did in the last run.
+    pub match_stats: MatchStats,
+    /// What triangulation did in the last run.
+    pub recon_stats: ReconStats,
+    midway: MidwayState,
+    equalize_ws: EqualizeWorkspace,
+    match_ws: MatchWorkspace,
+}
+
 /// The biplane reconstructor: holds the parameters; all memory is in the workspace.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct BiplaneReconstructor {
@@ -367,29 +388,44 @@ impl BiplaneReconstructor {
         out: &mut Reconstruction,
         timings: &mut StageTimings,
     ) -> Result<(), PipelineError> {
-        let t0 = clock.now_us();
         let [va, vb] = &ws.views;
-        ws.match_stats = MatchStats::default();
-        ws.recon_stats = ReconStats::default();
-        ws.match_stats = match_views(
-            &va.paths,
-            &vb.paths,
+        let mut pair = PairParts {
+            matches: &mut ws.matches,
+            match_stats: &mut ws.match_stats,
+            recon_stats: &mut ws.recon_stats,
+            match_ws: &mut ws.match_ws,
+        };
+        self.match_paths(
+            &va.paths, &vb.paths, geometry, &mut pair, clock, out, timings,
+        )
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn match_paths<C: Clock>(
+        &self,
+        pa: &PathSet,
+        pb: &PathSet,
+        geometry: &BiplaneGeometry,
+        ws: &mut PairParts<'_>,
+        clock: &C,
+        out: &mut Reconstruction,
+        timings: &mut StageTimings,
+    ) -> Result<(), PipelineError> {
+        let t0 = clock.now_us();
+        *ws.match_stats = MatchStats::default();
+        *ws.recon_stats = ReconStats::default();
+        *ws.match_stats = match_views(
+            pa,
+            pb,
             geometry,
             &self.params.matching,
-            &mut ws.match_ws,
-            &mut ws.matches,
+            ws.match_ws,
+            ws.matches,
         )
         .map_err(PipelineError::Matching)?;
         let t1 = clock.now_us();
-        ws.recon_stats = reconstruct(
-            &va.paths,
-            &vb.paths,
-            &ws.matches,
-            geometry,
-            &self.params.reconstruct,
-            out,
-        )
-        .map_err(PipelineError::Reconstruct)?;
+        *ws.recon_stats = reconstruct(pa, pb, ws.matches, geometry, &self.params.reconstruct, out)
+            .map_err(PipelineError::Reconstruct)?;
         let t2 = clock.now_us();
         timings.matching_us = t1.saturating_sub(t0);
         timings.reconstruct_us = t2.saturating_sub(t1);
@@ -418,6 +454,71 @@ impl BiplaneReconstructor {
         timings.total_us = clock.now_us().saturating_sub(start);
         Ok(timings)
     }
+
+    /// The whole pipeline on one core in a [`CompactWorkspace`]: view A's chain, then view B's
+    /// in the same memory, then matching and triangulation. The same result as
+    /// [`Self::reconstruct`] (the same stages on the same data), in about half the memory.
+    pub fn reconstruct_compact<const W: usize, const H: usize, C: Clock>(
+        &self,
+        a: &Image<u16, W, H>,
+        b: &Image<u16, W, H>,
+        geometry: &BiplaneGeometry,
+        ws: &mut CompactWorkspace<W, H>,
+        clock: &C,
+        out: &mut Reconstruction,
+    ) -> Result<StageTimings, PipelineError> {
+        let mut timings = StageTimings::default();
+        let start = clock.now_us();
+        ws.midway.params = self.params.midway;
+        ws.midway
+            .prepare_pair(a, b, &mut ws.equalize_ws)
+            .map_err(PipelineError::Equalize)?;
+        let mut equalize_us = 0;
+        for (k, (view, frame)) in [(View::A, a), (View::B, b)].into_iter().enumerate() {
+            let t0 = clock.now_us();
+            ws.midway
+                .equalize_view(view, frame, &mut ws.view.equalized, &mut ws.equalize_ws);
+            equalize_us += clock.now_us().saturating_sub(t0);
+            timings.views[k] = self.run_view(view, &mut ws.view, clock)?.0;
+            if view == View::A {
+                ws.paths_a.copy_from(&ws.view.paths);
+            }
+        }
+        timings.equalize_us = equalize_us;
+        let mut pair = PairParts {
+            matches: &mut ws.matches,
+            match_stats: &mut ws.match_stats,
+            recon_stats: &mut ws.recon_stats,
+            match_ws: &mut ws.match_ws,
+        };
+        self.match_paths(
+            &ws.paths_a,
+            &ws.view.paths,
+            geometry,
+            &mut pair,
+            clock,
+            out,
+            &mut timings,
+        )?;
+        timings.total_us = clock.now_us().saturating_sub(start);
+        Ok(timings)
+    }
+
+    /// Starts a new sequence in a [`CompactWorkspace`]: the next pair is equalised on its own.
+    pub fn reset_sequence_compact<const W: usize, const H: usize>(
+        &self,
+        ws: &mut CompactWorkspace<W, H>,
+    ) {
+        ws.midway.reset();
+    }
+}
+
+/// The pair's part of a workspace: what matching and triangulation write.
+struct PairParts<'a> {
+    matches: &'a mut Matches,
+    match_stats: &'a mut MatchStats,
+    recon_stats: &'a mut ReconStats,
+    match_ws: &'a mut MatchWorkspace,
 }
 
 /// Disjoint borrows of a view's fields, so the segmenter can borrow its own workspace.

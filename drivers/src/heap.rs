@@ -87,8 +87,8 @@ unsafe impl ZeroInit for GraphPath {}
 // SAFETY: `u8` labels, `usize` counts, `f32` vertices, modes and σ, `u16` faces; all-zero is
 // the empty set of models `new()` builds.
 unsafe impl ZeroInit for vesselnav_core::endo::models::AlignModels {}
-// SAFETY: float images, a silhouette (float and `u32` images, `usize` box and area) and float
-// vertex arrays; all-zero is what `new()` builds.
+// SAFETY: float images, one silhouette per structure (float and `u32` images, `usize` box and
+// area) and float vertex arrays; all-zero is what `new()` builds.
 unsafe impl<const W: usize, const H: usize> ZeroInit
     for vesselnav_core::endo::alignment::AlignWorkspace<W, H>
 {
@@ -117,6 +117,12 @@ unsafe impl<const W: usize, const H: usize> ZeroInit
 // (all-zero is a fresh state; its parameters are set before each use) and the workspaces above.
 unsafe impl<const W: usize, const H: usize> ZeroInit
     for vesselnav_core::pipeline::ReconstructorWorkspace<W, H>
+{
+}
+// SAFETY: one view workspace, a path set, matches, statistics, the midway state and the
+// workspaces above, as for `ReconstructorWorkspace`.
+unsafe impl<const W: usize, const H: usize> ZeroInit
+    for vesselnav_core::pipeline::CompactWorkspace<W, H>
 {
 }
 

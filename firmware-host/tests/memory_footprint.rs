@@ -12,7 +12,7 @@ use vesselnav_core::graph::{GraphWorkspace, SkeletonGraph};
 use vesselnav_core::image::{Image, ImageF32, Mask};
 use vesselnav_core::matching::{MatchStats, MatchWorkspace, Matches};
 use vesselnav_core::paths::PathSet;
-use vesselnav_core::pipeline::{ReconstructorWorkspace, ViewWorkspace};
+use vesselnav_core::pipeline::{CompactWorkspace, ReconstructorWorkspace, ViewWorkspace};
 use vesselnav_core::reconstruct::{ReconStats, Reconstruction};
 use vesselnav_core::refine::RefineWorkspace;
 use vesselnav_core::segment::VesselnessWorkspace;
@@ -130,6 +130,23 @@ fn footprint<const W: usize, const H: usize>() -> Footprint {
         "= per-frame memory",
         f.total(),
         mib(f.total())
+    );
+    // The compact workspace: one view workspace for both views, view A's paths, the pair's part.
+    let cw = size_of::<CompactWorkspace<W, H>>();
+    let pair: usize = parts.iter().skip(2).map(|p| p.1).sum();
+    let expected = vw + size_of::<PathSet>() + pair;
+    assert!(
+        cw >= expected && cw - expected < 64,
+        "compact workspace {cw} B vs its parts {expected} B"
+    );
+    println!(
+        "{W}x{H}: CompactWorkspace (views one after the other)\n  {:<28} {:>10} B  {:>10}\n  {:<28} {:>10} B  {:>10}",
+        "= CompactWorkspace",
+        cw,
+        mib(cw),
+        "= per-frame memory",
+        cw + f.output + f.frames,
+        mib(cw + f.output + f.frames)
     );
     f
 }

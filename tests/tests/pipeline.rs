@@ -8,7 +8,9 @@ use vesselnav_core::clock::NoClock;
 use vesselnav_core::config::{PIPELINE_HEIGHT as H, PIPELINE_WIDTH as W};
 use vesselnav_core::geometry::BiplaneGeometry;
 use vesselnav_core::image::Image;
-use vesselnav_core::pipeline::{BiplaneReconstructor, PipelineError, ReconstructorWorkspace};
+use vesselnav_core::pipeline::{
+    BiplaneReconstructor, CompactWorkspace, PipelineError, ReconstructorWorkspace,
+};
 use vesselnav_core::reconstruct::Reconstruction;
 use vesselnav_drivers::heap::boxed_zeroed;
 use vesselnav_firmware_host::centerline::{accuracy, Branch};
@@ -76,6 +78,69 @@ fn two_threads_give_the_same_bits_as_one() {
     let r3 = two.run(&a, &b, &g).map(|_| branches(&two.output));
     assert_eq!(r1, r2);
     assert_eq!(r2, r3, "a second run on a used workspace differs");
+}
+
+#[test]
+fn the_compact_workspace_gives_the_same_bits() {
+    // A sequence of pairs of every kind through both workspaces (the equaliser's running target
+    // carries from pair to pair in each), and a sequence restarted.
+    let rec = BiplaneReconstructor::default();
+    let mut full = boxed_zeroed::<ReconstructorWorkspace<W, H>>();
+    let mut compact = boxed_zeroed::<CompactWorkspace<W, H>>();
+    let mut out_full = boxed_zeroed::<Reconstruction>();
+    let mut out_compact = boxed_zeroed::<Reconstruction>();
+    let mut compared = 0;
+    for (k, (kind, seed)) in [
+        (Kind::Coronary, 2),
+        (Kind::Phantom, 3),
+        (Kind::Thin, 6),
+        (Kind::Coronary, 4),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        if k == 3 {
+            rec.reset_sequence(&mut full);
+            rec.reset_sequence_compact(&mut compact);
+        }
+        let c = case(kind, seed);
+        let [a, b] = frames(&c);
+        let g = geometry(&c);
+        let r1 = rec.reconstruct(&a, &b, &g, &mut full, &NoClock, &mut out_full);
+        let r2 = assert_no_alloc("BiplaneReconstructor::reconstruct_compact", || {
+            rec.reconstruct_compact(&a, &b, &g, &mut compact, &NoClock, &mut out_compact)
+        });
+        assert_eq!(r1.is_ok(), r2.is_ok(), "{kind:?} {seed}: {r1:?} vs {r2:?}");
+        if r1.is_ok() {
+            assert_eq!(
+                out_full.branches(),
+                out_compact.branches(),
+                "{kind:?} {seed}"
+            );
+            assert_eq!(
+                out_full.all_points(),
+                out_compact.all_points(),
+                "{kind:?} {seed}"
+            );
+            assert!(!out_compact.is_empty());
+            compared += 1;
+        }
+        assert_eq!(full.match_stats, compact.match_stats, "{kind:?} {seed}");
+        let (va, vb) = (&full.views[0].paths, &full.views[1].paths);
+        assert_eq!(
+            (va.num_points(), vb.num_points()),
+            (
+                compact.paths_a.num_points(),
+                compact.view.paths.num_points()
+            )
+        );
+    }
+    assert!(compared >= 3, "{compared} reconstructions compared");
+    let (f, s) = (
+        std::mem::size_of::<ReconstructorWorkspace<W, H>>(),
+        std::mem::size_of::<CompactWorkspace<W, H>>(),
+    );
+    assert!(2 * s < f + f / 10, "compact {s} B against {f} B");
 }
 
 #[test]

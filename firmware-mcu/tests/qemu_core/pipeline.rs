@@ -1,21 +1,28 @@
 //! `core::pipeline` on the MCU: the whole biplane reconstruction of the scene's pair
 //! (equalisation, both views' 2D chains, matching, triangulation), checked against the curve it
-//! was drawn from. At 128×128: the 256×256 pipeline's workspace (about 18 MiB) does not fit the
-//! board's 16 MiB PSRAM; the code run is the same, generic over the size.
+//! was drawn from. With the two-view workspace at 128×128 (at 256×256 it is about 18.6 MiB,
+//! more than the board's 16 MiB PSRAM), and with the compact workspace (views one after the
+//! other, about 10 MiB) at the pipeline's own 256×256.
 
 use crate::scenes;
 use core::hint::black_box;
 use vesselnav_core::clock::NoClock;
 use vesselnav_core::geometry::BiplaneGeometry;
 use vesselnav_core::image::ImageU16;
-use vesselnav_core::pipeline::{BiplaneReconstructor, ReconstructorWorkspace};
+use vesselnav_core::pipeline::{BiplaneReconstructor, CompactWorkspace, ReconstructorWorkspace};
 use vesselnav_core::reconstruct::Reconstruction;
 use vesselnav_firmware_mcu::{ensure, require, Arena, Check, CheckResult, Meter};
 
 /// Frame side of the check.
 const N: usize = 128;
 
-pub const CHECKS: &[Check] = &[Check::new("pipeline::reconstruct", reconstruct)];
+pub const CHECKS: &[Check] = &[
+    Check::new("pipeline::reconstruct", reconstruct),
+    Check::new("pipeline::reconstruct_compact", reconstruct_compact),
+];
+
+/// Frame side of the compact check: the pipeline size.
+const P: usize = 256;
 
 fn reconstruct(m: &mut Meter, a: &Arena) -> CheckResult {
     let fa = a.zeroed::<ImageU16<N, N>>()?;
@@ -30,6 +37,27 @@ fn reconstruct(m: &mut Meter, a: &Arena) -> CheckResult {
         rec.reconstruct(black_box(&*fa), black_box(&*fb), &geom, ws, &NoClock, out)
     });
     require(r.ok(), "reconstruct failed")?;
+    near_the_curve(out)
+}
+
+fn reconstruct_compact(m: &mut Meter, a: &Arena) -> CheckResult {
+    let fa = a.zeroed::<ImageU16<P, P>>()?;
+    let fb = a.zeroed::<ImageU16<P, P>>()?;
+    scenes::biplane_frames(fa, fb);
+    let (ca, cb) = scenes::biplane_sized(P);
+    let geom = BiplaneGeometry { a: ca, b: cb };
+    let ws = a.zeroed::<CompactWorkspace<P, P>>()?;
+    let out = a.zeroed::<Reconstruction>()?;
+    let rec = BiplaneReconstructor::default();
+    let r = m.measure("pipeline::reconstruct_compact (256x256 pair)", || {
+        rec.reconstruct_compact(black_box(&*fa), black_box(&*fb), &geom, ws, &NoClock, out)
+    });
+    require(r.ok(), "reconstruct_compact failed")?;
+    near_the_curve(out)
+}
+
+/// At least one branch of more than 100 points, within 0.3 mm of the scene's curve on average.
+fn near_the_curve(out: &Reconstruction) -> CheckResult {
     ensure!(out.num_branches() > 0, "no branch");
     let pts = out.all_points();
     ensure!(pts.len() > 100, "too few points");
