@@ -129,6 +129,12 @@ pub struct MatchParams {
     /// Cost bonus of a pair of paths per consistent anchor (default 0.5: a pair whose tips are
     /// anchored to each other is preferred over any pair that merely covers the same epipolar band).
     pub anchor_bonus: f32,
+    /// Weight in a pair's cost of how much the vessel's width differs between the two paths:
+    /// `|ln(w_A / w_B)|`, at most 1, of their mean widths over the aligned points in
+    /// millimetres at the isocentre (default 0.5: one vessel has one width in both views, two
+    /// vessels that share an epipolar band seldom do; 0 disables; paths without widths are
+    /// unaffected).
+    pub width_weight: f32,
     /// After the rounds, run an overlap pass (default `true`): every point of A is offered
     /// again to the paths of B that found no partner, each new pair attaching to the tree in 3D
     /// and aligning at least [`Self::seed_min_points`] points over [`Self::seed_min_coverage`]
@@ -185,6 +191,7 @@ impl Default for MatchParams {
             anchor_exclusive: true,
             tip_border_px: 8.0,
             anchor_bonus: 0.5,
+            width_weight: 0.5,
             reuse_overlaps: true,
             overlap_unique_share: 0.9,
             overlap_passes: 3,
@@ -223,6 +230,8 @@ impl MatchParams {
             && self.tip_border_px >= 0.0
             && self.tip_border_px.is_finite()
             && self.anchor_bonus >= 0.0
+            && self.width_weight >= 0.0
+            && self.width_weight.is_finite()
             && self.anchor_bonus.is_finite()
             && self.triangulate.min_ray_angle_rad.is_finite()
     }

@@ -72,10 +72,12 @@ impl core::error::Error for PathError {}
 ///
 /// Plain arrays only: the all-zero value is a valid empty set, so it can live in a `static` or be
 /// allocated zeroed on the host. Points are `[u, v]` pixels (`f32` is exact for skeleton pixels and
-/// leaves sub-pixel room for smoothed paths).
+/// leaves sub-pixel room for smoothed paths). Each point may carry the vessel's width there
+/// ([`Self::widths_mut`], pixels; 0, as pushed, is unknown), which matching compares between views.
 #[derive(Clone)]
 pub struct PathSet {
     points: [[f32; 2]; MAX_PATH_POINTS],
+    widths: [f32; MAX_PATH_POINTS],
     start: [u32; MAX_PATHS],
     len: [u32; MAX_PATHS],
     ends: [[u8; 2]; MAX_PATHS],
@@ -94,6 +96,7 @@ impl PathSet {
     pub const fn new() -> Self {
         Self {
             points: [[0.0; 2]; MAX_PATH_POINTS],
+            widths: [0.0; MAX_PATH_POINTS],
             start: [0; MAX_PATHS],
             len: [0; MAX_PATHS],
             ends: [[0; 2]; MAX_PATHS],
@@ -107,6 +110,7 @@ impl PathSet {
     pub fn copy_from(&mut self, other: &PathSet) {
         let (np, nq) = (other.num_paths(), other.num_points());
         self.points[..nq].copy_from_slice(&other.points[..nq]);
+        self.widths[..nq].copy_from_slice(&other.widths[..nq]);
         self.start[..np].copy_from_slice(&other.start[..np]);
         self.len[..np].copy_from_slice(&other.len[..np]);
         self.ends[..np].copy_from_slice(&other.ends[..np]);
@@ -181,6 +185,7 @@ impl PathSet {
                 return Err(PathError::NonFinite);
             }
             self.points[n] = p;
+            self.widths[n] = 0.0;
             n += 1;
         }
         if n - first < 2 {
@@ -192,6 +197,25 @@ impl PathSet {
         self.n_paths += 1;
         self.n_points = n as u32;
         Ok(idx)
+    }
+
+    /// The vessel width at each point of path `i`, pixels (0: unknown; empty for an index out of
+    /// range).
+    pub fn widths(&self, i: usize) -> &[f32] {
+        if i >= self.num_paths() {
+            return &[];
+        }
+        let s = self.start[i] as usize;
+        &self.widths[s..s + self.len[i] as usize]
+    }
+
+    /// The widths of path `i`, to set.
+    pub fn widths_mut(&mut self, i: usize) -> &mut [f32] {
+        if i >= self.num_paths() {
+            return &mut [];
+        }
+        let s = self.start[i] as usize;
+        &mut self.widths[s..s + self.len[i] as usize]
     }
 
     /// The points of path `i` (empty for an index out of range).

@@ -24,7 +24,7 @@ use crate::paths::{PathError, PathSet};
 use crate::reconstruct::{
     reconstruct, ReconStats, ReconstructError, ReconstructParams, Reconstruction,
 };
-use crate::refine::{refine_paths, RefineParams, RefineWorkspace};
+use crate::refine::{measure_widths, refine_paths, RefineParams, RefineWorkspace};
 use crate::segment::{
     field_of_view_outside, FovParams, SegmentError, Segmenter, VesselnessParams,
     VesselnessSegmenter, VesselnessWorkspace,
@@ -364,6 +364,7 @@ impl BiplaneReconstructor {
         // Vessels leaving the image end at its border: cuts, not tips to anchor on.
         vw.paths
             .cut_ends_at_border(W, H, params.matching.tip_border_px);
+        measure_widths(vw.paths, vw.mask);
         let t5 = clock.now_us();
         t.enhance_us = t1.saturating_sub(t0);
         t.segment_us = t2.saturating_sub(t1);

@@ -9,7 +9,7 @@
 //! `MAX_PATH_POINTS · (2·search_px/step_px + 1)` bilinear samples.
 
 use crate::config::MAX_PATH_POINTS;
-use crate::image::ImageF32;
+use crate::image::{ImageF32, Mask};
 use crate::paths::{PathError, PathSet};
 
 /// Most samples of one cross profile.
@@ -218,6 +218,99 @@ pub fn refine_paths<const W: usize, const H: usize>(
     Ok(stats)
 }
 
+/// Farthest a width measurement looks for the vessel's edge, pixels (vessels up to about
+/// `2·MAX_WIDTH_RADIUS_PX` wide are measured; wider ones read as that).
+pub const MAX_WIDTH_RADIUS_PX: usize = 16;
+
+/// Sets the width of every point of `paths` from the vessel `mask`: `2·d − 1` pixels, `d` the
+/// distance from the point to the nearest pixel outside the mask (a vessel `w` pixels across,
+/// centred on the point, has its first outside pixel centres at `(w + 1)/2`); at least 1. Pixels
+/// beyond the image are not outside. Points with no outside pixel within [`MAX_WIDTH_RADIUS_PX`]
+/// get `2·MAX_WIDTH_RADIUS_PX`; points off the mask the smallest width, 1.
+///
+/// Work: per point, the square rings around it out to one beyond the nearest outside pixel
+/// found (at most `(2·MAX_WIDTH_RADIUS_PX + 1)²` pixels).
+pub fn measure_widths<const W: usize, const H: usize>(paths: &mut PathSet, mask: &Mask<W, H>) {
+    let r_max = MAX_WIDTH_RADIUS_PX as isize;
+    for i in 0..paths.num_paths() {
+        let s = paths.path_start(i);
+        let n = paths.path(i).len();
+        for q in 0..n {
+            let p = paths.all_points()[s + q];
+            let (cx, cy) = (libm::roundf(p[0]) as isize, libm::roundf(p[1]) as isize);
+            // Beyond the image is no edge: a vessel leaving the frame is as wide there.
+            let outside = |x: isize, y: isize| {
+                x >= 0
+                    && y >= 0
+                    && x < W as isize
+                    && y < H as isize
+                    && !mask.row(y as usize)[x as usize]
+            };
+            let mut best = f32::INFINITY;
+            for d in 0..=r_max {
+                // A pixel of ring `d` lies at least `d − ½` from the point.
+                let near = d as f32 - 0.5;
+                if near > 0.0 && near * near > best {
+                    break;
+                }
+                for (x, y) in Ring::new(cx, cy, d) {
+                    if outside(x, y) {
+                        let (dx, dy) = (x as f32 - p[0], y as f32 - p[1]);
+                        best = best.min(dx * dx + dy * dy);
+                    }
+                }
+            }
+            let w = if best.is_finite() {
+                (2.0 * libm::sqrtf(best) - 1.0).max(1.0)
+            } else {
+                2.0 * MAX_WIDTH_RADIUS_PX as f32
+            };
+            paths.widths_mut(i)[q] = w;
+        }
+    }
+}
+
+/// The pixels of the square ring at Chebyshev distance `d` around `(cx, cy)`.
+struct Ring {
+    cx: isize,
+    cy: isize,
+    d: isize,
+    k: isize,
+}
+
+impl Ring {
+    fn new(cx: isize, cy: isize, d: isize) -> Self {
+        Self { cx, cy, d, k: 0 }
+    }
+}
+
+impl Iterator for Ring {
+    type Item = (isize, isize);
+
+    fn next(&mut self) -> Option<(isize, isize)> {
+        let d = self.d;
+        if d == 0 {
+            self.d = -1;
+            return Some((self.cx, self.cy));
+        }
+        if d < 0 || self.k >= 8 * d {
+            return None;
+        }
+        // Walk the ring's 8·d pixels: top row left to right, right column down, bottom row
+        // right to left, left column up.
+        let k = self.k;
+        self.k += 1;
+        let side = 2 * d;
+        let (x, y) = match k / side {
+            0 => (-d + k, -d),
+            1 => (d, -d + (k - side)),
+            2 => (d - (k - 2 * side), d),
+            _ => (-d, d - (k - 3 * side)),
+        };
+        Some((self.cx + x, self.cy + y))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -303,5 +396,61 @@ mod tests {
         let mut out = PathSet::new();
         let st = refine_paths(&input, &img, &RefineParams::DEFAULT, &mut ws(), &mut out).unwrap();
         assert_eq!(st.moved, 0);
+    }
+
+    #[test]
+    fn widths_are_read_across_the_vessel() {
+        // Horizontal bars 1, 4 and 9 pixels thick, each with a path along its middle.
+        let mut mask: Box<Mask<N, N>> = Box::new(Mask::filled(false));
+        let bars = [(8usize, 1usize), (20, 4), (40, 9)];
+        let mut paths = PathSet::new();
+        for &(y0, w) in &bars {
+            for y in y0..y0 + w {
+                for x in 5..55 {
+                    mask.set(x, y, true);
+                }
+            }
+            let v = y0 as f32 + (w as f32 - 1.0) / 2.0;
+            paths
+                .push_iter(
+                    (10..50).map(|x| [x as f32, v]),
+                    NodeKind::Endpoint,
+                    NodeKind::Endpoint,
+                )
+                .unwrap();
+        }
+        assert!(paths.widths(0).iter().all(|&w| w == 0.0), "unknown before");
+        measure_widths(&mut paths, &mask);
+        for (i, &(_, w)) in bars.iter().enumerate() {
+            for &m in paths.widths(i) {
+                assert!((m - w as f32).abs() <= 0.5, "bar {w}: measured {m}");
+            }
+        }
+        // A path off the mask reads the smallest width; one inside a region wider than the
+        // search reads the largest.
+        let mut off = PathSet::new();
+        off.push(
+            &[[30.0, 2.0], [31.0, 2.0]],
+            NodeKind::Endpoint,
+            NodeKind::Endpoint,
+        )
+        .unwrap();
+        measure_widths(&mut off, &mask);
+        assert_eq!(off.widths(0), &[1.0, 1.0]);
+        let full: Box<Mask<N, N>> = Box::new(Mask::filled(true));
+        measure_widths(&mut off, &full);
+        assert_eq!(off.widths(0)[0], 2.0 * MAX_WIDTH_RADIUS_PX as f32);
+    }
+
+    #[test]
+    fn rings_cover_each_pixel_once() {
+        let mut seen = [[0u8; 11]; 11];
+        for d in 0..=5 {
+            for (x, y) in Ring::new(5, 5, d) {
+                seen[y as usize][x as usize] += 1;
+                assert_eq!((x - 5).abs().max((y - 5).abs()), d);
+            }
+        }
+        assert!(seen.iter().flatten().all(|&c| c == 1));
     }
 }

@@ -50,21 +50,35 @@ fn with_true_masks(c: &Case, params: ReconstructorParams) -> Accuracy {
     accuracy(&recon, &truth(c), &[], 1.0)
 }
 
-/// Coronary seed 4: the tree grown from the confident seeds alone stays small and partly wrong
-/// (measured: coverage 27%, mean 3.0 mm); a search from another seed hypothesis explains more of
-/// both views (50%, 0.76 mm).
+/// Coronary seed 4 without the width cue: the tree grown from the confident seeds alone stays
+/// small and partly wrong (measured: coverage 27%, mean 3.0 mm); a search from another seed
+/// hypothesis explains more of both views (50%, 0.76 mm).
 #[test]
 fn seed_hypotheses_recover_from_a_wrong_first_seed() {
     let c = case(Kind::Coronary, 4);
     let mut single = ReconstructorParams::default();
     single.matching.seed_hypotheses = 0;
+    single.matching.width_weight = 0.0;
     let one = with_true_masks(&c, single);
-    let mut several = ReconstructorParams::default();
+    let mut several = single;
     several.matching.seed_hypotheses = 4;
     let many = with_true_masks(&c, several);
     assert!(many.coverage > 0.45, "{many:?}");
     assert!(many.mean_mm < 1.5, "{many:?}");
     assert!(many.coverage > one.coverage + 0.15, "{one:?} vs {many:?}");
+}
+
+/// The same case with the width cue (the default): the wrong first seed pairs a wide vessel
+/// with a narrow one, so it is no seed, and the confident seeds alone grow the right tree
+/// (measured: mean 0.39 mm, coverage 48%).
+#[test]
+fn the_width_cue_keeps_a_wide_vessel_from_a_narrow_one() {
+    let c = case(Kind::Coronary, 4);
+    let mut p = ReconstructorParams::default();
+    p.matching.seed_hypotheses = 0;
+    let widths = with_true_masks(&c, p);
+    assert!(widths.mean_mm < 0.6, "{widths:?}");
+    assert!(widths.coverage > 0.4, "{widths:?}");
 }
 
 /// The phantom of `seed` with its branches turned about the trunk into the plane that holds the

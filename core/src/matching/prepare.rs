@@ -32,6 +32,9 @@ pub(crate) struct Epipolar {
     pub rad_per_px_a: f64,
     /// The same for view B.
     pub rad_per_px_b: f64,
+    /// Millimetres per pixel of each view where the two central rays pass closest (the biplane
+    /// isocentre; 0 where they do not meet in front of both sources).
+    pub mm_per_px: [f32; 2],
 }
 
 impl Epipolar {
@@ -64,7 +67,19 @@ impl Epipolar {
             w: [w_of(&g.a), w_of(&g.b)],
             rad_per_px_a: 0.0,
             rad_per_px_b: 0.0,
+            mm_per_px: [0.0; 2],
         };
+        let centre = |c: &Camera| Point2::new(c.k()[(0, 2)], c.k()[(1, 2)]);
+        if let Ok(iso) =
+            crate::triangulate::triangulate_midpoint(&g.a, &g.b, &centre(&g.a), &centre(&g.b))
+        {
+            for (m, c) in epi.mm_per_px.iter_mut().zip([&g.a, &g.b]) {
+                let z = c.to_camera(&iso.point).z;
+                if z > 0.0 && z.is_finite() {
+                    *m = (z / c.k()[(0, 0)].abs()) as f32;
+                }
+            }
+        }
         epi.rad_per_px_a = epi.gradient(Side::A);
         epi.rad_per_px_b = epi.gradient(Side::B);
         let ok = |x: f64| x > 0.0 && x.is_finite();
@@ -112,6 +127,8 @@ pub(crate) struct ViewData {
     pub arc: [f32; MAX_PATH_POINTS],
     /// Sine of the angle between the path and the epipolar lines at each point (1 = across).
     pub sin: [f32; MAX_PATH_POINTS],
+    /// Vessel width at each point, millimetres at the isocentre (0: unknown).
+    pub width: [f32; MAX_PATH_POINTS],
     /// View A: the point is claimed by a pair. View B: the segment from this point to the next is.
     pub used: [bool; MAX_PATH_POINTS],
     /// Smallest and largest φ of each path.
@@ -127,6 +144,7 @@ impl ViewData {
             phi: [0.0; MAX_PATH_POINTS],
             arc: [0.0; MAX_PATH_POINTS],
             sin: [0.0; MAX_PATH_POINTS],
+            width: [0.0; MAX_PATH_POINTS],
             used: [false; MAX_PATH_POINTS],
             phi_range: [[0.0; 2]; MAX_PATHS],
             start: [0; MAX_PATHS],
@@ -142,9 +160,9 @@ impl ViewData {
 
     /// Fills every array from `set`. Work: `num_points · (2·radius + 1)`.
     pub fn fill(&mut self, set: &PathSet, epi: &Epipolar, side: Side, radius: usize) {
-        let rad_per_px = match side {
-            Side::A => epi.rad_per_px_a,
-            Side::B => epi.rad_per_px_b,
+        let (rad_per_px, mm_per_px) = match side {
+            Side::A => (epi.rad_per_px_a, epi.mm_per_px[0]),
+            Side::B => (epi.rad_per_px_b, epi.mm_per_px[1]),
         };
         for i in 0..set.num_paths() {
             let p = set.path(i);
@@ -152,6 +170,9 @@ impl ViewData {
             let n = p.len();
             self.start[i] = s as u32;
             self.len[i] = n as u32;
+            for (d, &w) in self.width[s..s + n].iter_mut().zip(set.widths(i)) {
+                *d = w * mm_per_px;
+            }
             for q in 0..n {
                 // Symmetric window shrunk at the ends, so ends stay put and nothing is biased.
                 let r = radius.min(q).min(n - 1 - q);

@@ -61,7 +61,8 @@ pub(super) fn evaluate_dirty(
                 } else {
                     0.5 * (r.cov_a + r.cov_b)
                 };
-                let cost = 1.0 - coverage - params.anchor_bonus * anchors as f32;
+                let cost = 1.0 - coverage - params.anchor_bonus * anchors as f32
+                    + params.width_weight * width_mismatch(ws, r.a_range, r.b_range);
                 if r.matched >= params.min_match_points
                     && (share_b || r.cov_a.max(r.cov_b) >= params.min_coverage)
                 {
@@ -76,6 +77,34 @@ pub(super) fn evaluate_dirty(
     }
     ws.dirty_a.fill(false);
     ws.dirty_b.fill(false);
+}
+
+/// `|ln(w_A / w_B)|` (at most 1) of the two paths' mean vessel widths over the aligned points
+/// (`a`: points of A, `b`: vertices of B, absolute indices), 0 where a width is unknown.
+fn width_mismatch(ws: &MatchWorkspace, a: [u32; 2], b: [u32; 2]) -> f32 {
+    let mean = |w: &[f32]| {
+        let (mut s, mut n) = (0.0f32, 0usize);
+        for &x in w {
+            if x > 0.0 {
+                s += x;
+                n += 1;
+            }
+        }
+        if n > 0 {
+            s / n as f32
+        } else {
+            0.0
+        }
+    };
+    let (a0, a1) = (a[0].min(a[1]) as usize, a[0].max(a[1]) as usize);
+    let (b0, b1) = (b[0].min(b[1]) as usize, b[0].max(b[1]) as usize);
+    let wa = mean(&ws.view_a.width[a0..=a1]);
+    let wb = mean(&ws.view_b.width[b0..=b1]);
+    if wa > 0.0 && wb > 0.0 {
+        libm::fabsf(libm::logf(wa / wb)).min(1.0)
+    } else {
+        0.0
+    }
 }
 
 /// `true` when no point of A or segment of B that the cached alignment uses has been claimed.
