@@ -12,6 +12,7 @@ use vesselnav_core::graph::{build, GraphWorkspace, SkeletonGraph};
 use vesselnav_core::guided::{guided_filter, GuidedWorkspace};
 use vesselnav_core::image::{ImageF32, ImageU16, Mask};
 use vesselnav_core::paths::PathSet;
+use vesselnav_core::refine::measure_widths;
 use vesselnav_core::segment::{
     field_of_view_outside, FovParams, Segmenter, VesselnessParams, VesselnessSegmenter,
     VesselnessWorkspace,
@@ -166,6 +167,13 @@ fn bench(c: &mut Criterion) {
             build(&skel, &mut graph, &mut g_ws).unwrap();
             graph.to_paths(&mut paths).unwrap();
         })
+    });
+    // On the paths and mask the chain just made (the matching's width cue).
+    skeletonize(&mask, &mut skel, &SkeletonParams::DEFAULT, &mut sk_ws).unwrap();
+    build(&skel, &mut graph, &mut g_ws).unwrap();
+    graph.to_paths(&mut paths).unwrap();
+    g.bench_function("measure_widths", |bn| {
+        bn.iter(|| measure_widths(black_box(&mut paths), &mask))
     });
     g.finish();
 }
