@@ -148,3 +148,30 @@ fn reconstruct_with_the_network_and_with_vesselness() {
     let e = reconstruct::run(&args).unwrap_err().to_string();
     assert!(e.contains("missing.onnx"), "{e}");
 }
+
+#[test]
+fn eval_recon_with_the_network() {
+    use vesselnav_firmware_host::cmd::eval_recon;
+    let d = case(Kind::Phantom, 5007);
+    let json = d.join("eval-net.json");
+    let args = eval_recon::Args {
+        cases: d.clone(),
+        method: reconstruct::Method::Dlt,
+        threads: 1,
+        out: None,
+        json: Some(json.clone()),
+        verbose: false,
+        gt_masks: false,
+        reuse_overlaps: None,
+        seed_hypotheses: None,
+        segmenter: reconstruct::SegmenterChoice::Net,
+        model: None,
+    };
+    eval_recon::run(&args).unwrap_or_else(|e| panic!("{e}"));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let case = &v.as_array().expect("a list of cases")[0];
+    assert!(case["error"].is_null(), "{case}");
+    assert!(case["mean_mm"].as_f64().unwrap() < 1.0, "{case}");
+    assert!(case["points"].as_u64().unwrap() > 50, "{case}");
+}

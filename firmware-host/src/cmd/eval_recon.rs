@@ -1,7 +1,9 @@
 //! `vesselnav eval-recon CASES_DIR`: accuracy of the reconstruction on simulator case folders.
 
 use crate::centerline::{self, Branch};
-use crate::cmd::reconstruct::{self, branches, load_inputs, params_for, to_centerline, Method};
+use crate::cmd::reconstruct::{
+    self, branches, load_inputs, nets_for, params_for, to_centerline, Method, SegmenterChoice,
+};
 use crate::error::{cli_err, CliResult};
 use crate::imageio::read_pipeline_mask;
 use crate::recon::HostReconstructor;
@@ -42,6 +44,13 @@ pub struct Args {
     /// default, `MatchParams::seed_hypotheses`; 0 grows from the confident seeds alone).
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(0..=8))]
     pub seed_hypotheses: Option<u8>,
+    /// Segmenter of both views (default: vesselness, so that the figures do not depend on
+    /// whether ONNX Runtime is installed; `reconstruct` uses the network when it is).
+    #[arg(long, value_enum, default_value_t = SegmenterChoice::Vesselness)]
+    pub segmenter: SegmenterChoice,
+    /// ONNX model of `--segmenter net` (default: the bundled models/lightweight.onnx).
+    #[arg(long, value_name = "PATH")]
+    pub model: Option<PathBuf>,
 }
 
 /// Figures of one case.
@@ -369,6 +378,7 @@ pub fn run(args: &Args) -> CliResult {
         params.matching.seed_hypotheses = usize::from(n);
     }
     let mut rec = HostReconstructor::new(params, args.threads == 2);
+    rec.nets = nets_for(Some(args.segmenter), args.model.as_deref())?;
     let mut results = Vec::new();
     let passes: &[bool] = if args.gt_masks {
         &[false, true]
