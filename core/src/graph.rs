@@ -17,7 +17,7 @@
 use crate::config::{MAX_GRAPH_EDGES, MAX_GRAPH_NODES, MAX_GRAPH_POINTS};
 use crate::image::{Image, Mask};
 use crate::paths::{NodeKind, PathError, PathSet};
-use crate::skeleton::{code, step};
+use crate::skeleton::{code, step, SkeletonWorkspace};
 use core::fmt;
 
 #[path = "graph_path.rs"]
@@ -285,17 +285,47 @@ pub fn build<const W: usize, const H: usize>(
     graph: &mut SkeletonGraph,
     ws: &mut GraphWorkspace<W, H>,
 ) -> Result<GraphStats, GraphError> {
+    let GraphWorkspace {
+        class,
+        node,
+        queue,
+        list,
+    } = ws;
+    build_on(skel, graph, class, node, queue, list)
+}
+
+/// [`build`] with the scratch of a [`SkeletonWorkspace`], which is free once
+/// [`crate::skeleton::skeletonize`] has written the skeleton: a caller that runs the two one after
+/// the other needs no [`GraphWorkspace`]. The same result as [`build`].
+pub fn build_in<const W: usize, const H: usize>(
+    skel: &Mask<W, H>,
+    graph: &mut SkeletonGraph,
+    ws: &mut SkeletonWorkspace<W, H>,
+) -> Result<GraphStats, GraphError> {
+    let (class, node, queue, list) = ws.graph_scratch();
+    build_on(skel, graph, class, node, queue, list)
+}
+
+fn build_on<const W: usize, const H: usize>(
+    skel: &Mask<W, H>,
+    graph: &mut SkeletonGraph,
+    class: &mut Image<u8, W, H>,
+    node: &mut Image<u32, W, H>,
+    queue: &mut Image<u32, W, H>,
+    list: &mut Image<u32, W, H>,
+) -> Result<GraphStats, GraphError> {
     graph.clear();
     if W > 1 << 16 || H > 1 << 16 || W.checked_mul(H).is_none_or(|n| n > u32::MAX as usize) {
         return Err(GraphError::ImageTooLarge);
     }
     let s = skel.as_slice();
-    let class = ws.class.as_mut_slice();
-    let node = ws.node.as_mut_slice();
-    let queue = ws.queue.as_mut_slice();
+    let class = class.as_mut_slice();
+    let node = node.as_mut_slice();
+    let queue = queue.as_mut_slice();
     // The skeleton's pixels in scan order; only they (and their neighbours, which are skeleton
-    // pixels too) are read from `class` and `node` below.
-    let list = ws.list.as_mut_slice();
+    // pixels too) are read from `class` and `node` below, so the scratch's earlier content does
+    // not matter.
+    let list = list.as_mut_slice();
     let mut n = 0usize;
     for (i, &p) in s.iter().enumerate() {
         if p {

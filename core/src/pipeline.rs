@@ -13,11 +13,10 @@
 //! Every stage is timed with the caller's [`Clock`]; [`StageTimings`] holds the figures.
 
 use crate::clock::Clock;
-use crate::components::ComponentsWorkspace;
 use crate::enhance::{enhance, EnhanceError, EnhanceParams, EnhanceWorkspace};
 use crate::equalize::{EqualizeError, EqualizeWorkspace, MidwayParams, MidwayState};
 use crate::geometry::BiplaneGeometry;
-use crate::graph::{build, GraphError, GraphWorkspace, SkeletonGraph};
+use crate::graph::{build_in, GraphError, SkeletonGraph};
 use crate::image::{Image, ImageF32, Mask};
 use crate::matching::{match_views, MatchError, MatchParams, MatchStats, MatchWorkspace, Matches};
 use crate::paths::{PathError, PathSet};
@@ -197,12 +196,9 @@ pub struct ViewWorkspace<const W: usize, const H: usize> {
     pub paths: PathSet,
     enhance_ws: EnhanceWorkspace<W, H>,
     vesselness_ws: VesselnessWorkspace<W, H>,
+    /// Also the skeleton graph's scratch ([`crate::graph::build_in`]).
     skeleton_ws: SkeletonWorkspace<W, H>,
-    graph_ws: GraphWorkspace<W, H>,
     refine_ws: RefineWorkspace,
-    fov_dark: Mask<W, H>,
-    fov_scratch: Mask<W, H>,
-    fov_comps: ComponentsWorkspace<W, H>,
 }
 
 impl<const W: usize, const H: usize> ViewWorkspace<W, H> {
@@ -300,14 +296,16 @@ impl BiplaneReconstructor {
         vw: &mut ViewWorkspace<W, H>,
         clock: &C,
     ) -> Result<(ViewTimings, ViewSummary), PipelineError> {
-        // The surround of a circular field of view, found on the equalised frame.
+        // The surround of a circular field of view, found on the equalised frame, in scratch
+        // that the segmentation overwrites afterwards.
+        let (dark, scratch, comps, outside) = vw.vesselness_ws.fov_scratch();
         field_of_view_outside(
             &vw.equalized,
             &self.params.fov,
-            &mut vw.fov_dark,
-            &mut vw.fov_scratch,
-            &mut vw.fov_comps,
-            &mut vw.vesselness_ws.outside_fov,
+            dark,
+            scratch,
+            comps,
+            outside,
         );
         let (mut parts, vesselness_ws) = split(vw);
         let mut seg = VesselnessSegmenter {
@@ -348,7 +346,8 @@ impl BiplaneReconstructor {
         skeletonize(vw.mask, vw.skeleton, &params.skeleton, vw.skeleton_ws)
             .map_err(|e| PipelineError::Skeleton(view, e))?;
         let t3 = clock.now_us();
-        build(vw.skeleton, vw.graph, vw.graph_ws).map_err(|e| PipelineError::Graph(view, e))?;
+        build_in(vw.skeleton, vw.graph, vw.skeleton_ws)
+            .map_err(|e| PipelineError::Graph(view, e))?;
         vw.graph
             .to_paths(vw.raw_paths)
             .map_err(|e| PipelineError::Paths(view, e))?;
@@ -533,7 +532,6 @@ struct ViewParts<'a, const W: usize, const H: usize> {
     paths: &'a mut PathSet,
     enhance_ws: &'a mut EnhanceWorkspace<W, H>,
     skeleton_ws: &'a mut SkeletonWorkspace<W, H>,
-    graph_ws: &'a mut GraphWorkspace<W, H>,
     refine_ws: &'a mut RefineWorkspace,
 }
 
@@ -552,9 +550,7 @@ fn split<const W: usize, const H: usize>(
         enhance_ws,
         vesselness_ws,
         skeleton_ws,
-        graph_ws,
         refine_ws,
-        ..
     } = vw;
     (
         ViewParts {
@@ -567,7 +563,6 @@ fn split<const W: usize, const H: usize>(
             paths,
             enhance_ws,
             skeleton_ws,
-            graph_ws,
             refine_ws,
         },
         vesselness_ws,

@@ -169,6 +169,25 @@ pub struct VesselnessWorkspace<const W: usize, const H: usize> {
 }
 
 impl<const W: usize, const H: usize> VesselnessWorkspace<W, H> {
+    /// What [`field_of_view_outside`] needs, lent from this workspace before a segmentation:
+    /// two scratch masks and the components' scratch (the segmentation writes them before it
+    /// reads them), and `outside_fov`, which the segmentation then reads.
+    pub fn fov_scratch(
+        &mut self,
+    ) -> (
+        &mut Mask<W, H>,
+        &mut Mask<W, H>,
+        &mut ComponentsWorkspace<W, H>,
+        &mut Mask<W, H>,
+    ) {
+        (
+            &mut self.ring,
+            &mut self.outer,
+            &mut self.comps,
+            &mut self.outside_fov,
+        )
+    }
+
     /// A zeroed workspace. Usable in a `static`.
     pub const fn new() -> Self {
         Self {

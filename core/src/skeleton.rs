@@ -147,6 +147,26 @@ impl<const W: usize, const H: usize> SkeletonWorkspace<W, H> {
     }
 }
 
+impl<const W: usize, const H: usize> SkeletonWorkspace<W, H> {
+    /// The buffers, lent to [`crate::graph::build_in`] once the skeleton is made: a `u8` image
+    /// and three `u32` images.
+    pub(crate) fn graph_scratch(
+        &mut self,
+    ) -> (
+        &mut Image<u8, W, H>,
+        &mut Image<u32, W, H>,
+        &mut Image<u32, W, H>,
+        &mut Image<u32, W, H>,
+    ) {
+        (
+            &mut self.mark,
+            &mut self.list,
+            &mut self.aux,
+            &mut self.cand,
+        )
+    }
+}
+
 impl<const W: usize, const H: usize> Default for SkeletonWorkspace<W, H> {
     fn default() -> Self {
         Self::new()

@@ -5,10 +5,9 @@
 //! (figures in `docs/memory.md`).
 
 use std::mem::size_of;
-use vesselnav_core::components::ComponentsWorkspace;
 use vesselnav_core::enhance::EnhanceWorkspace;
 use vesselnav_core::equalize::{EqualizeWorkspace, MidwayState};
-use vesselnav_core::graph::{GraphWorkspace, SkeletonGraph};
+use vesselnav_core::graph::SkeletonGraph;
 use vesselnav_core::image::{Image, ImageF32, Mask};
 use vesselnav_core::matching::{MatchStats, MatchWorkspace, Matches};
 use vesselnav_core::paths::PathSet;
@@ -32,15 +31,11 @@ fn view_parts<const W: usize, const H: usize>() -> Vec<(&'static str, usize)> {
         ("raw_paths (PathSet)", size_of::<PathSet>()),
         ("paths (PathSet)", size_of::<PathSet>()),
         ("enhance scratch", size_of::<EnhanceWorkspace<W, H>>()),
+        // Also the field of view's scratch, before the segmentation.
         ("vesselness scratch", size_of::<VesselnessWorkspace<W, H>>()),
+        // Also the skeleton graph's scratch, after the thinning.
         ("skeleton scratch", size_of::<SkeletonWorkspace<W, H>>()),
-        ("graph scratch", size_of::<GraphWorkspace<W, H>>()),
         ("refine scratch", size_of::<RefineWorkspace>()),
-        ("field of view (2 masks)", 2 * size_of::<Mask<W, H>>()),
-        (
-            "field of view components",
-            size_of::<ComponentsWorkspace<W, H>>(),
-        ),
     ]
 }
 
