@@ -363,3 +363,38 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn building_in_the_skeleton_scratch_gives_the_same_graph() {
+    big_stack(|| {
+        const N: usize = 96;
+        // Two crossing capsules and a branch: junctions, ends and loops.
+        let mut m: Box<Mask<N, N>> = Box::new(Mask::filled(false));
+        capsule(&mut m, (10.0, 12.0), (85.0, 80.0), 3.0);
+        capsule(&mut m, (12.0, 82.0), (84.0, 10.0), 2.5);
+        capsule(&mut m, (48.0, 46.0), (50.0, 90.0), 2.0);
+        let mut ws = Box::new(SkeletonWorkspace::<N, N>::new());
+        let mut skel = Box::new(Mask::filled(false));
+        skeletonize(&m, &mut skel, &SkeletonParams::DEFAULT, &mut ws).unwrap();
+        let (want, r) = graph_of(&skel);
+        // The skeleton workspace holds what the thinning left; a second pass reuses scratch the
+        // first graph wrote, as a pipeline does frame after frame.
+        for _ in 0..2 {
+            let mut g = Box::new(SkeletonGraph::new());
+            assert_eq!(build_in(&skel, &mut g, &mut ws), r);
+            let (mut pa, mut pb) = (Box::new(PathSet::new()), Box::new(PathSet::new()));
+            want.to_paths(&mut pa).unwrap();
+            g.to_paths(&mut pb).unwrap();
+            assert!(pa.num_paths() > 3);
+            assert_eq!(pa.num_paths(), pb.num_paths());
+            for i in 0..pa.num_paths() {
+                assert_eq!(pa.path(i), pb.path(i));
+                assert_eq!(pa.ends(i), pb.ends(i));
+            }
+            // And thinning after the graph borrowed the scratch still gives the same skeleton.
+            let mut again = Box::new(Mask::filled(false));
+            skeletonize(&m, &mut again, &SkeletonParams::DEFAULT, &mut ws).unwrap();
+            assert!(*again == *skel);
+        }
+    });
+}
