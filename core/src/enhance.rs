@@ -9,7 +9,7 @@
 //! below by `t_min`; the result is `J = (I_inv − A)/T + A`, clamped to `[0, 1]`: vessels bright,
 //! background flattened towards zero.
 
-use crate::guided::{guided_filter, min_filter, GuidedWorkspace};
+use crate::guided::{guided_filter_in, min_filter, GuidedScratch, GuidedWorkspace};
 use crate::image::ImageF32;
 use core::fmt;
 
@@ -140,6 +140,21 @@ impl<const W: usize, const H: usize> Default for EnhanceWorkspace<W, H> {
     }
 }
 
+/// The scratch of [`enhance_in`]: four images and the guided filter's, borrowed (for example
+/// from the workspace of the segmentation that follows).
+pub struct EnhanceScratch<'a, const W: usize, const H: usize> {
+    /// The inverted view `I_inv`.
+    pub inverted: &'a mut ImageF32<W, H>,
+    /// The dark channel, then the raw transmission.
+    pub dark: &'a mut ImageF32<W, H>,
+    /// The refined transmission `T` (after the lower bound).
+    pub transmission: &'a mut ImageF32<W, H>,
+    /// The min filter's scratch.
+    pub tmp: &'a mut ImageF32<W, H>,
+    /// The guided filter's.
+    pub guided: GuidedScratch<'a, W, H>,
+}
+
 /// Inverts and de-hazes `input` (values in `[0, 1]`, vessels dark) into `out` (vessels bright,
 /// `[0, 1]`). Cost: a min filter of `2·(2r+1)` comparisons per pixel, six box means and a few
 /// passes over the image. NaN/infinite input, a constant input and bad parameters are `Err`.
@@ -149,6 +164,32 @@ pub fn enhance<const W: usize, const H: usize>(
     params: &EnhanceParams,
     ws: &mut EnhanceWorkspace<W, H>,
 ) -> Result<(), EnhanceError> {
+    let s = EnhanceScratch {
+        inverted: &mut ws.inverted,
+        dark: &mut ws.dark,
+        transmission: &mut ws.transmission,
+        tmp: &mut ws.tmp,
+        guided: ws.guided.scratch(),
+    };
+    ws.light = enhance_in(input, out, params, s)?;
+    Ok(())
+}
+
+/// [`enhance`] in borrowed scratch (its earlier content does not matter); returns the
+/// atmospheric light `A`.
+pub fn enhance_in<const W: usize, const H: usize>(
+    input: &ImageF32<W, H>,
+    out: &mut ImageF32<W, H>,
+    params: &EnhanceParams,
+    s: EnhanceScratch<'_, W, H>,
+) -> Result<f32, EnhanceError> {
+    let EnhanceScratch {
+        inverted,
+        dark,
+        transmission,
+        tmp,
+        guided,
+    } = s;
     if !params.valid::<W, H>() {
         return Err(EnhanceError::BadParams);
     }
@@ -163,15 +204,15 @@ pub fn enhance<const W: usize, const H: usize>(
     if hi <= lo {
         return Err(EnhanceError::Constant);
     }
-    ws.inverted.map_from(input, |v| 1.0 - clamp_to(v, 0.0, 1.0));
-    min_filter(&ws.inverted, params.patch_radius, &mut ws.tmp, &mut ws.dark);
+    inverted.map_from(input, |v| 1.0 - clamp_to(v, 0.0, 1.0));
+    min_filter(inverted, params.patch_radius, tmp, dark);
 
     // Atmospheric light: mean of I_inv where the dark channel is in its brightest fraction,
     // found with a histogram of the dark channel (values in [0, 1]).
     let mut counts = [0u32; LIGHT_BINS];
     // `as i32` saturates (NaN to 0) with fewer instructions than `as usize`.
     let bin = |v: f32| ((v * LIGHT_BINS as f32) as i32).clamp(0, LIGHT_BINS as i32 - 1) as usize;
-    for &d in ws.dark.as_slice() {
+    for &d in dark.as_slice() {
         counts[bin(d)] += 1;
     }
     let wanted = libm::ceilf((W * H) as f32 * params.light_fraction).max(1.0) as u32;
@@ -185,7 +226,7 @@ pub fn enhance<const W: usize, const H: usize>(
         }
     }
     let (mut sum, mut n) = (0.0f32, 0u32);
-    for (&d, &v) in ws.dark.as_slice().iter().zip(ws.inverted.as_slice()) {
+    for (&d, &v) in dark.as_slice().iter().zip(inverted.as_slice()) {
         if bin(d) >= cut {
             sum += v;
             n += 1;
@@ -193,32 +234,31 @@ pub fn enhance<const W: usize, const H: usize>(
     }
     // `n >= 1`: the bin search stops at an occupied bin.
     let light = (sum / n.max(1) as f32).max(f32::EPSILON);
-    ws.light = light;
 
     // Raw transmission, then refined by the guided filter (guide: the inverted view).
-    for d in ws.dark.as_mut_slice() {
+    for d in dark.as_mut_slice() {
         *d = 1.0 - params.omega * (*d / light).min(1.0);
     }
-    guided_filter(
-        &ws.inverted,
-        &ws.dark,
+    guided_filter_in(
+        inverted,
+        dark,
         params.guided_radius,
         params.guided_eps,
-        &mut ws.guided,
-        &mut ws.transmission,
+        guided,
+        transmission,
     );
-    for t in ws.transmission.as_mut_slice() {
+    for t in transmission.as_mut_slice() {
         *t = clamp_to(*t, params.t_min, 1.0);
     }
     for ((o, &i), &t) in out
         .as_mut_slice()
         .iter_mut()
-        .zip(ws.inverted.as_slice())
-        .zip(ws.transmission.as_slice())
+        .zip(inverted.as_slice())
+        .zip(transmission.as_slice())
     {
         *o = clamp_to((i - light) / t + light, 0.0, 1.0);
     }
-    Ok(())
+    Ok(light)
 }
 
 #[cfg(test)]

@@ -167,10 +167,38 @@ impl<const W: usize, const H: usize> GuidedWorkspace<W, H> {
     }
 }
 
+impl<const W: usize, const H: usize> GuidedWorkspace<W, H> {
+    /// Its images as the scratch of [`guided_filter_in`].
+    pub fn scratch(&mut self) -> GuidedScratch<'_, W, H> {
+        GuidedScratch {
+            mean_i: &mut self.mean_i,
+            mean_p: &mut self.mean_p,
+            corr: &mut self.corr,
+            prod: &mut self.prod,
+            tmp: &mut self.tmp,
+        }
+    }
+}
+
 impl<const W: usize, const H: usize> Default for GuidedWorkspace<W, H> {
     fn default() -> Self {
         Self::new()
     }
+}
+
+/// The scratch of [`guided_filter_in`]: five images, borrowed (for example from a workspace of a
+/// stage that runs later).
+pub struct GuidedScratch<'a, const W: usize, const H: usize> {
+    /// Mean of the guide, then of `a`.
+    pub mean_i: &'a mut ImageF32<W, H>,
+    /// Mean of the source, then of `b`.
+    pub mean_p: &'a mut ImageF32<W, H>,
+    /// Mean of the guide's square, then `b`.
+    pub corr: &'a mut ImageF32<W, H>,
+    /// Products, then `a`.
+    pub prod: &'a mut ImageF32<W, H>,
+    /// The box means' scratch.
+    pub tmp: &'a mut ImageF32<W, H>,
 }
 
 /// Guided filter of `src` with guide `guide`, window radius `r` and regularisation `eps` (in
@@ -183,13 +211,31 @@ pub fn guided_filter<const W: usize, const H: usize>(
     ws: &mut GuidedWorkspace<W, H>,
     out: &mut ImageF32<W, H>,
 ) {
-    box_mean(guide, r, &mut ws.tmp, &mut ws.mean_i);
-    box_mean(src, r, &mut ws.tmp, &mut ws.mean_p);
+    guided_filter_in(guide, src, r, eps, ws.scratch(), out);
+}
+
+/// [`guided_filter`] in borrowed scratch (its earlier content does not matter).
+pub fn guided_filter_in<const W: usize, const H: usize>(
+    guide: &ImageF32<W, H>,
+    src: &ImageF32<W, H>,
+    r: usize,
+    eps: f32,
+    s: GuidedScratch<'_, W, H>,
+    out: &mut ImageF32<W, H>,
+) {
+    let GuidedScratch {
+        mean_i,
+        mean_p,
+        corr,
+        prod,
+        tmp,
+    } = s;
+    box_mean(guide, r, tmp, mean_i);
+    box_mean(src, r, tmp, mean_p);
     // corr ← mean(I·I), out ← mean(I·p) (out is free until the end).
-    ws.prod.map_from(guide, |v| v * v);
-    box_mean(&ws.prod, r, &mut ws.tmp, &mut ws.corr);
-    for ((q, &i), &p) in ws
-        .prod
+    prod.map_from(guide, |v| v * v);
+    box_mean(prod, r, tmp, corr);
+    for ((q, &i), &p) in prod
         .as_mut_slice()
         .iter_mut()
         .zip(guide.as_slice())
@@ -197,15 +243,14 @@ pub fn guided_filter<const W: usize, const H: usize>(
     {
         *q = i * p;
     }
-    box_mean(&ws.prod, r, &mut ws.tmp, out);
+    box_mean(prod, r, tmp, out);
     // a → prod, b → corr.
-    for ((((pa, cb), &mi), &mp), &mip) in ws
-        .prod
+    for ((((pa, cb), &mi), &mp), &mip) in prod
         .as_mut_slice()
         .iter_mut()
-        .zip(ws.corr.as_mut_slice().iter_mut())
-        .zip(ws.mean_i.as_slice())
-        .zip(ws.mean_p.as_slice())
+        .zip(corr.as_mut_slice().iter_mut())
+        .zip(mean_i.as_slice())
+        .zip(mean_p.as_slice())
         .zip(out.as_slice())
     {
         let var = *cb - mi * mi;
@@ -213,14 +258,14 @@ pub fn guided_filter<const W: usize, const H: usize>(
         *pa = a;
         *cb = mp - a * mi;
     }
-    box_mean(&ws.prod, r, &mut ws.tmp, &mut ws.mean_i);
-    box_mean(&ws.corr, r, &mut ws.tmp, &mut ws.mean_p);
+    box_mean(prod, r, tmp, mean_i);
+    box_mean(corr, r, tmp, mean_p);
     for (((o, &a), &g), &b) in out
         .as_mut_slice()
         .iter_mut()
-        .zip(ws.mean_i.as_slice())
+        .zip(mean_i.as_slice())
         .zip(guide.as_slice())
-        .zip(ws.mean_p.as_slice())
+        .zip(mean_p.as_slice())
     {
         *o = a * g + b;
     }

@@ -13,7 +13,7 @@
 //! Every stage is timed with the caller's [`Clock`]; [`StageTimings`] holds the figures.
 
 use crate::clock::Clock;
-use crate::enhance::{enhance, EnhanceError, EnhanceParams, EnhanceWorkspace};
+use crate::enhance::{enhance_in, EnhanceError, EnhanceParams};
 use crate::equalize::{EqualizeError, EqualizeWorkspace, MidwayParams, MidwayState};
 use crate::geometry::BiplaneGeometry;
 use crate::graph::{build_in, GraphError, SkeletonGraph};
@@ -194,7 +194,9 @@ pub struct ViewWorkspace<const W: usize, const H: usize> {
     pub raw_paths: PathSet,
     /// The refined paths that matching consumes.
     pub paths: PathSet,
-    enhance_ws: EnhanceWorkspace<W, H>,
+    /// With seven images of the vesselness workspace, the enhancement's scratch
+    /// ([`VesselnessWorkspace::enhance_scratch`]).
+    enhance_extra: [ImageF32<W, H>; 2],
     vesselness_ws: VesselnessWorkspace<W, H>,
     /// Also the skeleton graph's scratch ([`crate::graph::build_in`]).
     skeleton_ws: SkeletonWorkspace<W, H>,
@@ -307,12 +309,28 @@ impl BiplaneReconstructor {
             comps,
             outside,
         );
+        let enhance_us = Self::enhance_view(&self.params, view, vw, clock)?;
         let (mut parts, vesselness_ws) = split(vw);
         let mut seg = VesselnessSegmenter {
             params: self.params.vesselness,
             ws: vesselness_ws,
         };
-        Self::run_view_with(&self.params, view, &mut parts, &mut seg, clock)
+        Self::run_view_with(&self.params, view, &mut parts, &mut seg, clock, enhance_us)
+    }
+
+    /// Inversion and de-haze of the view's `equalized` image into `enhanced`, in scratch that the
+    /// segmentation overwrites afterwards; returns the microseconds spent.
+    fn enhance_view<const W: usize, const H: usize, C: Clock>(
+        params: &ReconstructorParams,
+        view: View,
+        vw: &mut ViewWorkspace<W, H>,
+        clock: &C,
+    ) -> Result<u64, PipelineError> {
+        let t0 = clock.now_us();
+        let scratch = vw.vesselness_ws.enhance_scratch(&mut vw.enhance_extra);
+        enhance_in(&vw.equalized, &mut vw.enhanced, &params.enhance, scratch)
+            .map_err(|e| PipelineError::Enhance(view, e))?;
+        Ok(clock.now_us().saturating_sub(t0))
     }
 
     /// Stage 2 for one view with any [`Segmenter`] (for example a network).
@@ -323,8 +341,9 @@ impl BiplaneReconstructor {
         segmenter: &mut S,
         clock: &C,
     ) -> Result<(ViewTimings, ViewSummary), PipelineError> {
+        let enhance_us = Self::enhance_view(&self.params, view, vw, clock)?;
         let (mut parts, _) = split(vw);
-        Self::run_view_with(&self.params, view, &mut parts, segmenter, clock)
+        Self::run_view_with(&self.params, view, &mut parts, segmenter, clock, enhance_us)
     }
 
     fn run_view_with<const W: usize, const H: usize, C: Clock, S: Segmenter<W, H>>(
@@ -333,11 +352,9 @@ impl BiplaneReconstructor {
         vw: &mut ViewParts<'_, W, H>,
         segmenter: &mut S,
         clock: &C,
+        enhance_us: u64,
     ) -> Result<(ViewTimings, ViewSummary), PipelineError> {
         let mut t = ViewTimings::default();
-        let t0 = clock.now_us();
-        enhance(vw.equalized, vw.enhanced, &params.enhance, vw.enhance_ws)
-            .map_err(|e| PipelineError::Enhance(view, e))?;
         let t1 = clock.now_us();
         segmenter
             .segment(vw.enhanced, vw.mask)
@@ -365,7 +382,7 @@ impl BiplaneReconstructor {
             .cut_ends_at_border(W, H, params.matching.tip_border_px);
         measure_widths(vw.paths, vw.mask);
         let t5 = clock.now_us();
-        t.enhance_us = t1.saturating_sub(t0);
+        t.enhance_us = enhance_us;
         t.segment_us = t2.saturating_sub(t1);
         t.skeleton_us = t3.saturating_sub(t2);
         t.graph_us = t4.saturating_sub(t3);
@@ -523,14 +540,12 @@ struct PairParts<'a> {
 
 /// Disjoint borrows of a view's fields, so the segmenter can borrow its own workspace.
 struct ViewParts<'a, const W: usize, const H: usize> {
-    equalized: &'a ImageF32<W, H>,
     enhanced: &'a mut ImageF32<W, H>,
     mask: &'a mut Mask<W, H>,
     skeleton: &'a mut Mask<W, H>,
     graph: &'a mut SkeletonGraph,
     raw_paths: &'a mut PathSet,
     paths: &'a mut PathSet,
-    enhance_ws: &'a mut EnhanceWorkspace<W, H>,
     skeleton_ws: &'a mut SkeletonWorkspace<W, H>,
     refine_ws: &'a mut RefineWorkspace,
 }
@@ -540,28 +555,25 @@ fn split<const W: usize, const H: usize>(
     vw: &mut ViewWorkspace<W, H>,
 ) -> (ViewParts<'_, W, H>, &mut VesselnessWorkspace<W, H>) {
     let ViewWorkspace {
-        equalized,
         enhanced,
         mask,
         skeleton,
         graph,
         raw_paths,
         paths,
-        enhance_ws,
         vesselness_ws,
         skeleton_ws,
         refine_ws,
+        ..
     } = vw;
     (
         ViewParts {
-            equalized,
             enhanced,
             mask,
             skeleton,
             graph,
             raw_paths,
             paths,
-            enhance_ws,
             skeleton_ws,
             refine_ws,
         },

@@ -11,6 +11,8 @@
 //! means the whole image is inside.
 
 use crate::components::{connected_to_border, label, remove_small, ComponentsWorkspace};
+use crate::enhance::EnhanceScratch;
+use crate::guided::GuidedScratch;
 use crate::image::{ImageF32, Mask};
 use crate::segment_edges::{dilate, grow_to_half_maximum, EdgeParams, EdgeScratch};
 use crate::threshold::MAX_OTSU_CLASSES;
@@ -186,6 +188,29 @@ impl<const W: usize, const H: usize> VesselnessWorkspace<W, H> {
             &mut self.comps,
             &mut self.outside_fov,
         )
+    }
+
+    /// The scratch of [`crate::enhance::enhance_in`] before a segmentation: seven of this
+    /// workspace's images (the segmentation writes them before it reads them) and `extra`.
+    pub fn enhance_scratch<'a>(
+        &'a mut self,
+        extra: &'a mut [ImageF32<W, H>; 2],
+    ) -> EnhanceScratch<'a, W, H> {
+        let h = &mut self.hessian;
+        let [prod, tmp] = extra;
+        EnhanceScratch {
+            inverted: &mut self.response,
+            dark: &mut self.input,
+            transmission: &mut h.tmp,
+            tmp: &mut h.smooth,
+            guided: GuidedScratch {
+                mean_i: &mut h.shape,
+                mean_p: &mut h.strength,
+                corr: &mut h.inv_gain2,
+                prod,
+                tmp,
+            },
+        }
     }
 
     /// A zeroed workspace. Usable in a `static`.

@@ -5,7 +5,6 @@
 //! (figures in `docs/memory.md`).
 
 use std::mem::size_of;
-use vesselnav_core::enhance::EnhanceWorkspace;
 use vesselnav_core::equalize::{EqualizeWorkspace, MidwayState};
 use vesselnav_core::graph::SkeletonGraph;
 use vesselnav_core::image::{Image, ImageF32, Mask};
@@ -30,8 +29,13 @@ fn view_parts<const W: usize, const H: usize>() -> Vec<(&'static str, usize)> {
         ("graph (SkeletonGraph)", size_of::<SkeletonGraph>()),
         ("raw_paths (PathSet)", size_of::<PathSet>()),
         ("paths (PathSet)", size_of::<PathSet>()),
-        ("enhance scratch", size_of::<EnhanceWorkspace<W, H>>()),
-        // Also the field of view's scratch, before the segmentation.
+        // With seven of the vesselness scratch's images, the enhancement's scratch.
+        (
+            "enhance scratch (2 f32 images)",
+            2 * size_of::<ImageF32<W, H>>(),
+        ),
+        // Also the field of view's and (7 images) the enhancement's scratch, before the
+        // segmentation.
         ("vesselness scratch", size_of::<VesselnessWorkspace<W, H>>()),
         // Also the skeleton graph's scratch, after the thinning.
         ("skeleton scratch", size_of::<SkeletonWorkspace<W, H>>()),
