@@ -325,4 +325,37 @@ mod tests {
         );
         assert!(enhance(&ramp, &mut out, &p, &mut ws).is_ok());
     }
+
+    #[test]
+    fn borrowed_scratch_with_old_content_gives_the_same_result() {
+        let img = hazy_line();
+        let p = EnhanceParams::new();
+        let mut ws = Box::new(EnhanceWorkspace::<64, 64>::new());
+        let mut want = Box::new(ImageF32::filled(0.0));
+        enhance(&img, &mut want, &p, &mut ws).unwrap();
+        // Nine images left with whatever a stage wrote before.
+        let mut imgs: Vec<Box<ImageF32<64, 64>>> = (0..9)
+            .map(|k| Box::new(ImageF32::filled(k as f32 - 3.5)))
+            .collect();
+        let [a, b, c, d, e, f, g, h, i] = &mut imgs[..] else {
+            unreachable!()
+        };
+        let s = EnhanceScratch {
+            inverted: a,
+            dark: b,
+            transmission: c,
+            tmp: d,
+            guided: GuidedScratch {
+                mean_i: e,
+                mean_p: f,
+                corr: g,
+                prod: h,
+                tmp: i,
+            },
+        };
+        let mut got = Box::new(ImageF32::filled(9.0));
+        let light = enhance_in(&img, &mut got, &p, s).unwrap();
+        assert_eq!(light, ws.light);
+        assert!(*got == *want);
+    }
 }
