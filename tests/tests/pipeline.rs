@@ -136,11 +136,15 @@ fn the_compact_workspace_gives_the_same_bits() {
         );
     }
     assert!(compared >= 3, "{compared} reconstructions compared");
+    // One view workspace less, one path set more.
+    use std::mem::size_of;
     let (f, s) = (
-        std::mem::size_of::<ReconstructorWorkspace<W, H>>(),
-        std::mem::size_of::<CompactWorkspace<W, H>>(),
+        size_of::<ReconstructorWorkspace<W, H>>(),
+        size_of::<CompactWorkspace<W, H>>(),
     );
-    assert!(2 * s < f + f / 10, "compact {s} B against {f} B");
+    let saved = size_of::<vesselnav_core::pipeline::ViewWorkspace<W, H>>()
+        - size_of::<vesselnav_core::paths::PathSet>();
+    assert!(f - s + 64 >= saved, "compact {s} B against {f} B");
 }
 
 #[test]
