@@ -76,6 +76,26 @@ fn cues(m: &AlignModels) -> [Box<ImageF32<W, H>>; 2] {
     [k, t]
 }
 
+/// `∂E/∂ξ_idx` at `st` by a central difference of step `h` (units of [`step`]'s layout).
+fn central_difference(
+    m: &AlignModels,
+    views: &[AlignView<'_, W, H>],
+    st: &AlignState,
+    c: [f32; 3],
+    ws: &mut AlignWorkspace<W, H>,
+    idx: usize,
+    h: f32,
+) -> f32 {
+    let mut energy = |dx: f32| {
+        let mut d = [0.0f32; ALIGN_PARAMS];
+        d[idx] = dx;
+        evaluate(m, views, &step(m, st, &d, c, 10.0), c, 1.5, ws, None)
+            .unwrap()
+            .energy
+    };
+    (energy(h) - energy(-h)) / (2.0 * h)
+}
+
 #[test]
 fn the_gradient_matches_finite_differences() {
     big(|| {
@@ -102,32 +122,7 @@ fn the_gradient_matches_finite_differences() {
             (5, 3.0),
             (6, 0.6),
         ] {
-            let mut d = [0.0f32; ALIGN_PARAMS];
-            d[idx] = h;
-            let e_plus = evaluate(
-                &m,
-                &views,
-                &step(&m, &st, &d, c, 10.0),
-                c,
-                1.5,
-                &mut ws,
-                None,
-            )
-            .unwrap()
-            .energy;
-            d[idx] = -h;
-            let e_minus = evaluate(
-                &m,
-                &views,
-                &step(&m, &st, &d, c, 10.0),
-                c,
-                1.5,
-                &mut ws,
-                None,
-            )
-            .unwrap()
-            .energy;
-            let fd = (e_plus - e_minus) / (2.0 * h);
+            let fd = central_difference(&m, &views, &st, c, &mut ws, idx, h);
             // Relative to the largest component: the energy is quantised by pixel flips, so a
             // small component's finite difference is mostly noise.
             let rel = (g[idx] - fd).abs() / 500.0;
@@ -342,34 +337,7 @@ fn the_gradient_of_a_union_matches_finite_differences() {
             .fold(0.0f32, f32::max);
         assert!(largest > 0.0);
         for (idx, h) in [(3usize, 0.5f32), (4, 0.5), (artery_mode, 0.5)] {
-            let fd = {
-                let mut d = [0.0f32; ALIGN_PARAMS];
-                d[idx] = h;
-                let up = evaluate(
-                    &m,
-                    &views,
-                    &step(&m, &st, &d, c, 10.0),
-                    c,
-                    1.5,
-                    &mut ws,
-                    None,
-                )
-                .unwrap()
-                .energy;
-                d[idx] = -h;
-                let down = evaluate(
-                    &m,
-                    &views,
-                    &step(&m, &st, &d, c, 10.0),
-                    c,
-                    1.5,
-                    &mut ws,
-                    None,
-                )
-                .unwrap()
-                .energy;
-                (up - down) / (2.0 * h)
-            };
+            let fd = central_difference(&m, &views, &st, c, &mut ws, idx, h);
             assert!(
                 (g[idx] - fd).abs() < 0.2 * largest,
                 "parameter {idx}: analytic {} vs finite difference {fd} (largest {largest})",
