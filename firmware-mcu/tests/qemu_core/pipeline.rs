@@ -1,8 +1,7 @@
 //! `core::pipeline` on the MCU: the whole biplane reconstruction of the scene's pair
 //! (equalisation, both views' 2D chains, matching, triangulation), checked against the curve it
-//! was drawn from. With the two-view workspace at 128×128 (at 256×256 it is about 18.6 MiB,
-//! more than the board's 16 MiB PSRAM), and with the compact workspace (views one after the
-//! other, about 10 MiB) at the pipeline's own 256×256.
+//! was drawn from. With the two-view workspace at 128×128, and with the compact workspace (views
+//! one after the other, about 6.6 MiB) at the pipeline's own 256×256 (docs/memory.md).
 
 use crate::scenes;
 use core::hint::black_box;
@@ -11,7 +10,7 @@ use vesselnav_core::geometry::BiplaneGeometry;
 use vesselnav_core::image::ImageU16;
 use vesselnav_core::pipeline::{BiplaneReconstructor, CompactWorkspace, ReconstructorWorkspace};
 use vesselnav_core::reconstruct::Reconstruction;
-use vesselnav_firmware_mcu::{ensure, require, Arena, Check, CheckResult, Meter};
+use vesselnav_firmware_mcu::{ensure, require, Arena, Check, CheckResult, Failure, Meter};
 
 /// Frame side of the check.
 const N: usize = 128;
@@ -24,12 +23,19 @@ pub const CHECKS: &[Check] = &[
 /// Frame side of the compact check: the pipeline size.
 const P: usize = 256;
 
-fn reconstruct(m: &mut Meter, a: &Arena) -> CheckResult {
-    let fa = a.zeroed::<ImageU16<N, N>>()?;
-    let fb = a.zeroed::<ImageU16<N, N>>()?;
+/// The scene's two frames at `S × S` in the arena, and their geometry.
+fn scene_pair<const S: usize>(
+    a: &Arena,
+) -> Result<(&mut ImageU16<S, S>, &mut ImageU16<S, S>, BiplaneGeometry), Failure> {
+    let fa = a.zeroed::<ImageU16<S, S>>()?;
+    let fb = a.zeroed::<ImageU16<S, S>>()?;
     scenes::biplane_frames(fa, fb);
-    let (ca, cb) = scenes::biplane_sized(N);
-    let geom = BiplaneGeometry { a: ca, b: cb };
+    let (ca, cb) = scenes::biplane_sized(S);
+    Ok((fa, fb, BiplaneGeometry { a: ca, b: cb }))
+}
+
+fn reconstruct(m: &mut Meter, a: &Arena) -> CheckResult {
+    let (fa, fb, geom) = scene_pair::<N>(a)?;
     let ws = a.zeroed::<ReconstructorWorkspace<N, N>>()?;
     let out = a.zeroed::<Reconstruction>()?;
     let rec = BiplaneReconstructor::default();
@@ -41,11 +47,7 @@ fn reconstruct(m: &mut Meter, a: &Arena) -> CheckResult {
 }
 
 fn reconstruct_compact(m: &mut Meter, a: &Arena) -> CheckResult {
-    let fa = a.zeroed::<ImageU16<P, P>>()?;
-    let fb = a.zeroed::<ImageU16<P, P>>()?;
-    scenes::biplane_frames(fa, fb);
-    let (ca, cb) = scenes::biplane_sized(P);
-    let geom = BiplaneGeometry { a: ca, b: cb };
+    let (fa, fb, geom) = scene_pair::<P>(a)?;
     let ws = a.zeroed::<CompactWorkspace<P, P>>()?;
     let out = a.zeroed::<Reconstruction>()?;
     let rec = BiplaneReconstructor::default();
