@@ -227,9 +227,9 @@ pub struct ReconstructorWorkspace<const W: usize, const H: usize> {
 }
 
 /// Scratch of the whole pipeline for a controller short of memory: one view's workspace that
-/// both views use in turn (A, then B), and a copy of view A's paths for the matching; about half
-/// of a [`ReconstructorWorkspace`] (see `docs/memory.md`), for views that run one after the other
-/// on one core. [`BiplaneReconstructor::reconstruct_compact`] gives the same result as
+/// both views use in turn (A, then B), and a copy of view A's paths for the matching, so one view
+/// workspace less than a [`ReconstructorWorkspace`] (see `docs/memory.md`), for views that run
+/// one after the other on one core. [`BiplaneReconstructor::reconstruct_compact`] gives the same result as
 /// [`BiplaneReconstructor::reconstruct`]. All-zero is a valid state.
 pub struct CompactWorkspace<const W: usize, const H: usize> {
     /// The view being processed; after a reconstruction, view B's.
@@ -474,7 +474,7 @@ impl BiplaneReconstructor {
 
     /// The whole pipeline on one core in a [`CompactWorkspace`]: view A's chain, then view B's
     /// in the same memory, then matching and triangulation. The same result as
-    /// [`Self::reconstruct`] (the same stages on the same data), in about half the memory.
+    /// [`Self::reconstruct`] (the same stages on the same data), in one view workspace less.
     pub fn reconstruct_compact<const W: usize, const H: usize, C: Clock>(
         &self,
         a: &Image<u16, W, H>,

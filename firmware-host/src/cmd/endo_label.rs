@@ -223,13 +223,18 @@ fn probabilities<'a>(
     p
 }
 
+/// Arteries (label 3) and veins (4): the structures that follow the pulsation cue.
+fn is_vessel(s: &Structure) -> bool {
+    s.label >= 3
+}
+
 /// The alignment region of each structure: arteries and veins follow the one pulsation cue, so
 /// they are scored as one region, the union of their silhouettes (scored apart, each vessel
 /// could move onto the other's pixels and count them twice); kidney and tumour each alone.
 fn regions(structures: &[Structure]) -> [u8; ALIGN_MAX_STRUCTURES] {
     let mut out = [0u8; ALIGN_MAX_STRUCTURES];
     for (i, (r, s)) in out.iter_mut().zip(structures).enumerate() {
-        *r = if s.label >= 3 {
+        *r = if is_vessel(s) {
             ALIGN_MAX_STRUCTURES as u8
         } else {
             i as u8
@@ -243,7 +248,7 @@ fn regions(structures: &[Structure]) -> [u8; ALIGN_MAX_STRUCTURES] {
 pub fn rigid_vessels(structures: &[Structure]) -> [bool; ALIGN_MAX_STRUCTURES] {
     let mut out = [false; ALIGN_MAX_STRUCTURES];
     for (r, s) in out.iter_mut().zip(structures) {
-        *r = s.label >= 3;
+        *r = is_vessel(s);
     }
     out
 }
