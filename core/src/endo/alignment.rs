@@ -159,6 +159,18 @@ impl<'a, const W: usize, const H: usize> AlignView<'a, W, H> {
             region,
         }
     }
+
+    /// Whether structure `o` (of `count`, in use in this view) shares `s`'s region.
+    fn same_region(&self, s: usize, o: usize) -> bool {
+        o != s && self.probability[o].is_some() && self.region[o] == self.region[s]
+    }
+
+    /// The first structure of `s`'s region (of `count`): whose region term the region takes.
+    fn first_of_region(&self, s: usize, count: usize) -> usize {
+        (0..count.min(s))
+            .find(|&o| self.same_region(s, o))
+            .unwrap_or(s)
+    }
 }
 
 /// What [`align`] reports.
@@ -185,7 +197,8 @@ pub struct AlignReport {
 /// Scratch of [`align`]: the blurred cost maps, the structures' silhouettes, projected
 /// vertices.
 pub struct AlignWorkspace<const W: usize, const H: usize> {
-    /// Region terms per view and structure at the current level.
+    /// Region terms per view and structure at the current level (of a region of several
+    /// structures, only its first one's: the term the region is scored with).
     pub cost: [[ImageF32<W, H>; ALIGN_MAX_STRUCTURES]; ALIGN_MAX_VIEWS],
     tmp: ImageF32<W, H>,
     tmp2: ImageF32<W, H>,
@@ -313,6 +326,10 @@ fn prepare_costs<const W: usize, const H: usize>(
             let Some(prob) = v.probability[s] else {
                 continue;
             };
+            // A region of several structures is scored with its first one's term only.
+            if v.first_of_region(s, count) != s {
+                continue;
+            }
             let out = &mut ws.cost[m][s];
             out.map_from(prob, |q| if q.is_nan() { 0.0 } else { q });
             if r > 0 {
@@ -396,15 +413,14 @@ fn evaluate<const W: usize, const H: usize>(
             // The other structures of the region, and its first (whose region term it takes).
             let mut others = [0usize; ALIGN_MAX_STRUCTURES];
             let mut n_others = 0;
-            let mut first = s;
             for o in 0..used.len() {
-                if o != s && view.probability[o].is_some() && view.region[o] == view.region[s] {
+                if view.same_region(s, o) {
                     others[n_others] = o;
                     n_others += 1;
-                    first = first.min(o);
                 }
             }
             let others = &others[..n_others];
+            let first = view.first_of_region(s, used.len());
             let sil = &ws.sil[s];
             let (pix, reference) = (&ws.pix[s], &ws.reference[s]);
             let b = sil.bbox;
