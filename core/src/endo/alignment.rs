@@ -160,16 +160,14 @@ impl<'a, const W: usize, const H: usize> AlignView<'a, W, H> {
         }
     }
 
-    /// Whether structure `o` (of `count`, in use in this view) shares `s`'s region.
+    /// Whether structure `o` (in use in this view) shares `s`'s region.
     fn same_region(&self, s: usize, o: usize) -> bool {
         o != s && self.probability[o].is_some() && self.region[o] == self.region[s]
     }
 
-    /// The first structure of `s`'s region (of `count`): whose region term the region takes.
-    fn first_of_region(&self, s: usize, count: usize) -> usize {
-        (0..count.min(s))
-            .find(|&o| self.same_region(s, o))
-            .unwrap_or(s)
+    /// The first structure of `s`'s region: whose region term the region takes.
+    fn first_of_region(&self, s: usize) -> usize {
+        (0..s).find(|&o| self.same_region(s, o)).unwrap_or(s)
     }
 }
 
@@ -327,7 +325,7 @@ fn prepare_costs<const W: usize, const H: usize>(
                 continue;
             };
             // A region of several structures is scored with its first one's term only.
-            if v.first_of_region(s, count) != s {
+            if v.first_of_region(s) != s {
                 continue;
             }
             let out = &mut ws.cost[m][s];
@@ -420,7 +418,7 @@ fn evaluate<const W: usize, const H: usize>(
                 }
             }
             let others = &others[..n_others];
-            let first = view.first_of_region(s, used.len());
+            let first = view.first_of_region(s);
             let sil = &ws.sil[s];
             let (pix, reference) = (&ws.pix[s], &ws.reference[s]);
             let b = sil.bbox;
