@@ -30,6 +30,12 @@ impl<const W: usize, const H: usize> ComponentsWorkspace<W, H> {
             visits: 0,
         }
     }
+
+    /// The labels and the queue, lent as scratch to a later stage (every function here writes
+    /// them before it reads them).
+    pub(crate) fn labels_and_queue(&mut self) -> (&mut Image<u32, W, H>, &mut Image<u32, W, H>) {
+        (&mut self.labels, &mut self.queue)
+    }
 }
 
 impl<const W: usize, const H: usize> Default for ComponentsWorkspace<W, H> {

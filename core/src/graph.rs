@@ -17,7 +17,7 @@
 use crate::config::{MAX_GRAPH_EDGES, MAX_GRAPH_NODES, MAX_GRAPH_POINTS};
 use crate::image::{Image, Mask};
 use crate::paths::{NodeKind, PathError, PathSet};
-use crate::skeleton::{code, step, SkeletonWorkspace};
+use crate::skeleton::{code, step, SkeletonScratch};
 use core::fmt;
 
 #[path = "graph_path.rs"]
@@ -294,16 +294,16 @@ pub fn build<const W: usize, const H: usize>(
     build_on(skel, graph, class, node, queue, list)
 }
 
-/// [`build`] with the scratch of a [`SkeletonWorkspace`], which is free once
-/// [`crate::skeleton::skeletonize`] has written the skeleton: a caller that runs the two one after
-/// the other needs no [`GraphWorkspace`]. The same result as [`build`].
+/// [`build`] in the skeleton's scratch ([`SkeletonScratch`], for example
+/// [`crate::skeleton::SkeletonWorkspace::scratch`]), which is free once
+/// [`crate::skeleton::skeletonize_in`] has written the skeleton: a caller that runs the two one
+/// after the other needs no [`GraphWorkspace`]. The same result as [`build`].
 pub fn build_in<const W: usize, const H: usize>(
     skel: &Mask<W, H>,
     graph: &mut SkeletonGraph,
-    ws: &mut SkeletonWorkspace<W, H>,
+    ws: &mut SkeletonScratch<'_, W, H>,
 ) -> Result<GraphStats, GraphError> {
-    let (class, node, queue, list) = ws.graph_scratch();
-    build_on(skel, graph, class, node, queue, list)
+    build_on(skel, graph, ws.mark, ws.list, ws.aux, ws.cand)
 }
 
 fn build_on<const W: usize, const H: usize>(

@@ -378,10 +378,23 @@ fn building_in_the_skeleton_scratch_gives_the_same_graph() {
         skeletonize(&m, &mut skel, &SkeletonParams::DEFAULT, &mut ws).unwrap();
         let (want, r) = graph_of(&skel);
         // The skeleton workspace holds what the thinning left; a second pass reuses scratch the
-        // first graph wrote, as a pipeline does frame after frame.
-        for _ in 0..2 {
+        // first graph wrote, as a pipeline does frame after frame; a third finds what another
+        // stage left there (the pipeline lends the segmenter's queues and labels): out-of-range
+        // words and stale marks.
+        for pass in 0..3 {
+            if pass == 2 {
+                let s = ws.scratch();
+                for img in [s.list, s.aux, s.cand] {
+                    for (i, v) in img.as_mut_slice().iter_mut().enumerate() {
+                        *v = (i as u32).wrapping_mul(2_654_435_761);
+                    }
+                }
+                for (i, v) in s.mark.as_mut_slice().iter_mut().enumerate() {
+                    *v = i as u8;
+                }
+            }
             let mut g = Box::new(SkeletonGraph::new());
-            assert_eq!(build_in(&skel, &mut g, &mut ws), r);
+            assert_eq!(build_in(&skel, &mut g, &mut ws.scratch()), r);
             let (mut pa, mut pb) = (Box::new(PathSet::new()), Box::new(PathSet::new()));
             want.to_paths(&mut pa).unwrap();
             g.to_paths(&mut pb).unwrap();

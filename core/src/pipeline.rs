@@ -28,7 +28,7 @@ use crate::segment::{
     field_of_view_outside, FovParams, SegmentError, Segmenter, VesselnessParams,
     VesselnessSegmenter, VesselnessWorkspace,
 };
-use crate::skeleton::{skeletonize, SkeletonError, SkeletonParams, SkeletonWorkspace};
+use crate::skeleton::{skeletonize_in, SkeletonError, SkeletonParams, SkeletonScratch};
 use core::fmt;
 
 /// Which plane of the biplane system.
@@ -197,9 +197,11 @@ pub struct ViewWorkspace<const W: usize, const H: usize> {
     /// With seven images of the vesselness workspace, the enhancement's scratch
     /// ([`VesselnessWorkspace::enhance_scratch`]).
     enhance_extra: [ImageF32<W, H>; 2],
+    /// Also, after the segmentation, three of the skeleton's four scratch images
+    /// ([`VesselnessWorkspace::skeleton_scratch`]).
     vesselness_ws: VesselnessWorkspace<W, H>,
-    /// Also the skeleton graph's scratch ([`crate::graph::build_in`]).
-    skeleton_ws: SkeletonWorkspace<W, H>,
+    /// The fourth: the marks of the skeleton and then of its graph.
+    skeleton_mark: Image<u8, W, H>,
     refine_ws: RefineWorkspace,
 }
 
@@ -310,12 +312,21 @@ impl BiplaneReconstructor {
             outside,
         );
         let enhance_us = Self::enhance_view(&self.params, view, vw, clock)?;
-        let (mut parts, vesselness_ws) = split(vw);
+        let (mut parts, vesselness_ws, mark) = split(vw);
         let mut seg = VesselnessSegmenter {
             params: self.params.vesselness,
-            ws: vesselness_ws,
+            ws: &mut *vesselness_ws,
         };
-        Self::run_view_with(&self.params, view, &mut parts, &mut seg, clock, enhance_us)
+        let segment_us = Self::segment_view(view, &mut parts, &mut seg, clock)?;
+        let mut scratch = vesselness_ws.skeleton_scratch(mark);
+        Self::finish_view(
+            &self.params,
+            view,
+            &mut parts,
+            &mut scratch,
+            clock,
+            [enhance_us, segment_us],
+        )
     }
 
     /// Inversion and de-haze of the view's `equalized` image into `enhanced`, in scratch that the
@@ -342,29 +353,51 @@ impl BiplaneReconstructor {
         clock: &C,
     ) -> Result<(ViewTimings, ViewSummary), PipelineError> {
         let enhance_us = Self::enhance_view(&self.params, view, vw, clock)?;
-        let (mut parts, _) = split(vw);
-        Self::run_view_with(&self.params, view, &mut parts, segmenter, clock, enhance_us)
+        let (mut parts, vesselness_ws, mark) = split(vw);
+        let segment_us = Self::segment_view(view, &mut parts, segmenter, clock)?;
+        let mut scratch = vesselness_ws.skeleton_scratch(mark);
+        Self::finish_view(
+            &self.params,
+            view,
+            &mut parts,
+            &mut scratch,
+            clock,
+            [enhance_us, segment_us],
+        )
     }
 
-    fn run_view_with<const W: usize, const H: usize, C: Clock, S: Segmenter<W, H>>(
-        params: &ReconstructorParams,
+    /// The segmentation of a view's `enhanced` image into its mask; returns the microseconds
+    /// spent.
+    fn segment_view<const W: usize, const H: usize, C: Clock, S: Segmenter<W, H>>(
         view: View,
         vw: &mut ViewParts<'_, W, H>,
         segmenter: &mut S,
         clock: &C,
-        enhance_us: u64,
-    ) -> Result<(ViewTimings, ViewSummary), PipelineError> {
-        let mut t = ViewTimings::default();
-        let t1 = clock.now_us();
+    ) -> Result<u64, PipelineError> {
+        let t0 = clock.now_us();
         segmenter
             .segment(vw.enhanced, vw.mask)
             .map_err(|e| PipelineError::Segment(view, e))?;
+        Ok(clock.now_us().saturating_sub(t0))
+    }
+
+    /// The stages after the segmentation: skeleton, graph, paths, refinement and widths, in
+    /// `scratch` lent by the segmentation's workspace. `us`: the enhancement's and the
+    /// segmentation's microseconds.
+    fn finish_view<const W: usize, const H: usize, C: Clock>(
+        params: &ReconstructorParams,
+        view: View,
+        vw: &mut ViewParts<'_, W, H>,
+        scratch: &mut SkeletonScratch<'_, W, H>,
+        clock: &C,
+        us: [u64; 2],
+    ) -> Result<(ViewTimings, ViewSummary), PipelineError> {
+        let mut t = ViewTimings::default();
         let t2 = clock.now_us();
-        skeletonize(vw.mask, vw.skeleton, &params.skeleton, vw.skeleton_ws)
+        skeletonize_in(vw.mask, vw.skeleton, &params.skeleton, scratch)
             .map_err(|e| PipelineError::Skeleton(view, e))?;
         let t3 = clock.now_us();
-        build_in(vw.skeleton, vw.graph, vw.skeleton_ws)
-            .map_err(|e| PipelineError::Graph(view, e))?;
+        build_in(vw.skeleton, vw.graph, scratch).map_err(|e| PipelineError::Graph(view, e))?;
         vw.graph
             .to_paths(vw.raw_paths)
             .map_err(|e| PipelineError::Paths(view, e))?;
@@ -382,8 +415,8 @@ impl BiplaneReconstructor {
             .cut_ends_at_border(W, H, params.matching.tip_border_px);
         measure_widths(vw.paths, vw.mask);
         let t5 = clock.now_us();
-        t.enhance_us = enhance_us;
-        t.segment_us = t2.saturating_sub(t1);
+        t.enhance_us = us[0];
+        t.segment_us = us[1];
         t.skeleton_us = t3.saturating_sub(t2);
         t.graph_us = t4.saturating_sub(t3);
         t.refine_us = t5.saturating_sub(t4);
@@ -546,14 +579,18 @@ struct ViewParts<'a, const W: usize, const H: usize> {
     graph: &'a mut SkeletonGraph,
     raw_paths: &'a mut PathSet,
     paths: &'a mut PathSet,
-    skeleton_ws: &'a mut SkeletonWorkspace<W, H>,
     refine_ws: &'a mut RefineWorkspace,
 }
 
-/// Splits a view workspace into the pipeline's parts and the vesselness segmenter's scratch.
+/// Splits a view workspace into the pipeline's parts, the vesselness segmenter's scratch and the
+/// skeleton's marks.
 fn split<const W: usize, const H: usize>(
     vw: &mut ViewWorkspace<W, H>,
-) -> (ViewParts<'_, W, H>, &mut VesselnessWorkspace<W, H>) {
+) -> (
+    ViewParts<'_, W, H>,
+    &mut VesselnessWorkspace<W, H>,
+    &mut Image<u8, W, H>,
+) {
     let ViewWorkspace {
         enhanced,
         mask,
@@ -562,7 +599,7 @@ fn split<const W: usize, const H: usize>(
         raw_paths,
         paths,
         vesselness_ws,
-        skeleton_ws,
+        skeleton_mark,
         refine_ws,
         ..
     } = vw;
@@ -574,9 +611,9 @@ fn split<const W: usize, const H: usize>(
             graph,
             raw_paths,
             paths,
-            skeleton_ws,
             refine_ws,
         },
         vesselness_ws,
+        skeleton_mark,
     )
 }

@@ -13,8 +13,9 @@
 use crate::components::{connected_to_border, label, remove_small, ComponentsWorkspace};
 use crate::enhance::EnhanceScratch;
 use crate::guided::GuidedScratch;
-use crate::image::{ImageF32, Mask};
+use crate::image::{Image, ImageF32, Mask};
 use crate::segment_edges::{dilate, grow_to_half_maximum, EdgeParams, EdgeScratch};
+use crate::skeleton::SkeletonScratch;
 use crate::threshold::MAX_OTSU_CLASSES;
 use crate::threshold::{hysteresis, multi_otsu, Histogram, HysteresisWorkspace, ThresholdError};
 use crate::vesselness::{frangi_masked, FrangiParams, HessianWorkspace, VesselnessError};
@@ -210,6 +211,23 @@ impl<const W: usize, const H: usize> VesselnessWorkspace<W, H> {
                 prod,
                 tmp,
             },
+        }
+    }
+
+    /// The scratch of [`crate::skeleton::skeletonize_in`] and [`crate::graph::build_in`] after a
+    /// segmentation: the hysteresis queue and the components' labels and queue (the next
+    /// segmentation writes them before it reads them), and `mark`. The mask, `response` and
+    /// `outside_fov` are not lent.
+    pub fn skeleton_scratch<'a>(
+        &'a mut self,
+        mark: &'a mut Image<u8, W, H>,
+    ) -> SkeletonScratch<'a, W, H> {
+        let (aux, cand) = self.comps.labels_and_queue();
+        SkeletonScratch {
+            mark,
+            list: self.hyst.queue_mut(),
+            aux,
+            cand,
         }
     }
 

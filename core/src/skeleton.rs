@@ -148,23 +148,32 @@ impl<const W: usize, const H: usize> SkeletonWorkspace<W, H> {
 }
 
 impl<const W: usize, const H: usize> SkeletonWorkspace<W, H> {
-    /// The buffers, lent to [`crate::graph::build_in`] once the skeleton is made: a `u8` image
-    /// and three `u32` images.
-    pub(crate) fn graph_scratch(
-        &mut self,
-    ) -> (
-        &mut Image<u8, W, H>,
-        &mut Image<u32, W, H>,
-        &mut Image<u32, W, H>,
-        &mut Image<u32, W, H>,
-    ) {
-        (
-            &mut self.mark,
-            &mut self.list,
-            &mut self.aux,
-            &mut self.cand,
-        )
+    /// The buffers as the [`SkeletonScratch`] of [`skeletonize_in`] and
+    /// [`crate::graph::build_in`].
+    pub fn scratch(&mut self) -> SkeletonScratch<'_, W, H> {
+        SkeletonScratch {
+            mark: &mut self.mark,
+            list: &mut self.list,
+            aux: &mut self.aux,
+            cand: &mut self.cand,
+        }
     }
+}
+
+/// The scratch of [`skeletonize_in`] and then of [`crate::graph::build_in`], borrowed: a `u8`
+/// image and three `u32` images of `W × H`. [`SkeletonWorkspace::scratch`] lends its own; a caller
+/// whose earlier stages are done may lend theirs instead (the pipeline lends the vesselness
+/// segmenter's queues and labels, `VesselnessWorkspace::skeleton_scratch`). Old content does not
+/// matter: both stages write every element before they read it.
+pub struct SkeletonScratch<'a, const W: usize, const H: usize> {
+    /// Per-pixel marks.
+    pub mark: &'a mut Image<u8, W, H>,
+    /// Pixel lists.
+    pub list: &'a mut Image<u32, W, H>,
+    /// Bit rows of the thinning, then the pruning's scratch.
+    pub aux: &'a mut Image<u32, W, H>,
+    /// Candidates of the thinning, then the skeleton's pixel indices.
+    pub cand: &'a mut Image<u32, W, H>,
 }
 
 impl<const W: usize, const H: usize> Default for SkeletonWorkspace<W, H> {
@@ -310,6 +319,16 @@ pub fn skeletonize<const W: usize, const H: usize>(
     skel: &mut Mask<W, H>,
     params: &SkeletonParams,
     ws: &mut SkeletonWorkspace<W, H>,
+) -> Result<SkeletonStats, SkeletonError> {
+    skeletonize_in(mask, skel, params, &mut ws.scratch())
+}
+
+/// [`skeletonize`] in borrowed scratch (see [`SkeletonScratch`]); the same result.
+pub fn skeletonize_in<const W: usize, const H: usize>(
+    mask: &Mask<W, H>,
+    skel: &mut Mask<W, H>,
+    params: &SkeletonParams,
+    ws: &mut SkeletonScratch<'_, W, H>,
 ) -> Result<SkeletonStats, SkeletonError> {
     if params.max_thin_iterations == 0 || params.max_prune_rounds == 0 {
         return Err(SkeletonError::InvalidParams);

@@ -516,3 +516,43 @@ proptest! {
         check_invariants(&blob_mask(&strokes));
     }
 }
+
+/// Scratch holding what an earlier stage left (the pipeline lends the segmenter's queues and
+/// labels): every word a large, out-of-range value or a stale index.
+fn stale_scratch<const W: usize, const H: usize>(salt: u32) -> Box<SkeletonWorkspace<W, H>> {
+    let mut ws = Box::new(SkeletonWorkspace::<W, H>::new());
+    let s = ws.scratch();
+    for (i, v) in s.list.as_mut_slice().iter_mut().enumerate() {
+        *v = (i as u32).wrapping_mul(2_654_435_761) ^ salt;
+    }
+    for (i, v) in s.aux.as_mut_slice().iter_mut().enumerate() {
+        *v = !(i as u32) ^ salt;
+    }
+    for (i, v) in s.cand.as_mut_slice().iter_mut().enumerate() {
+        *v = (i as u32 % 7) * (W * H / 7) as u32 + salt % 5;
+    }
+    for (i, v) in s.mark.as_mut_slice().iter_mut().enumerate() {
+        *v = (i as u32 ^ salt) as u8;
+    }
+    ws
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    #[test]
+    fn stale_scratch_gives_the_same_skeleton(
+        strokes in proptest::collection::vec(any::<(u8, u8, u8, u8, u8)>(), 1..8),
+        salt in any::<u32>(),
+    ) {
+        let m = blob_mask(&strokes);
+        for p in [SkeletonParams::DEFAULT, SkeletonParams { max_hole_area: 8, ..SkeletonParams::DEFAULT }] {
+            let (want, want_stats) = run(&m, &p);
+            let mut ws = stale_scratch::<32, 32>(salt);
+            let mut skel = Box::new(Mask::<32, 32>::filled(true));
+            let stats = skeletonize_in(&m, &mut skel, &p, &mut ws.scratch()).unwrap();
+            prop_assert_eq!(stats, want_stats);
+            prop_assert!(skel.as_slice() == want.as_slice());
+        }
+    }
+}

@@ -244,6 +244,11 @@ impl<const W: usize, const H: usize> HysteresisWorkspace<W, H> {
             visits: 0,
         }
     }
+
+    /// The queue, lent as scratch to a later stage ([`hysteresis`] writes it before it reads it).
+    pub(crate) fn queue_mut(&mut self) -> &mut Image<u32, W, H> {
+        &mut self.queue
+    }
 }
 
 impl<const W: usize, const H: usize> Default for HysteresisWorkspace<W, H> {

@@ -14,7 +14,6 @@ use vesselnav_core::pipeline::{CompactWorkspace, ReconstructorWorkspace, ViewWor
 use vesselnav_core::reconstruct::{ReconStats, Reconstruction};
 use vesselnav_core::refine::RefineWorkspace;
 use vesselnav_core::segment::VesselnessWorkspace;
-use vesselnav_core::skeleton::SkeletonWorkspace;
 
 /// The goal for the whole per-frame memory at 256×256 (issue: reliability).
 const GOAL_256_BYTES: usize = 4 << 20;
@@ -34,11 +33,11 @@ fn view_parts<const W: usize, const H: usize>() -> Vec<(&'static str, usize)> {
             "enhance scratch (2 f32 images)",
             2 * size_of::<ImageF32<W, H>>(),
         ),
-        // Also the field of view's and (7 images) the enhancement's scratch, before the
-        // segmentation.
+        // Also the field of view's and (7 images) the enhancement's scratch before the
+        // segmentation, and (3 images) the skeleton's and its graph's after it.
         ("vesselness scratch", size_of::<VesselnessWorkspace<W, H>>()),
-        // Also the skeleton graph's scratch, after the thinning.
-        ("skeleton scratch", size_of::<SkeletonWorkspace<W, H>>()),
+        // The skeleton's and its graph's fourth scratch image.
+        ("skeleton marks (u8 image)", size_of::<Image<u8, W, H>>()),
         ("refine scratch", size_of::<RefineWorkspace>()),
     ]
 }
