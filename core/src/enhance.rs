@@ -112,9 +112,6 @@ pub struct EnhanceWorkspace<const W: usize, const H: usize> {
     pub inverted: ImageF32<W, H>,
     /// The dark channel, then the raw transmission.
     dark: ImageF32<W, H>,
-    /// The refined transmission `T` (after the lower bound).
-    pub transmission: ImageF32<W, H>,
-    tmp: ImageF32<W, H>,
     guided: GuidedWorkspace<W, H>,
     /// Atmospheric light `A` of the last call.
     pub light: f32,
@@ -126,8 +123,6 @@ impl<const W: usize, const H: usize> EnhanceWorkspace<W, H> {
         Self {
             inverted: ImageF32::filled(0.0),
             dark: ImageF32::filled(0.0),
-            transmission: ImageF32::filled(0.0),
-            tmp: ImageF32::filled(0.0),
             guided: GuidedWorkspace::new(),
             light: 0.0,
         }
@@ -140,18 +135,15 @@ impl<const W: usize, const H: usize> Default for EnhanceWorkspace<W, H> {
     }
 }
 
-/// The scratch of [`enhance_in`]: four images and the guided filter's, borrowed (for example
-/// from the workspace of the segmentation that follows).
+/// The scratch of [`enhance_in`]: two images and the guided filter's five, borrowed (for example
+/// from the workspace of the segmentation that follows). The refined transmission `T` is made in
+/// the output image, which then becomes the de-hazed view in place.
 pub struct EnhanceScratch<'a, const W: usize, const H: usize> {
     /// The inverted view `I_inv`.
     pub inverted: &'a mut ImageF32<W, H>,
     /// The dark channel, then the raw transmission.
     pub dark: &'a mut ImageF32<W, H>,
-    /// The refined transmission `T` (after the lower bound).
-    pub transmission: &'a mut ImageF32<W, H>,
-    /// The min filter's scratch.
-    pub tmp: &'a mut ImageF32<W, H>,
-    /// The guided filter's.
+    /// The guided filter's; its `tmp` is also the min filter's scratch.
     pub guided: GuidedScratch<'a, W, H>,
 }
 
@@ -167,8 +159,6 @@ pub fn enhance<const W: usize, const H: usize>(
     let s = EnhanceScratch {
         inverted: &mut ws.inverted,
         dark: &mut ws.dark,
-        transmission: &mut ws.transmission,
-        tmp: &mut ws.tmp,
         guided: ws.guided.scratch(),
     };
     ws.light = enhance_in(input, out, params, s)?;
@@ -186,8 +176,6 @@ pub fn enhance_in<const W: usize, const H: usize>(
     let EnhanceScratch {
         inverted,
         dark,
-        transmission,
-        tmp,
         guided,
     } = s;
     if !params.valid::<W, H>() {
@@ -205,7 +193,7 @@ pub fn enhance_in<const W: usize, const H: usize>(
         return Err(EnhanceError::Constant);
     }
     inverted.map_from(input, |v| 1.0 - clamp_to(v, 0.0, 1.0));
-    min_filter(inverted, params.patch_radius, tmp, dark);
+    min_filter(inverted, params.patch_radius, guided.tmp, dark);
 
     // Atmospheric light: mean of I_inv where the dark channel is in its brightest fraction,
     // found with a histogram of the dark channel (values in [0, 1]).
@@ -239,23 +227,17 @@ pub fn enhance_in<const W: usize, const H: usize>(
     for d in dark.as_mut_slice() {
         *d = 1.0 - params.omega * (*d / light).min(1.0);
     }
+    // The refined transmission in `out`, bounded below by `t_min`; then J in place.
     guided_filter_in(
         inverted,
         dark,
         params.guided_radius,
         params.guided_eps,
         guided,
-        transmission,
+        out,
     );
-    for t in transmission.as_mut_slice() {
-        *t = clamp_to(*t, params.t_min, 1.0);
-    }
-    for ((o, &i), &t) in out
-        .as_mut_slice()
-        .iter_mut()
-        .zip(inverted.as_slice())
-        .zip(transmission.as_slice())
-    {
+    for (o, &i) in out.as_mut_slice().iter_mut().zip(inverted.as_slice()) {
+        let t = clamp_to(*o, params.t_min, 1.0);
         *o = clamp_to((i - light) / t + light, 0.0, 1.0);
     }
     Ok(light)
@@ -290,11 +272,36 @@ mod tests {
         assert!(v > b + 0.15, "vessel {v} background {b}");
         assert!(out.as_slice().iter().all(|&p| (0.0..=1.0).contains(&p)));
         assert!(ws.light > 0.0 && ws.light <= 1.0);
-        assert!(ws
-            .transmission
-            .as_slice()
-            .iter()
-            .all(|&t| (0.1..=1.0).contains(&t)));
+    }
+
+    #[test]
+    fn the_transmission_is_bounded_below() {
+        // Dense haze: a bright, nearly flat view whose dark channel reaches the atmospheric
+        // light, so the raw transmission is near 0; `t_min` caps the gain at `1 / t_min`.
+        let mut img = Box::new(ImageF32::<64, 64>::filled(0.0));
+        for y in 0..64 {
+            for x in 0..64 {
+                let v = 0.02 + 0.002 * ((x * 7 + y * 13) % 11) as f32;
+                img.set(x, y, if x == 32 { v + 0.05 } else { v });
+            }
+        }
+        let p = EnhanceParams::new();
+        let mut out = Box::new(ImageF32::filled(0.0));
+        let mut ws = Box::new(EnhanceWorkspace::new());
+        enhance(&img, &mut out, &p, &mut ws).unwrap();
+        let mut amplified = 0;
+        for (&o, &i) in out.as_slice().iter().zip(ws.inverted.as_slice()) {
+            let (d_in, d_out) = ((i - ws.light).abs(), (o - ws.light).abs());
+            assert!(
+                d_out <= d_in / p.t_min + 1e-5,
+                "gain above 1/t_min: {d_in} -> {d_out}"
+            );
+            if d_out > 2.0 * d_in + 1e-4 {
+                amplified += 1;
+            }
+        }
+        // The haze is really removed somewhere (the bound is not trivially met).
+        assert!(amplified > 0);
     }
 
     #[test]
@@ -333,18 +340,16 @@ mod tests {
         let mut ws = Box::new(EnhanceWorkspace::<64, 64>::new());
         let mut want = Box::new(ImageF32::filled(0.0));
         enhance(&img, &mut want, &p, &mut ws).unwrap();
-        // Nine images left with whatever a stage wrote before.
-        let mut imgs: Vec<Box<ImageF32<64, 64>>> = (0..9)
+        // Seven images left with whatever a stage wrote before.
+        let mut imgs: Vec<Box<ImageF32<64, 64>>> = (0..7)
             .map(|k| Box::new(ImageF32::filled(k as f32 - 3.5)))
             .collect();
-        let [a, b, c, d, e, f, g, h, i] = &mut imgs[..] else {
+        let [a, b, e, f, g, h, i] = &mut imgs[..] else {
             unreachable!()
         };
         let s = EnhanceScratch {
             inverted: a,
             dark: b,
-            transmission: c,
-            tmp: d,
             guided: GuidedScratch {
                 mean_i: e,
                 mean_p: f,

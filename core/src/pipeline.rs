@@ -194,10 +194,8 @@ pub struct ViewWorkspace<const W: usize, const H: usize> {
     pub raw_paths: PathSet,
     /// The refined paths that matching consumes.
     pub paths: PathSet,
-    /// With seven images of the vesselness workspace, the enhancement's scratch
-    /// ([`VesselnessWorkspace::enhance_scratch`]).
-    enhance_extra: [ImageF32<W, H>; 2],
-    /// Also, after the segmentation, three of the skeleton's four scratch images
+    /// Also the enhancement's scratch before the segmentation
+    /// ([`VesselnessWorkspace::enhance_scratch`]) and, after the segmentation, three of the skeleton's four scratch images
     /// ([`VesselnessWorkspace::skeleton_scratch`]).
     vesselness_ws: VesselnessWorkspace<W, H>,
     /// The fourth: the marks of the skeleton and then of its graph.
@@ -338,7 +336,7 @@ impl BiplaneReconstructor {
         clock: &C,
     ) -> Result<u64, PipelineError> {
         let t0 = clock.now_us();
-        let scratch = vw.vesselness_ws.enhance_scratch(&mut vw.enhance_extra);
+        let scratch = vw.vesselness_ws.enhance_scratch();
         enhance_in(&vw.equalized, &mut vw.enhanced, &params.enhance, scratch)
             .map_err(|e| PipelineError::Enhance(view, e))?;
         Ok(clock.now_us().saturating_sub(t0))

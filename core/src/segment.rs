@@ -192,24 +192,18 @@ impl<const W: usize, const H: usize> VesselnessWorkspace<W, H> {
     }
 
     /// The scratch of [`crate::enhance::enhance_in`] before a segmentation: seven of this
-    /// workspace's images (the segmentation writes them before it reads them) and `extra`.
-    pub fn enhance_scratch<'a>(
-        &'a mut self,
-        extra: &'a mut [ImageF32<W, H>; 2],
-    ) -> EnhanceScratch<'a, W, H> {
+    /// workspace's images (the segmentation writes them before it reads them).
+    pub fn enhance_scratch(&mut self) -> EnhanceScratch<'_, W, H> {
         let h = &mut self.hessian;
-        let [prod, tmp] = extra;
         EnhanceScratch {
             inverted: &mut self.response,
             dark: &mut self.input,
-            transmission: &mut h.tmp,
-            tmp: &mut h.smooth,
             guided: GuidedScratch {
                 mean_i: &mut h.shape,
                 mean_p: &mut h.strength,
                 corr: &mut h.inv_gain2,
-                prod,
-                tmp,
+                prod: &mut h.tmp,
+                tmp: &mut h.smooth,
             },
         }
     }

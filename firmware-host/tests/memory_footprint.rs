@@ -28,12 +28,7 @@ fn view_parts<const W: usize, const H: usize>() -> Vec<(&'static str, usize)> {
         ("graph (SkeletonGraph)", size_of::<SkeletonGraph>()),
         ("raw_paths (PathSet)", size_of::<PathSet>()),
         ("paths (PathSet)", size_of::<PathSet>()),
-        // With seven of the vesselness scratch's images, the enhancement's scratch.
-        (
-            "enhance scratch (2 f32 images)",
-            2 * size_of::<ImageF32<W, H>>(),
-        ),
-        // Also the field of view's and (7 images) the enhancement's scratch before the
+        // Also the field of view's and (7 images) all of the enhancement's scratch before the
         // segmentation, and (3 images) the skeleton's and its graph's after it.
         ("vesselness scratch", size_of::<VesselnessWorkspace<W, H>>()),
         // The skeleton's and its graph's fourth scratch image.
