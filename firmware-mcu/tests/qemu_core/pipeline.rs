@@ -1,7 +1,7 @@
 //! `core::pipeline` on the MCU: the whole biplane reconstruction of the scene's pair
 //! (equalisation, both views' 2D chains, matching, triangulation), checked against the curve it
 //! was drawn from. With the two-view workspace at 128×128, and with the compact workspace (views
-//! one after the other, about 6.6 MiB) at the pipeline's own 256×256 (docs/memory.md).
+//! one after the other, about 5.4 MiB) at the pipeline's own 256×256 (docs/memory.md).
 
 use crate::scenes;
 use core::hint::black_box;
