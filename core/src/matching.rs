@@ -35,9 +35,10 @@
 //!    grows little where its continuations do not attach in 3D). Vessels superposed in one view
 //!    share its points: an overlap pass offers every point of A again to the paths of B left
 //!    without a partner, where the epipolar line of each B point meets A only once, so that the
-//!    3D point is unique ([`MatchParams::reuse_overlaps`]); its mirror does the same for the
-//!    points of B and the paths of A (a junction seen late in view B), and the rounds then grow
-//!    the tree on from what they added ([`MatchParams::overlap_passes`]).
+//!    3D point is unique, and a share that explains only part of its B path stays only where the
+//!    rounds after it continue that path ([`MatchParams::reuse_overlaps`]); its mirror does the
+//!    same for the points of B and the paths of A (a junction seen late in view B), and the
+//!    rounds then grow the tree on from what they added ([`MatchParams::overlap_passes`]).
 //! 5. **Per-point refinement**: the B position is the intersection of A's epipolar line with B's
 //!    polyline; where a vessel runs nearly parallel to the epipolar lines (the intersection is
 //!    ill-conditioned) the position is interpolated along B by arc length between well-conditioned
@@ -136,11 +137,15 @@ pub struct MatchParams {
     /// unaffected).
     pub width_weight: f32,
     /// After the rounds, run an overlap pass (default `true`): every point of A is offered
-    /// again to the paths of B that found no partner, each new pair attaching to the tree in 3D
-    /// and aligning at least [`Self::seed_min_points`] points over [`Self::seed_min_coverage`]
-    /// of its B path. Vessels superposed in view A share its points, so each can find its own B
-    /// partner; a pair is kept only where, for [`Self::overlap_unique_share`] of its B points,
-    /// the epipolar line meets a single point of A (the 3D point is then unique).
+    /// again to the paths of B that found no partner, each new pair attaching to the tree in 3D,
+    /// aligning at least [`Self::seed_min_points`] points and scored by its coverage of B alone.
+    /// Vessels superposed in view A share its points, so each can find its own B partner; a pair
+    /// is kept only where, for [`Self::overlap_unique_share`] of its B points, the epipolar line
+    /// meets a single point of A (the 3D point is then unique). A pair that explains less than
+    /// [`Self::seed_min_coverage`] of its B path is kept only when the rounds after the pass
+    /// continue that B path with another pair (where a branch leaves its trunk on top of it in
+    /// A, the stretch of A between the two views' junctions is trunk and branch at once, and
+    /// links the trunk's continuation to the tree).
     pub reuse_overlaps: bool,
     /// Least share of a pair's B points with a unique 3D point for the overlap pass to keep
     /// the pair (default 0.9), and of its A points for the mirror pass.
@@ -424,6 +429,26 @@ impl Matches {
     pub fn all(&self) -> &[Correspondence] {
         &self.corr[..self.num_correspondences()]
     }
+
+    /// Removes pair `k` and its correspondences; the later pairs and their correspondences move
+    /// down, in order, and so do the per-correspondence values `x3` kept beside them. Returns
+    /// `false` (and changes nothing) when `k` is out of range.
+    pub(crate) fn remove_pair(&mut self, k: usize, x3: &mut [[f32; 3]]) -> bool {
+        let (np, nc) = (self.num_pairs(), self.num_correspondences());
+        if k >= np {
+            return false;
+        }
+        let (first, len) = (self.pairs[k].first as usize, self.pairs[k].len as usize);
+        self.corr.copy_within(first + len..nc, first);
+        x3.copy_within(first + len..nc, first);
+        self.pairs.copy_within(k + 1..np, k);
+        for p in &mut self.pairs[k..np - 1] {
+            p.first -= len as u32;
+        }
+        self.n_pairs -= 1;
+        self.n_corr -= len as u32;
+        true
+    }
 }
 
 /// What [`match_views`] did, for logs and evaluation.
@@ -670,4 +695,59 @@ fn finish_stats(a: &PathSet, b: &PathSet, out: &Matches, stats: &mut MatchStats)
 /// `true` for a path end that is a free vessel tip.
 fn is_tip(kind: NodeKind) -> bool {
     kind == NodeKind::Endpoint
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Three pairs of 2, 3 and 1 correspondences; each correspondence's `index_a` and `x3` hold
+    /// its pair and position, so moves show.
+    fn three_pairs(x3: &mut [[f32; 3]]) -> Box<Matches> {
+        let mut m = Box::new(Matches::new());
+        let mut n = 0;
+        for (k, len) in [2u32, 3, 1].into_iter().enumerate() {
+            m.pairs[k] = MatchedPair {
+                path_a: k as u16,
+                path_b: 10 + k as u16,
+                first: n,
+                len,
+                ..MatchedPair::default()
+            };
+            for q in 0..len {
+                m.corr[n as usize] = Correspondence {
+                    index_a: 100 * k as u32 + q,
+                    ..Correspondence::ZERO
+                };
+                x3[n as usize] = [k as f32, q as f32, 0.0];
+                n += 1;
+            }
+        }
+        m.n_pairs = 3;
+        m.n_corr = n;
+        m
+    }
+
+    #[test]
+    fn removing_a_pair_moves_the_later_ones_down_with_their_points() {
+        let mut x3 = [[0.0f32; 3]; 8];
+        let mut m = three_pairs(&mut x3);
+        assert!(m.remove_pair(1, &mut x3));
+        assert_eq!(m.num_pairs(), 2);
+        assert_eq!(m.num_correspondences(), 3);
+        assert_eq!(m.pairs()[1].path_a, 2);
+        assert_eq!(m.pairs()[1].first, 2);
+        let idx: Vec<u32> = m.all().iter().map(|c| c.index_a).collect();
+        assert_eq!(idx, [0, 1, 200]);
+        assert_eq!(m.correspondences(1)[0].index_a, 200);
+        assert_eq!(
+            &x3[..3],
+            &[[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [2.0, 0.0, 0.0]]
+        );
+        // The last pair, then out of range.
+        assert!(m.remove_pair(1, &mut x3));
+        assert_eq!(m.num_correspondences(), 2);
+        assert!(!m.remove_pair(1, &mut x3));
+        assert_eq!(m.num_pairs(), 1);
+    }
 }

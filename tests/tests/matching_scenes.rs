@@ -124,3 +124,18 @@ fn overlap_pass_matches_vessels_superposed_in_view_a() {
         assert!(with.mean_mm < 1.0, "{with:?}");
     }
 }
+
+/// Phantom seed 19: in view A the trunk's first branch leaves it on top of it, so A's skeleton
+/// junction lies about 24 px further along the trunk than B's. The stretch of A between the two
+/// junctions is trunk and branch at once; the branch's pair takes it, which left the trunk's
+/// continuation 27 px from any match in both views, unattached (measured: coverage 0.32). The
+/// overlap pass offers that stretch to B's unmatched trunk path, as a partial share that the
+/// rounds after it must continue along B (measured: 0.58, mean 0.47 mm).
+#[test]
+fn a_branch_superposed_on_its_trunk_in_one_view_keeps_the_trunk_attached() {
+    let c = case(Kind::Phantom, 19);
+    let acc = with_true_masks(&c, ReconstructorParams::default());
+    eprintln!("{acc:?}");
+    assert!(acc.coverage > 0.5, "{acc:?}");
+    assert!(acc.mean_mm < 0.6, "{acc:?}");
+}

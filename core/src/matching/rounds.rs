@@ -4,6 +4,17 @@ use super::{align, prepare, MatchError, MatchParams, MatchStats, MatchWorkspace,
 use crate::config::MAX_PATHS;
 use crate::paths::PathSet;
 
+/// Which view's points an overlap pass shares (see [`evaluate_dirty`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Share {
+    /// None: the rounds that grow the tree.
+    None,
+    /// View A's (the overlap pass).
+    A,
+    /// View B's (the mirror overlap pass).
+    B,
+}
+
 /// Re-evaluates the cached cost of every candidate pair whose paths changed.
 ///
 /// With `share_b` (the mirror overlap pass, where B's points are shared) a pair is scored by
@@ -14,7 +25,7 @@ pub(super) fn evaluate_dirty(
     b: &PathSet,
     params: &MatchParams,
     margin: f64,
-    share_b: bool,
+    share: Share,
     ws: &mut MatchWorkspace,
     stats: &mut MatchStats,
 ) {
@@ -56,15 +67,19 @@ pub(super) fn evaluate_dirty(
             ws.pair_deferred[i][j] = false;
             if let Some(r) = best {
                 let anchors = consistent_anchors(ws, i, j, r.reversed);
-                let coverage = if share_b {
-                    r.cov_a
-                } else {
-                    0.5 * (r.cov_a + r.cov_b)
+                // A partial share of A's points (less than `seed_min_coverage` of its B path)
+                // is provisional: its A path is explained already and the rest of its B path
+                // must be by a continuation (`Search::drop_unfinished_shares`), so it is scored
+                // by its B coverage alone.
+                let coverage = match share {
+                    Share::A if r.cov_b < params.seed_min_coverage => r.cov_b,
+                    Share::B => r.cov_a,
+                    _ => 0.5 * (r.cov_a + r.cov_b),
                 };
                 let cost = 1.0 - coverage - params.anchor_bonus * anchors as f32
                     + params.width_weight * width_mismatch(ws, r.a_range, r.b_range);
                 if r.matched >= params.min_match_points
-                    && (share_b || r.cov_a.max(r.cov_b) >= params.min_coverage)
+                    && (share != Share::None || r.cov_a.max(r.cov_b) >= params.min_coverage)
                 {
                     ws.pair_cost[i][j] = cost;
                     ws.pair_cov_min[i][j] = r.cov_a.min(r.cov_b);

@@ -9,6 +9,7 @@
 
 use super::rounds::{
     accept_cheapest, accept_round, cached_a_range, cached_b_range, evaluate_dirty, Ctx, PairCache,
+    Share,
 };
 use super::FORBIDDEN;
 use super::{align, prepare, MatchError, MatchParams, MatchStats, MatchWorkspace, Matches};
@@ -102,6 +103,7 @@ impl Search<'_> {
             }
             let before = out.num_pairs();
             self.overlap_pass(ws, out, stats)?;
+            let shared_a = before..out.num_pairs();
             self.mirror_pass(ws, out, stats)?;
             if out.num_pairs() == before {
                 break;
@@ -109,8 +111,51 @@ impl Search<'_> {
             // Continuations of what the overlap passes found attach to it now.
             self.restore_claims(ws, out);
             self.rounds(None, Pass::Continue, ws, out, stats)?;
+            if self.drop_unfinished_shares(shared_a, ws, out) {
+                self.restore_claims(ws, out);
+            }
         }
         Ok(())
+    }
+
+    /// A pair of the overlap pass that shares A's points but explains only part of its B path
+    /// (less than [`MatchParams::seed_min_coverage`] of its arc) is kept only where the rounds
+    /// after it continued that B path with another pair: a superposed stretch of A (a branch
+    /// that leaves the trunk on top of it) links the tree to the rest of a B path, which a lone
+    /// partial share does not. Returns whether a pair was dropped.
+    fn drop_unfinished_shares(
+        &self,
+        shared_a: core::ops::Range<usize>,
+        ws: &mut MatchWorkspace,
+        out: &mut Matches,
+    ) -> bool {
+        let mut dropped = false;
+        for k in shared_a.rev() {
+            let Some(p) = out.pair(k).copied() else {
+                continue;
+            };
+            let cs = out.correspondences(k);
+            let (Some(c0), Some(c1)) = (cs.first(), cs.last()) else {
+                continue;
+            };
+            let j = usize::from(p.path_b);
+            let rb = ws.view_b.range(j);
+            let total = ws.view_b.arc[rb.end - 1] - ws.view_b.arc[rb.start];
+            let span = (c1.s_b - c0.s_b).abs();
+            if total <= 0.0 || span >= self.params.seed_min_coverage * total {
+                continue;
+            }
+            let continued = out
+                .pairs()
+                .iter()
+                .enumerate()
+                .any(|(m, q)| m != k && q.path_b == p.path_b);
+            if !continued {
+                out.remove_pair(k, &mut ws.x3);
+                dropped = true;
+            }
+        }
+        dropped
     }
 
     /// Every point free, every candidate pair to be evaluated.
@@ -329,7 +374,11 @@ impl Search<'_> {
                 self.b,
                 params,
                 self.margin,
-                pass == Pass::ShareB,
+                match pass {
+                    Pass::ShareA => Share::A,
+                    Pass::ShareB => Share::B,
+                    _ => Share::None,
+                },
                 ws,
                 stats,
             );
@@ -360,7 +409,8 @@ impl Search<'_> {
             }
             if overlap {
                 // A shared stretch must be matched over a seed's length, where the 3D point is
-                // unique, to count; a shared stretch of A must also cover most of its B path.
+                // unique, to count. A stretch of A that covers only part of its B path stays
+                // only if the B path is continued later (`drop_unfinished_shares`).
                 for i in 0..na {
                     for j in 0..nb {
                         if !ws.pair_valid[i][j] {
@@ -368,8 +418,7 @@ impl Search<'_> {
                         }
                         let ok = usize::from(ws.pair_matched[i][j]) >= params.seed_min_points
                             && if pass == Pass::ShareA {
-                                ws.pair_cov_b[i][j] >= params.seed_min_coverage
-                                    && self.unique_share(ws, i, j) >= params.overlap_unique_share
+                                self.unique_share(ws, i, j) >= params.overlap_unique_share
                             } else {
                                 self.unique_share_a(ws, i, j) >= params.overlap_unique_share
                             };
