@@ -543,6 +543,9 @@ pub struct MatchWorkspace {
     pub(crate) unique_a: [u16; MAX_PATH_POINTS],
     /// Per point of A, the only path of B that its epipolar line meets (mirror overlap pass).
     pub(crate) unique_b: [u16; MAX_PATH_POINTS],
+    /// Per kept pair: accepted by the overlap pass as a partial share (less than
+    /// [`MatchParams::seed_min_coverage`] of its B path, by the evaluation that chose it).
+    pub(crate) partial_share: [bool; MAX_MATCHED_BRANCHES],
 }
 
 impl Default for MatchWorkspace {
@@ -582,6 +585,7 @@ impl MatchWorkspace {
             best: Matches::new(),
             unique_a: [0; MAX_PATH_POINTS],
             unique_b: [0; MAX_PATH_POINTS],
+            partial_share: [false; MAX_MATCHED_BRANCHES],
         }
     }
 }

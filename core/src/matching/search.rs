@@ -119,7 +119,8 @@ impl Search<'_> {
     }
 
     /// A pair of the overlap pass that shares A's points but explains only part of its B path
-    /// (less than [`MatchParams::seed_min_coverage`] of its arc) is kept only where the rounds
+    /// (less than [`MatchParams::seed_min_coverage`] of it by the evaluation that accepted it,
+    /// `MatchWorkspace::partial_share`) is kept only where the rounds
     /// after it continued that B path with another pair: a superposed stretch of A (a branch
     /// that leaves the trunk on top of it) links the tree to the rest of a B path, which a lone
     /// partial share does not. Returns whether a pair was dropped.
@@ -134,15 +135,7 @@ impl Search<'_> {
             let Some(p) = out.pair(k).copied() else {
                 continue;
             };
-            let cs = out.correspondences(k);
-            let (Some(c0), Some(c1)) = (cs.first(), cs.last()) else {
-                continue;
-            };
-            let j = usize::from(p.path_b);
-            let rb = ws.view_b.range(j);
-            let total = ws.view_b.arc[rb.end - 1] - ws.view_b.arc[rb.start];
-            let span = (c1.s_b - c0.s_b).abs();
-            if total <= 0.0 || span >= self.params.seed_min_coverage * total {
+            if !ws.partial_share[k] {
                 continue;
             }
             let continued = out
@@ -150,8 +143,9 @@ impl Search<'_> {
                 .iter()
                 .enumerate()
                 .any(|(m, q)| m != k && q.path_b == p.path_b);
-            if !continued {
-                out.remove_pair(k, &mut ws.x3);
+            if !continued && out.remove_pair(k, &mut ws.x3) {
+                let n = out.num_pairs();
+                ws.partial_share.copy_within(k + 1..=n, k);
                 dropped = true;
             }
         }
@@ -440,7 +434,14 @@ impl Search<'_> {
             ws.assign.solve().map_err(MatchError::Assignment)?;
             // Grow from what is matched; seeds only start the tree or a part that does not attach.
             let seeds = out.is_empty() && !overlap;
+            let kept_before = out.num_pairs();
             let (mut accepted, rejected) = accept_round(&ctx, seeds, ws, out, stats)?;
+            for k in kept_before..out.num_pairs() {
+                let p = out.pairs()[k];
+                let (i, j) = (usize::from(p.path_a), usize::from(p.path_b));
+                ws.partial_share[k] =
+                    pass == Pass::ShareA && ws.pair_cov_b[i][j] < params.seed_min_coverage;
+            }
             if accepted == 0 && rejected == 0 && !out.is_empty() && !overlap {
                 accepted = accept_round(&ctx, true, ws, out, stats)?.0;
             }
