@@ -167,6 +167,7 @@ def main():
     print(f"sim {len(sx)} views, held-out {len(hx)}, real train {len(rx)}, real val {len(vx)}",
           flush=True)
 
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     net = models.build(args.arch)
     if args.init:
         net.load_state_dict(torch.load(args.init))
@@ -211,6 +212,8 @@ def main():
             if step % 1000 == 0:
                 msg["dice_heldout"] = round(dice_of(net, hx, hy), 4)
                 msg["dice_real_val"] = round(dice_of(net, vx, vy), 4)
+                # A checkpoint at every check, so a long run that is stopped keeps its work.
+                torch.save(net.state_dict(), os.path.splitext(args.out)[0] + ".ckpt.pt")
             print(json.dumps(msg), flush=True)
             log.append(msg)
 
@@ -222,7 +225,6 @@ def main():
         final["dice_real_val"] = dice_of(net, vx, vy)
     print(json.dumps(final), flush=True)
     base = os.path.splitext(args.out)[0]
-    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     torch.save(net.state_dict(), base + ".pt")
     with open(base + ".train.json", "w") as f:
         json.dump({"final": final, "log": log, "args": vars(args)}, f, indent=1)
