@@ -24,6 +24,11 @@ use core::fmt;
 mod path;
 pub use path::GraphPath;
 
+#[path = "graph_chain.rs"]
+mod chain;
+use chain::ChainScratch;
+pub use chain::{CrossingParams, CrossingStats};
+
 /// Errors of the skeleton graph.
 #[non_exhaustive]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -89,6 +94,8 @@ pub struct SkeletonGraph {
     n_edges: u32,
     points: [[u16; 2]; MAX_GRAPH_POINTS],
     n_points: u32,
+    /// Scratch of [`SkeletonGraph::to_paths_through_crossings`].
+    chain: ChainScratch,
 }
 
 impl Default for SkeletonGraph {
@@ -111,6 +118,7 @@ impl SkeletonGraph {
             n_edges: 0,
             points: [[0; 2]; MAX_GRAPH_POINTS],
             n_points: 0,
+            chain: ChainScratch::new(),
         }
     }
 

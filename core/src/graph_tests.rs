@@ -411,3 +411,206 @@ fn building_in_the_skeleton_scratch_gives_the_same_graph() {
         }
     });
 }
+
+// Paths through crossings.
+
+/// The graph of `mask`'s skeleton and its paths through crossings with the default parameters.
+fn crossing_paths<const W: usize, const H: usize>(
+    mask: &Mask<W, H>,
+) -> (Box<SkeletonGraph>, Box<PathSet>, CrossingStats) {
+    let s = skeleton_of(mask);
+    let (mut g, st) = graph_of(&s);
+    st.unwrap();
+    let mut paths = Box::new(PathSet::new());
+    let stats = g
+        .to_paths_through_crossings(&CrossingParams::DEFAULT, &mut paths)
+        .unwrap();
+    (g, paths, stats)
+}
+
+fn tip_pair(paths: &PathSet, i: usize) -> [[f32; 2]; 2] {
+    let p = paths.path(i);
+    let mut t = [p[0], *p.last().unwrap()];
+    t.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    t
+}
+
+fn near(a: [f32; 2], b: (f32, f32), tol: f32) -> bool {
+    (a[0] - b.0).abs() <= tol && (a[1] - b.1).abs() <= tol
+}
+
+/// Each path runs between two tips, its points 8-adjacent (up to `max_jump` at a junction
+/// cluster), and its two tips are the ends of one of `vessels`; every vessel is one path.
+/// A vessel's two tips.
+type Vessel = ((f32, f32), (f32, f32));
+
+fn check_vessel_paths(paths: &PathSet, vessels: &[Vessel], max_jump: f32) {
+    assert_eq!(paths.num_paths(), vessels.len(), "one path per vessel");
+    let mut found = vec![false; vessels.len()];
+    for i in 0..paths.num_paths() {
+        assert_eq!(
+            paths.ends(i),
+            [NodeKind::Endpoint, NodeKind::Endpoint],
+            "path {i}"
+        );
+        let [a, b] = tip_pair(paths, i);
+        let k = vessels
+            .iter()
+            .position(|&(u, v)| {
+                (near(a, u, 3.0) && near(b, v, 3.0)) || (near(a, v, 3.0) && near(b, u, 3.0))
+            })
+            .unwrap_or_else(|| panic!("path {i} from {a:?} to {b:?} joins two vessels"));
+        assert!(!found[k], "vessel {k} twice");
+        found[k] = true;
+        for w in paths.path(i).windows(2) {
+            let d = (w[0][0] - w[1][0]).abs().max((w[0][1] - w[1][1]).abs());
+            assert!(d > 0.0 && d <= max_jump, "path {i} steps {w:?}");
+        }
+    }
+}
+
+#[test]
+fn a_right_angle_crossing_gives_one_path_per_vessel() {
+    let mut m = Box::new(Mask::<64, 64>::filled(false));
+    line(&mut m, (32, 4), (32, 60));
+    line(&mut m, (4, 30), (60, 30));
+    let (g, paths, stats) = crossing_paths(&m);
+    assert_eq!(g.num_edges(), 4, "cut at the crossing");
+    assert_eq!((stats.crossings, stats.bridged, stats.paths), (1, 0, 2));
+    check_vessel_paths(
+        &paths,
+        &[((32.0, 4.0), (32.0, 60.0)), ((4.0, 30.0), (60.0, 30.0))],
+        1.0,
+    );
+}
+
+#[test]
+fn a_crossing_of_wide_vessels_runs_both_paths_along_the_bridge() {
+    // Two vessels 6 px wide crossing at 57 degrees: the skeleton meets in two junctions joined
+    // by a bridge.
+    let mut m = Box::new(Mask::<96, 64>::filled(false));
+    let (a0, a1) = ((4.0, 8.0), (92.0, 56.0));
+    let (b0, b1) = ((4.0, 56.0), (92.0, 8.0));
+    capsule(&mut m, a0, a1, 3.0);
+    capsule(&mut m, b0, b1, 3.0);
+    let (g, paths, stats) = crossing_paths(&m);
+    assert_eq!(g.num_edges(), 5, "two junctions and a bridge");
+    assert_eq!((stats.crossings, stats.bridged, stats.paths), (0, 1, 2));
+    check_vessel_paths(&paths, &[(a0, a1), (b0, b1)], 2.0);
+}
+
+#[test]
+fn bifurcations_stay_path_ends() {
+    // A Y, and a trunk with two branches close together on one side: no crossing.
+    let mut y = Box::new(Mask::<48, 48>::filled(false));
+    line(&mut y, (20, 44), (20, 20));
+    line(&mut y, (20, 20), (5, 5));
+    line(&mut y, (20, 20), (35, 5));
+    let mut comb = Box::new(Mask::<64, 64>::filled(false));
+    line(&mut comb, (4, 40), (60, 40));
+    line(&mut comb, (28, 40), (10, 10));
+    line(&mut comb, (34, 40), (52, 10));
+    let (g, paths, stats) = crossing_paths(&y);
+    assert_eq!((stats.crossings, stats.bridged), (0, 0));
+    assert_eq!(paths.num_paths(), g.num_edges());
+    let (g, paths, stats) = crossing_paths(&comb);
+    assert_eq!(
+        (stats.crossings, stats.bridged),
+        (0, 0),
+        "two branches on one side"
+    );
+    assert_eq!(paths.num_paths(), g.num_edges());
+    // A trifurcation: the middle branch continues the trunk, the outer two do not pair.
+    let mut tri = Box::new(Mask::<64, 64>::filled(false));
+    line(&mut tri, (32, 60), (32, 30));
+    line(&mut tri, (32, 30), (32, 4));
+    line(&mut tri, (32, 30), (8, 10));
+    line(&mut tri, (32, 30), (56, 10));
+    let (g, paths, stats) = crossing_paths(&tri);
+    assert_eq!(g.num_edges(), 4);
+    assert_eq!(stats.crossings, 0, "the outer branches turn too far");
+    assert_eq!(paths.num_paths(), 4);
+}
+
+#[test]
+fn disabled_crossings_give_one_path_per_edge_and_stale_scratch_changes_nothing() {
+    let mut m = Box::new(Mask::<64, 64>::filled(false));
+    line(&mut m, (32, 4), (32, 60));
+    line(&mut m, (4, 30), (60, 30));
+    line(&mut m, (10, 50), (50, 10));
+    let s = skeleton_of(&m);
+    let (mut g, st) = graph_of(&s);
+    st.unwrap();
+    let mut want = Box::new(PathSet::new());
+    g.to_paths(&mut want).unwrap();
+    let mut got = Box::new(PathSet::new());
+    let off = CrossingParams {
+        enabled: false,
+        ..CrossingParams::DEFAULT
+    };
+    let st = g.to_paths_through_crossings(&off, &mut got).unwrap();
+    assert_eq!(st.paths, want.num_paths());
+    assert_eq!(got.all_points(), want.all_points());
+    // The same call twice, and after another graph used the scratch: the same paths.
+    let mut first = Box::new(PathSet::new());
+    g.to_paths_through_crossings(&CrossingParams::DEFAULT, &mut first)
+        .unwrap();
+    let mut other = Box::new(Mask::<64, 64>::filled(false));
+    line(&mut other, (5, 5), (60, 60));
+    line(&mut other, (5, 60), (60, 5));
+    let (mut g2, _) = graph_of(&skeleton_of(&other));
+    g2.to_paths_through_crossings(&CrossingParams::DEFAULT, &mut got)
+        .unwrap();
+    std::mem::swap(&mut g2, &mut g);
+    let mut again = Box::new(PathSet::new());
+    g2.to_paths_through_crossings(&CrossingParams::DEFAULT, &mut again)
+        .unwrap();
+    assert_eq!(again.all_points(), first.all_points());
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(96))]
+
+    /// On any skeleton, the paths through crossings cover every edge's points, are no more than
+    /// the edges, step between neighbours (or across a junction cluster), and end at nodes of
+    /// the kinds they carry.
+    #[test]
+    fn paths_through_crossings_cover_the_edges(bits in proptest::collection::vec(any::<u8>(), 32 * 32), density in 10u8..250) {
+        let m = random_mask(&bits, density);
+        let s = skeleton_of(&m);
+        let (mut g, st) = graph_of(&s);
+        st.unwrap();
+        let mut paths = Box::new(PathSet::new());
+        let Ok(stats) = g.to_paths_through_crossings(&CrossingParams::DEFAULT, &mut paths) else {
+            return Ok(());
+        };
+        prop_assert!(stats.paths <= g.num_edges());
+        // Each crossing joins two pairs of edges, a bridge is no path of its own, and a closed
+        // chain of joined edges is one path.
+        let joined = g.num_edges() - stats.bridged - 2 * (stats.crossings + stats.bridged);
+        prop_assert!(stats.paths >= joined, "{:?}", stats);
+        let jump = f32::from(max_cluster_extent(&s).max(1)) + 1.0;
+        let pts = paths.all_points();
+        for e in 0..g.num_edges() {
+            for p in g.edge_points(e) {
+                let q = [f32::from(p[0]), f32::from(p[1])];
+                prop_assert!(pts.contains(&q), "edge {} point {:?} on no path", e, p);
+            }
+        }
+        for i in 0..paths.num_paths() {
+            let p = paths.path(i);
+            for w in p.windows(2) {
+                let d = (w[0][0] - w[1][0]).abs().max((w[0][1] - w[1][1]).abs());
+                prop_assert!(d <= jump, "path {} jumps {:?}", i, w);
+            }
+            for (end, q) in [(0, p[0]), (1, *p.last().unwrap())] {
+                let kind = paths.ends(i)[end];
+                let at_node = (0..g.num_nodes()).any(|n| {
+                    let np = g.node_pos(n).unwrap();
+                    g.node_kind(n) == kind && [f32::from(np[0]), f32::from(np[1])] == q
+                });
+                prop_assert!(at_node || kind == NodeKind::Other, "path {} end {} at {:?}", i, end, q);
+            }
+        }
+    }
+}

@@ -16,7 +16,7 @@ use crate::clock::Clock;
 use crate::enhance::{enhance_in, EnhanceError, EnhanceParams};
 use crate::equalize::{EqualizeError, EqualizeWorkspace, MidwayParams, MidwayState};
 use crate::geometry::BiplaneGeometry;
-use crate::graph::{build_in, GraphError, SkeletonGraph};
+use crate::graph::{build_in, CrossingParams, GraphError, SkeletonGraph};
 use crate::image::{Image, ImageF32, Mask};
 use crate::matching::{match_views, MatchError, MatchParams, MatchStats, MatchWorkspace, Matches};
 use crate::paths::{PathError, PathSet};
@@ -104,6 +104,8 @@ pub struct ReconstructorParams {
     pub fov: FovParams,
     /// Thinning, pruning and small-component removal.
     pub skeleton: SkeletonParams,
+    /// Paths continued through vessel crossings (one path per vessel, not per graph edge).
+    pub crossings: CrossingParams,
     /// Sub-pixel refinement of the paths.
     pub refine: RefineParams,
     /// Matching between the views.
@@ -397,7 +399,7 @@ impl BiplaneReconstructor {
         let t3 = clock.now_us();
         build_in(vw.skeleton, vw.graph, scratch).map_err(|e| PipelineError::Graph(view, e))?;
         vw.graph
-            .to_paths(vw.raw_paths)
+            .to_paths_through_crossings(&params.crossings, vw.raw_paths)
             .map_err(|e| PipelineError::Paths(view, e))?;
         let t4 = clock.now_us();
         refine_paths(

@@ -50,15 +50,17 @@ fn with_true_masks(c: &Case, params: ReconstructorParams) -> Accuracy {
     accuracy(&recon, &truth(c), &[], 1.0)
 }
 
-/// Coronary seed 4 without the width cue: the tree grown from the confident seeds alone stays
-/// small and partly wrong (measured: coverage 27%, mean 3.0 mm); a search from another seed
-/// hypothesis explains more of both views (50%, 0.76 mm).
+/// Coronary seed 4 without the width cue and with one path per graph edge: the tree grown from
+/// the confident seeds alone stays small and partly wrong (measured: coverage 27%, mean 3.0 mm);
+/// a search from another seed hypothesis explains more of both views (50%, 0.76 mm). (With the
+/// paths continued through crossings the single search already reaches 40%, 2.2 mm.)
 #[test]
 fn seed_hypotheses_recover_from_a_wrong_first_seed() {
     let c = case(Kind::Coronary, 4);
     let mut single = ReconstructorParams::default();
     single.matching.seed_hypotheses = 0;
     single.matching.width_weight = 0.0;
+    single.crossings.enabled = false;
     let one = with_true_masks(&c, single);
     let mut several = single;
     several.matching.seed_hypotheses = 4;

@@ -11,7 +11,7 @@
 use vesselnav_core::assignment::AssignmentWorkspace;
 use vesselnav_core::components::{self, ComponentsWorkspace};
 use vesselnav_core::epipolar;
-use vesselnav_core::graph::{self, GraphPath, GraphWorkspace, SkeletonGraph};
+use vesselnav_core::graph::{self, CrossingParams, GraphPath, GraphWorkspace, SkeletonGraph};
 use vesselnav_core::image::{ImageF32, Mask};
 use vesselnav_core::paths::{NodeKind, PathSet};
 use vesselnav_core::shape_context::{self, ShapeContextParams, ShapeContexts};
@@ -421,4 +421,15 @@ fn zero_alloc_graph_to_paths() {
     assert_no_alloc("SkeletonGraph::to_paths", || g.to_paths(&mut paths)).unwrap();
     assert_eq!(paths.num_paths(), g.num_edges());
     assert_eq!(paths.num_points(), g.num_points());
+}
+
+#[test]
+fn zero_alloc_graph_to_paths_through_crossings() {
+    let mut g = vessel_graph();
+    let mut paths = boxed_zeroed::<PathSet>();
+    let st = assert_no_alloc("SkeletonGraph::to_paths_through_crossings", || {
+        g.to_paths_through_crossings(&CrossingParams::DEFAULT, &mut paths)
+    })
+    .unwrap();
+    assert!(st.paths >= 1 && st.paths <= g.num_edges(), "{st:?}");
 }

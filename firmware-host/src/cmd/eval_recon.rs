@@ -44,6 +44,10 @@ pub struct Args {
     /// default, `MatchParams::seed_hypotheses`; 0 grows from the confident seeds alone).
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(0..=8))]
     pub seed_hypotheses: Option<u8>,
+    /// Override whether paths continue through vessel crossings (`false`: one path per skeleton
+    /// graph edge; default: the core's default, `CrossingParams::enabled`).
+    #[arg(long, value_name = "BOOL")]
+    pub crossings: Option<bool>,
     /// Segmenter of both views (default: vesselness, so that the figures do not depend on
     /// whether ONNX Runtime is installed; `reconstruct` uses the network when it is).
     #[arg(long, value_enum, default_value_t = SegmenterChoice::Vesselness)]
@@ -376,6 +380,9 @@ pub fn run(args: &Args) -> CliResult {
     }
     if let Some(n) = args.seed_hypotheses {
         params.matching.seed_hypotheses = usize::from(n);
+    }
+    if let Some(c) = args.crossings {
+        params.crossings.enabled = c;
     }
     let mut rec = HostReconstructor::new(params, args.threads == 2);
     rec.nets = nets_for(Some(args.segmenter), args.model.as_deref())?;

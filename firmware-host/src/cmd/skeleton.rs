@@ -8,8 +8,8 @@
 //!   one-pixel lines between the mapped pixel centres);
 //! - `overlay.png`: the view (or the mask) in gray, enlarged, with every graph edge in its own
 //!   colour, end points green, junctions red and loop anchors blue;
-//! - `paths.csv`: `path,index,u,v,start_kind,end_kind`, one row per edge point in input pixels
-//!   (the paths matching consumes).
+//! - `paths.csv`: `path,index,u,v,start_kind,end_kind`, one row per path point in input pixels
+//!   (the paths matching consumes: the graph edges, joined through vessel crossings).
 
 use crate::cmd::segment::Chain2d;
 use crate::error::{cli_err, CliResult};
@@ -17,7 +17,9 @@ use crate::imageio::{mask_to_size, read_pipeline_mask, write_png_rgb, write_png_
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use vesselnav_core::config::{PIPELINE_HEIGHT as PH, PIPELINE_WIDTH as PW};
-use vesselnav_core::graph::{build, GraphStats, GraphWorkspace, SkeletonGraph};
+use vesselnav_core::graph::{
+    build, CrossingParams, CrossingStats, GraphStats, GraphWorkspace, SkeletonGraph,
+};
 use vesselnav_core::image::Mask;
 use vesselnav_core::paths::{NodeKind, PathSet};
 use vesselnav_core::skeleton::{skeletonize, SkeletonParams, SkeletonStats, SkeletonWorkspace};
@@ -57,12 +59,14 @@ pub struct ViewSkeleton {
     pub skeleton: Box<Mask<PW, PH>>,
     /// The skeleton graph.
     pub graph: Box<SkeletonGraph>,
-    /// One path per graph edge.
+    /// The paths matching gets: one per graph edge, joined through vessel crossings.
     pub paths: Box<PathSet>,
     /// What skeletonization did.
     pub skeleton_stats: SkeletonStats,
     /// What the graph holds.
     pub graph_stats: GraphStats,
+    /// The crossings the paths run through.
+    pub crossing_stats: CrossingStats,
 }
 
 /// Skeletonizes `mask` and builds its graph and paths.
@@ -76,8 +80,8 @@ pub fn skeleton_of(mask: Box<Mask<PW, PH>>, params: &SkeletonParams) -> CliResul
     let graph_stats = build(&skeleton, &mut graph, &mut gws)
         .map_err(|e| cli_err(format!("skeleton graph: {e}")))?;
     let mut paths = Box::new(PathSet::new());
-    graph
-        .to_paths(&mut paths)
+    let crossing_stats = graph
+        .to_paths_through_crossings(&CrossingParams::DEFAULT, &mut paths)
         .map_err(|e| cli_err(format!("skeleton paths: {e}")))?;
     Ok(ViewSkeleton {
         mask,
@@ -86,6 +90,7 @@ pub fn skeleton_of(mask: Box<Mask<PW, PH>>, params: &SkeletonParams) -> CliResul
         paths,
         skeleton_stats,
         graph_stats,
+        crossing_stats,
     })
 }
 
@@ -235,7 +240,13 @@ pub fn run(args: &Args) -> CliResult {
     let mut csv = String::from("path,index,u,v,start_kind,end_kind\n");
     for e in 0..v.paths.num_paths() {
         let [a, b] = v.paths.ends(e);
-        let pts = v.graph.edge_points(e);
+        // Path points are the skeleton's integer pixels (before refinement).
+        let pts: Vec<[u16; 2]> = v
+            .paths
+            .path(e)
+            .iter()
+            .map(|p| [p[0] as u16, p[1] as u16])
+            .collect();
         for (i, &p) in pts.iter().enumerate() {
             let q = to_input(p, w, h);
             let _ = writeln!(
@@ -276,10 +287,11 @@ pub fn run(args: &Args) -> CliResult {
     let rgb = overlay(&v, &gray, &mask_in, (w, h), scale);
     write_png_rgb(&args.out.join("overlay.png"), w * scale, h * scale, &rgb)?;
 
-    let (s, g) = (v.skeleton_stats, v.graph_stats);
+    let (s, g, c) = (v.skeleton_stats, v.graph_stats, v.crossing_stats);
     println!(
         "{}: skeleton {} px (thinning {} iterations{}, {} spurs pruned in {} rounds{}, {} short pieces \
-         removed, {} holes filled); graph {} end points, {} junctions, {} loops, {} edges",
+         removed, {} holes filled); graph {} end points, {} junctions, {} loops, {} edges; {} paths \
+         through {} crossings",
         args.out.display(),
         s.pixels,
         s.thin_iterations,
@@ -292,7 +304,9 @@ pub fn run(args: &Args) -> CliResult {
         g.endpoints,
         g.junctions,
         g.loops,
-        g.edges
+        g.edges,
+        c.paths,
+        c.crossings + c.bridged
     );
     if g.edges == 0 {
         println!("no vessel skeleton found");
