@@ -49,8 +49,9 @@ fn bundled_model_segments_held_out_views() {
     assert!(mean >= FLOOR_DICE, "Dice per view {all:?}");
 }
 
-/// Mean Dice floor of the four held-out views above (measured higher, see models/MODEL.md).
-const FLOOR_DICE: f64 = 0.80;
+/// Mean Dice floor of the four held-out views above (measured with the bundled model: 0.973;
+/// phantom 0.991 and 0.990, coronary 0.951 and 0.960).
+const FLOOR_DICE: f64 = 0.93;
 
 #[test]
 fn same_mask_run_to_run_and_between_chains() {
