@@ -241,6 +241,11 @@ impl SkeletonGraph {
             }) {
                 continue;
             }
+            // An edge from one junction to the other beside the bridge would be linked to
+            // itself: a loop, not a crossing.
+            if op.iter().any(|&x| oq.iter().any(|&y| x / 2 == y / 2)) {
+                continue;
+            }
             let (pp, pq) = (self.node_pos[np], self.node_pos[nq]);
             let t = [
                 f32::from(pq[0]) - f32::from(pp[0]),

@@ -614,3 +614,39 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn an_edge_beside_the_bridge_is_no_crossing() {
+    // Two junctions on a vessel joined by a short bridge and by an arc above it that leaves each
+    // junction away from the other: a loop on the vessel. With loose angles the arc's two ends
+    // would pair across the bridge with the vessel's, linking the arc to itself and losing the
+    // bridge's points; it must stay uncrossed.
+    let mut m = Box::new(Mask::<64, 64>::filled(false));
+    line(&mut m, (4, 40), (60, 40));
+    line(&mut m, (34, 40), (38, 34));
+    line(&mut m, (38, 34), (44, 12));
+    line(&mut m, (44, 12), (20, 12));
+    line(&mut m, (20, 12), (26, 34));
+    line(&mut m, (26, 34), (30, 40));
+    let s = skeleton_of(&m);
+    let (mut g, st) = graph_of(&s);
+    st.unwrap();
+    assert_eq!(g.num_edges(), 4, "trunk ends, bridge and arc");
+    let loose = CrossingParams {
+        max_turn_deg: 70.0,
+        min_margin: 0.0,
+        ..CrossingParams::DEFAULT
+    };
+    let mut paths = Box::new(PathSet::new());
+    let stats = g.to_paths_through_crossings(&loose, &mut paths).unwrap();
+    assert_eq!(stats.bridged, 0, "{stats:?}");
+    let pts = paths.all_points();
+    for e in 0..g.num_edges() {
+        for p in g.edge_points(e) {
+            assert!(
+                pts.contains(&[f32::from(p[0]), f32::from(p[1])]),
+                "edge {e}"
+            );
+        }
+    }
+}
