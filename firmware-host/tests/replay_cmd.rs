@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 use vesselnav_firmware_host::centerline::read_csv;
+use vesselnav_firmware_host::cmd::reconstruct::SegmenterChoice;
 use vesselnav_firmware_host::cmd::replay::{run, Args};
 use vesselnav_firmware_host::replay::{read_events, PAIR_LATENCY_HEADER};
 use vesselnav_hal_sim::phantom::case::CaseParams;
@@ -23,6 +24,8 @@ fn args(rec: &Path, out: &Path, seed: u64) -> Args {
         faults: "drop=0.2,desync=0.2,corrupt=0.1".into(),
         seed,
         threads: 2,
+        segmenter: SegmenterChoice::Vesselness,
+        model: None,
     }
 }
 
@@ -88,4 +91,34 @@ fn a_simulated_recording_replays_into_centerlines_and_a_report() {
             std::fs::read(again.join(&name)).ok()
         );
     }
+}
+
+/// `--segmenter net` runs the loop on the bundled network: every pair of a clean recording gives a
+/// centerline; a missing model is one error naming it.
+#[test]
+fn the_loop_runs_on_the_network_too() {
+    let rec_dir = tmp("replay_net_rec");
+    let seq = SequenceParams {
+        frames: 3,
+        heart_rate_bpm: 0.0,
+        ..SequenceParams::default()
+    };
+    write_recording(&CaseParams::new(Kind::Phantom, 2, 256), &seq, &rec_dir).unwrap();
+    let out = tmp("replay_net_out");
+    let mut a = args(&rec_dir, &out, 0);
+    a.faults = String::new();
+    a.segmenter = SegmenterChoice::Net;
+    run(&a).unwrap_or_else(|e| panic!("{e}"));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["ok"].as_u64(), Some(3), "{report}");
+    for k in 0..3 {
+        assert!(
+            out.join(format!("centerline_{k:04}.csv")).exists(),
+            "frame {k}"
+        );
+    }
+    a.model = Some(rec_dir.join("missing.onnx"));
+    let e = run(&a).unwrap_err().to_string();
+    assert!(e.contains("missing.onnx") && !e.contains('\n'), "{e}");
 }

@@ -3,7 +3,9 @@
 //! outcome counts and latencies (see [`crate::replay`]).
 
 use crate::centerline::Branch;
-use crate::cmd::reconstruct::{branches, params_for, to_centerline, Method};
+use crate::cmd::reconstruct::{
+    branches, nets_for, params_for, to_centerline, Method, SegmenterChoice,
+};
 use crate::error::{cli_err, CliResult};
 use crate::recon::{Frame, HostReconstructor, RunReport};
 use crate::replay::{parse_faults, replay, Options, Reconstruct};
@@ -77,6 +79,13 @@ pub struct Args {
     /// Threads for the two views' 2D chains (1 or 2); the centerlines are the same either way.
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(1..=2))]
     pub threads: u8,
+    /// Segmenter of the two views: model-free vesselness (the default, which docs/timing.md and
+    /// the soak measure) or the network (`reconstruct`'s default; a missing runtime is an error).
+    #[arg(long, value_enum, default_value_t = SegmenterChoice::Vesselness)]
+    pub segmenter: SegmenterChoice,
+    /// ONNX model for `--segmenter net` (default: the bundled one, see models/MODEL.md).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
 }
 
 /// Runs `replay`.
@@ -96,6 +105,7 @@ pub fn run(args: &Args) -> CliResult {
     };
     let geometry = rec.calibration().to_geometry().map_err(cli_err)?;
     let mut recon = HostRecon::with_threads(geometry, args.threads);
+    recon.rec.nets = nets_for(Some(args.segmenter), args.model.as_deref())?;
     let r = replay::<_, W, H>(&rec, &args.out, &opts, &mut recon)?;
     println!(
         "{} frames: {} ok, {} dropped, {} desync, {} corrupt, {} late, {} duplicated, {} errors; \
