@@ -312,21 +312,13 @@ impl BiplaneReconstructor {
             outside,
         );
         let enhance_us = Self::enhance_view(&self.params, view, vw, clock)?;
-        let (mut parts, vesselness_ws, mark) = split(vw);
-        let mut seg = VesselnessSegmenter {
-            params: self.params.vesselness,
-            ws: &mut *vesselness_ws,
-        };
-        let segment_us = Self::segment_view(view, &mut parts, &mut seg, clock)?;
-        let mut scratch = vesselness_ws.skeleton_scratch(mark);
-        Self::finish_view(
-            &self.params,
-            view,
-            &mut parts,
-            &mut scratch,
-            clock,
-            [enhance_us, segment_us],
-        )
+        Self::segment_and_finish(&self.params, view, vw, clock, enhance_us, |parts, ws| {
+            let mut seg = VesselnessSegmenter {
+                params: self.params.vesselness,
+                ws,
+            };
+            Self::segment_view(view, parts, &mut seg, clock)
+        })
     }
 
     /// Inversion and de-haze of the view's `equalized` image into `enhanced`, in scratch that the
@@ -353,11 +345,30 @@ impl BiplaneReconstructor {
         clock: &C,
     ) -> Result<(ViewTimings, ViewSummary), PipelineError> {
         let enhance_us = Self::enhance_view(&self.params, view, vw, clock)?;
+        Self::segment_and_finish(&self.params, view, vw, clock, enhance_us, |parts, _| {
+            Self::segment_view(view, parts, segmenter, clock)
+        })
+    }
+
+    /// The segmentation (`segment`, given the view's parts and the vesselness workspace, which
+    /// it may use as its own; returns its microseconds), then the stages after it in the
+    /// skeleton scratch that the vesselness workspace lends once the segmentation is done.
+    fn segment_and_finish<const W: usize, const H: usize, C: Clock>(
+        params: &ReconstructorParams,
+        view: View,
+        vw: &mut ViewWorkspace<W, H>,
+        clock: &C,
+        enhance_us: u64,
+        segment: impl FnOnce(
+            &mut ViewParts<'_, W, H>,
+            &mut VesselnessWorkspace<W, H>,
+        ) -> Result<u64, PipelineError>,
+    ) -> Result<(ViewTimings, ViewSummary), PipelineError> {
         let (mut parts, vesselness_ws, mark) = split(vw);
-        let segment_us = Self::segment_view(view, &mut parts, segmenter, clock)?;
+        let segment_us = segment(&mut parts, vesselness_ws)?;
         let mut scratch = vesselness_ws.skeleton_scratch(mark);
         Self::finish_view(
-            &self.params,
+            params,
             view,
             &mut parts,
             &mut scratch,
