@@ -10,7 +10,7 @@
 //! a bridge's two paths both run along it. Junctions that are no crossing (bifurcations, where
 //! the two outer edges of a bridge's end leave on the same side) stay path ends, as do tips.
 //!
-//! Work: two passes over the edges and one over the nodes, plus at most one walk along each
+//! Work: two passes over the edges and one over the nodes, plus at most three walks along each
 //! edge; scratch of fixed size in the graph ([`MAX_GRAPH_EDGES`], [`MAX_GRAPH_NODES`]).
 
 use super::SkeletonGraph;
@@ -311,13 +311,15 @@ impl SkeletonGraph {
                 head = y ^ 1;
             }
             let start_kind = self.node_kind(self.end_node(head));
-            // The chain's last edge end, without writing anything yet.
+            // The chain's last edge end, marking its edges on the way.
+            self.chain.used[usize::from(head / 2)] = true;
             let mut tail = head ^ 1;
             for _ in 0..ne {
                 let y = self.chain.link[usize::from(tail)];
                 if y == NONE || usize::from(y / 2) == usize::from(head / 2) {
                     break;
                 }
+                self.chain.used[usize::from(y / 2)] = true;
                 tail = y ^ 1;
             }
             let end_kind = self.node_kind(self.end_node(tail));
@@ -336,15 +338,6 @@ impl SkeletonGraph {
                 start_kind,
                 end_kind,
             )?;
-            // Mark the chain's edges.
-            let mut x = head;
-            for _ in 0..ne {
-                self.chain.used[usize::from(x / 2)] = true;
-                if x ^ 1 == tail {
-                    break;
-                }
-                x = self.chain.link[usize::from(x ^ 1)];
-            }
         }
         Ok(CrossingStats {
             crossings,
