@@ -117,6 +117,14 @@ pub struct VesselnessParams {
     /// 0.1 a smooth ramp reconstructs to a centerline (`tests/tests/pipeline.rs`): the floor stays
     /// until a test tells the two apart.
     pub min_peak_response: f32,
+    /// Floor of the lower hysteresis threshold, on the response normalised to the view's
+    /// strongest ridge: a vessel pixel answers with at least this fraction of it. Otsu's lower
+    /// threshold follows the response's histogram; in a view with few vessels and a large region
+    /// of amplified noise (a dense region behind the de-haze before the contrast arrives) it falls
+    /// to 0.04-0.07, and hysteresis then joins the noise around the few strong ridges into a maze
+    /// of false paths (47-100 paths where the view shows one catheter). Where vessels fill the
+    /// view it is 0.13-0.19, above the floor. Default 0.1 (0: Otsu's alone).
+    pub min_low_threshold: f32,
     /// Widening of the thresholded mask to the vessels' edges at half maximum (thresholded
     /// vesselness stops inside the edges of wide vessels); `grow_px` 0 turns it off.
     pub edges: EdgeParams,
@@ -137,6 +145,7 @@ impl VesselnessParams {
             fov_margin_px: 4,
             max_vessel_fraction: 0.25,
             min_peak_response: 0.3,
+            min_low_threshold: 0.1,
             edges: EdgeParams::new(),
         }
     }
@@ -280,6 +289,7 @@ impl<const W: usize, const H: usize> Segmenter<W, H> for VesselnessSegmenter<'_,
         if p.classes < 2
             || p.classes > MAX_OTSU_CLASSES
             || !(p.max_vessel_fraction > 0.0)
+            || !(0.0..1.0).contains(&p.min_low_threshold)
             || !p.edges.valid::<W, H>()
         {
             return Err(SegmentError::BadParams);
@@ -363,7 +373,8 @@ impl<const W: usize, const H: usize> Segmenter<W, H> for VesselnessSegmenter<'_,
             ) => return Ok(()),
             Err(_) => return Err(SegmentError::BadParams),
         }
-        let (low, high) = (thr[0], thr[nt - 1]);
+        let high = thr[nt - 1];
+        let low = thr[0].max(p.min_low_threshold).min(high);
         hysteresis(&ws.response, low, high, &mut ws.hyst, mask);
         let mut inside = 0usize;
         for (m, &ex) in mask.as_mut_slice().iter_mut().zip(ws.excluded.as_slice()) {

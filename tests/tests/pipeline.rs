@@ -233,3 +233,43 @@ fn zero_alloc_pipeline_scene() {
     );
     assert!(mean < 0.3, "mean distance {mean} mm");
 }
+
+/// Before the contrast arrives, view B of the coronary case with seed 1 shows the catheter over a
+/// dense region whose noise the de-haze amplifies. Otsu's lower threshold falls to 0.07 there and,
+/// without the floor on it (`VesselnessParams::min_low_threshold`), hysteresis joins the noise
+/// around the catheter into a maze of 47 false paths, which matching then has to try.
+#[test]
+fn amplified_noise_before_the_contrast_is_not_joined_into_paths() {
+    use vesselnav_hal_sim::phantom::sequence::{write_recording, SequenceParams};
+    let dir = std::env::temp_dir().join(format!("vesselnav-precontrast-{}", std::process::id()));
+    let seq = SequenceParams {
+        frames: 1,
+        // The front's position at frame 0 of a 1000-frame recording (`vesselnav simulate
+        // --frames 1000`): no vessel is filled yet.
+        fill_frames: 500.0,
+        ..SequenceParams::default()
+    };
+    let recording = write_recording(&CaseParams::new(Kind::Coronary, 1, W), &seq, &dir)
+        .expect("simulated recording");
+    let (mut a, mut b) = (
+        boxed_zeroed::<Image<u16, W, H>>(),
+        boxed_zeroed::<Image<u16, W, H>>(),
+    );
+    recording.load_frame(0, &mut a, &mut b).expect("frame 0");
+    let g = recording.calibration().to_geometry().expect("geometry");
+    std::fs::remove_dir_all(&dir).ok();
+    let paths_b = |floor: f32| {
+        let mut rec = BiplaneReconstructor::default();
+        rec.params.vesselness.min_low_threshold = floor;
+        let mut ws = boxed_zeroed::<ReconstructorWorkspace<W, H>>();
+        let mut out = boxed_zeroed::<Reconstruction>();
+        let _ = rec.reconstruct(&a, &b, &g, &mut ws, &NoClock, &mut out);
+        ws.views[1].paths.num_paths()
+    };
+    let (with, without) = (paths_b(0.1), paths_b(0.0));
+    assert!(with <= 20, "{with} paths in view B with the floor");
+    assert!(
+        without >= 2 * with,
+        "{without} without the floor, {with} with it"
+    );
+}

@@ -85,6 +85,9 @@ pub struct Tune {
     /// Strongest vesselness answer below which a view holds no vessel.
     #[arg(long)]
     pub min_peak: Option<f32>,
+    /// Floor of the lower hysteresis threshold (a fraction of the view's strongest ridge).
+    #[arg(long)]
+    pub min_low: Option<f32>,
     /// Widening of the mask to the vessels' half-maximum edges, pixels (0: off).
     #[arg(long)]
     pub edge_grow: Option<usize>,
@@ -121,6 +124,7 @@ impl Tune {
         let s = &mut chain.segment;
         s.max_vessel_fraction = self.max_vessel_fraction.unwrap_or(s.max_vessel_fraction);
         s.min_peak_response = self.min_peak.unwrap_or(s.min_peak_response);
+        s.min_low_threshold = self.min_low.unwrap_or(s.min_low_threshold);
         let e = &mut s.edges;
         e.grow_px = self.edge_grow.unwrap_or(e.grow_px);
         e.radius_px = self.edge_radius.unwrap_or(e.radius_px);
