@@ -222,12 +222,19 @@ fn run(s: &mut AlignScratch, reversed: bool, margin: f64, gap: f32) -> f32 {
     }
     let margin = margin as f32;
     let half_inv_margin = 0.5 / margin;
-    s.h_cur[..sc].fill(0.0);
+    // Only the rows and columns between the first and the last that hold a candidate cell are
+    // run: before them every value stays 0, after them values only carry on and decay, and the
+    // trace back starts at a candidate cell and never moves down or right. Kept a little wide
+    // (`slack`), so the window never cuts a candidate; the result is the full program's.
+    let Some((k0, k1, m0, m1)) = window(s, kc, sc, margin) else {
+        return 0.0;
+    };
+    s.h_cur[m0..=m1].fill(0.0);
     let mut best = 0.0f32;
     let mut end = (0usize, 0usize);
-    for k in 0..kc {
-        let row = &mut s.trace[k * N..k * N + sc];
-        let h = &mut s.h_cur[..sc];
+    for k in k0..=k1 {
+        let row = &mut s.trace[k * N + m0..k * N + m1 + 1];
+        let h = &mut s.h_cur[m0..=m1];
         if !s.a_ok[k] {
             // A claimed point is a barrier: nothing continues across it.
             h.fill(0.0);
@@ -236,11 +243,11 @@ fn run(s: &mut AlignScratch, reversed: bool, margin: f64, gap: f32) -> f32 {
         }
         let phi = s.a_phi[k];
         let mut left = 0.0f32;
-        for m in 0..sc {
-            let up = h[m];
+        for (i, m) in (m0..=m1).enumerate() {
+            let up = h[i];
             if !s.dok[m] {
-                h[m] = 0.0;
-                row[m] = CODE_ZERO;
+                h[i] = 0.0;
+                row[i] = CODE_ZERO;
                 left = 0.0;
                 continue;
             }
@@ -267,8 +274,8 @@ fn run(s: &mut AlignScratch, reversed: bool, margin: f64, gap: f32) -> f32 {
                 hv = left;
                 code = CODE_SKIP_B;
             }
-            row[m] = code | pred;
-            h[m] = hv;
+            row[i] = code | pred;
+            h[i] = hv;
             left = hv;
         }
     }
@@ -304,6 +311,46 @@ fn run(s: &mut AlignScratch, reversed: bool, margin: f64, gap: f32) -> f32 {
     s.path_m[..n].reverse();
     s.n_path = n as u32;
     best
+}
+
+/// The rows `k0..=k1` and columns `m0..=m1` (DP order) of [`run`] that can hold candidate cells:
+/// free samples of A within `margin` of the free segments' epipolar span, and free segments
+/// within `margin` of the free samples' span. `None` when no cell is a candidate.
+fn window(
+    s: &AlignScratch,
+    kc: usize,
+    sc: usize,
+    margin: f32,
+) -> Option<(usize, usize, usize, usize)> {
+    let slack = margin * 1e-3 + 1e-3;
+    let reach = margin + slack;
+    let (mut b_lo, mut b_hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    for m in (0..sc).filter(|&m| s.dok[m]) {
+        b_lo = b_lo.min(s.dlo[m]);
+        b_hi = b_hi.max(s.dhi[m]);
+    }
+    let (mut a_lo, mut a_hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    let (mut k0, mut k1) = (usize::MAX, 0);
+    for k in (0..kc).filter(|&k| s.a_ok[k]) {
+        let phi = s.a_phi[k];
+        if phi >= b_lo - reach && phi <= b_hi + reach {
+            k0 = k0.min(k);
+            k1 = k;
+            a_lo = a_lo.min(phi);
+            a_hi = a_hi.max(phi);
+        }
+    }
+    if k0 == usize::MAX {
+        return None;
+    }
+    let (mut m0, mut m1) = (usize::MAX, 0);
+    for m in (0..sc).filter(|&m| s.dok[m]) {
+        if s.dhi[m] >= a_lo - reach && s.dlo[m] <= a_hi + reach {
+            m0 = m0.min(m);
+            m1 = m;
+        }
+    }
+    (m0 != usize::MAX).then_some((k0, k1, m0, m1))
 }
 
 /// Aligns path `i` of A with path `j` of B in both directions and keeps the better one (its path
@@ -692,4 +739,152 @@ fn attached(
         attached |= joined;
     }
     attached
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// The dynamic program over every cell (the program before the window), as the oracle.
+    fn run_full(s: &mut AlignScratch, reversed: bool, margin: f64, gap: f32) -> f32 {
+        let (kc, sc) = (s.k_count as usize, s.s_count as usize);
+        s.n_path = 0;
+        if kc == 0 || sc == 0 {
+            return 0.0;
+        }
+        // Segment brackets in DP order, in f32 (φ is centred on the field of view, so f32 keeps far
+        // below a thousandth of a pixel).
+        for m in 0..sc {
+            let seg = if reversed { sc - 1 - m } else { m };
+            s.dlo[m] = s.seg_lo[seg] as f32;
+            s.dhi[m] = s.seg_hi[seg] as f32;
+            s.dok[m] = s.seg_ok[seg];
+        }
+        let margin = margin as f32;
+        let half_inv_margin = 0.5 / margin;
+        s.h_cur[..sc].fill(0.0);
+        let mut best = 0.0f32;
+        let mut end = (0usize, 0usize);
+        for k in 0..kc {
+            let row = &mut s.trace[k * N..k * N + sc];
+            let h = &mut s.h_cur[..sc];
+            if !s.a_ok[k] {
+                // A claimed point is a barrier: nothing continues across it.
+                h.fill(0.0);
+                row.fill(CODE_ZERO);
+                continue;
+            }
+            let phi = s.a_phi[k];
+            let mut left = 0.0f32;
+            for m in 0..sc {
+                let up = h[m];
+                if !s.dok[m] {
+                    h[m] = 0.0;
+                    row[m] = CODE_ZERO;
+                    left = 0.0;
+                    continue;
+                }
+                let d = (s.dlo[m] - phi).max(phi - s.dhi[m]).max(0.0);
+                let (mut hv, mut code) = (0.0f32, CODE_ZERO);
+                let mut pred = 0u8;
+                if d <= margin {
+                    let sv = 1.0 - d * half_inv_margin + up.max(0.0);
+                    if up > 0.0 {
+                        pred = PRED_UP;
+                    }
+                    if sv > best {
+                        best = sv;
+                        end = (k, m);
+                    }
+                    hv = sv;
+                    code = CODE_MATCH;
+                }
+                if up - gap > hv {
+                    hv = up - gap;
+                    code = CODE_SKIP_A;
+                }
+                if left > hv {
+                    hv = left;
+                    code = CODE_SKIP_B;
+                }
+                row[m] = code | pred;
+                h[m] = hv;
+                left = hv;
+            }
+        }
+        if best <= 0.0 {
+            return 0.0;
+        }
+        // Trace back from the best match. A step lowers k or m, except the step onto a match cell,
+        // which the next step leaves by lowering k; so 2·(k + m) + 2 steps suffice.
+        let (mut k, mut m) = end;
+        let mut at_match = true;
+        let mut n = 0usize;
+        for _ in 0..2 * (kc + sc) + 2 {
+            let t = s.trace[k * N + m];
+            if at_match {
+                s.path_k[n] = k as u16;
+                s.path_m[n] = m as u16;
+                n += 1;
+                if t & PRED_UP == 0 || k == 0 {
+                    break;
+                }
+                k -= 1;
+                at_match = false;
+                continue;
+            }
+            match t & 3 {
+                CODE_MATCH => at_match = true,
+                CODE_SKIP_A if k > 0 => k -= 1,
+                CODE_SKIP_B if m > 0 => m -= 1,
+                _ => break,
+            }
+        }
+        s.path_k[..n].reverse();
+        s.path_m[..n].reverse();
+        s.n_path = n as u32;
+        best
+    }
+
+    proptest! {
+        /// The windowed program gives the full program's score and alignment, bit for bit.
+        #[test]
+        fn the_window_gives_the_full_programs_alignment(
+            a0 in -60.0f32..60.0,
+            a in proptest::collection::vec((-0.6f32..2.0, proptest::bool::weighted(0.9)), 1..200),
+            b0 in -60.0f64..60.0,
+            b in proptest::collection::vec((-0.6f64..2.0, proptest::bool::weighted(0.9)), 1..200),
+            reversed in any::<bool>(),
+            margin in 0.5f64..4.0,
+            gap in 0.0f32..1.0,
+        ) {
+            // Two paths' epipolar coordinates (mostly rising, with turns back), partly
+            // overlapping or not at all, with claimed points in both.
+            let mut s = Box::new(AlignScratch::new());
+            s.k_count = a.len() as u32;
+            let mut phi = a0;
+            for (k, &(step, ok)) in a.iter().enumerate() {
+                phi += step;
+                s.a_phi[k] = phi;
+                s.a_ok[k] = ok;
+            }
+            s.s_count = b.len() as u32;
+            let mut q = b0;
+            for (m, &(step, ok)) in b.iter().enumerate() {
+                s.seg_lo[m] = q.min(q + step);
+                s.seg_hi[m] = q.max(q + step);
+                s.seg_ok[m] = ok;
+                q += step;
+            }
+            let mut full = s.clone();
+            let windowed = run(&mut s, reversed, margin, gap);
+            let reference = run_full(&mut full, reversed, margin, gap);
+            prop_assert_eq!(windowed.to_bits(), reference.to_bits());
+            let n = full.n_path as usize;
+            prop_assert_eq!(s.n_path as usize, n);
+            prop_assert_eq!(&s.path_k[..n], &full.path_k[..n]);
+            prop_assert_eq!(&s.path_m[..n], &full.path_m[..n]);
+        }
+    }
 }
