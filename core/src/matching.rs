@@ -136,6 +136,14 @@ pub struct MatchParams {
     /// vessels that share an epipolar band seldom do; 0 disables; paths without widths are
     /// unaffected).
     pub width_weight: f32,
+    /// [`Self::width_weight`] in the overlap pass and its mirror (default 0: off). Those passes
+    /// pair a path with a stretch that vessels superposed in the other view share, whose width
+    /// there is that of the vessels together: with the width cue, a branch lying on its trunk
+    /// in one view for its first centimetres was never paired with the trunk's stretch, and the
+    /// rest of the branch, starting away from the tree, never attached (phantoms: coverage
+    /// +4 points with every segmentation, coronary and thin trees unchanged; see
+    /// `overlap_pass_without_the_width_cue_attaches_a_branch_superposed_on_its_trunk`).
+    pub share_width_weight: f32,
     /// After the rounds, run an overlap pass (default `true`): every point of A is offered
     /// again to the paths of B that found no partner, each new pair attaching to the tree in 3D,
     /// aligning at least [`Self::seed_min_points`] points and scored by its coverage of B alone.
@@ -197,6 +205,7 @@ impl Default for MatchParams {
             tip_border_px: 8.0,
             anchor_bonus: 0.5,
             width_weight: 0.5,
+            share_width_weight: 0.0,
             reuse_overlaps: true,
             overlap_unique_share: 0.9,
             overlap_passes: 3,
@@ -237,6 +246,8 @@ impl MatchParams {
             && self.anchor_bonus >= 0.0
             && self.width_weight >= 0.0
             && self.width_weight.is_finite()
+            && self.share_width_weight >= 0.0
+            && self.share_width_weight.is_finite()
             && self.anchor_bonus.is_finite()
             && self.triangulate.min_ray_angle_rad.is_finite()
     }

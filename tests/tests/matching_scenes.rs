@@ -141,3 +141,25 @@ fn a_branch_superposed_on_its_trunk_in_one_view_keeps_the_trunk_attached() {
     assert!(acc.coverage > 0.5, "{acc:?}");
     assert!(acc.mean_mm < 0.6, "{acc:?}");
 }
+
+/// Phantom seed 3: in view B both branches leave the trunk superposed on it, for 14 and 33
+/// rows, so B's skeleton junctions lie that far down the trunk and each branch's B path starts
+/// away from the tree. Its pair with the A branch starts that far from the trunk in 3D and never
+/// attaches; the mirror overlap pass would give the branch's first stretch to the trunk's B
+/// points, but with the width cue (B's width there is trunk and branch together) that share
+/// cost too much. Without the cue in the overlap passes the lower branch is reconstructed
+/// (measured: coverage 0.48 -> 0.60, mean 0.24 -> 0.38 mm).
+#[test]
+fn overlap_pass_without_the_width_cue_attaches_a_branch_superposed_on_its_trunk() {
+    let c = case(Kind::Phantom, 3);
+    let mut with_cue = ReconstructorParams::default();
+    with_cue.matching.share_width_weight = with_cue.matching.width_weight;
+    let before = with_true_masks(&c, with_cue);
+    let after = with_true_masks(&c, ReconstructorParams::default());
+    eprintln!("{before:?} -> {after:?}");
+    assert!(
+        after.coverage > before.coverage + 0.1,
+        "{before:?} -> {after:?}"
+    );
+    assert!(after.mean_mm < 0.6, "{after:?}");
+}

@@ -76,8 +76,12 @@ pub(super) fn evaluate_dirty(
                     Share::B => r.cov_a,
                     _ => 0.5 * (r.cov_a + r.cov_b),
                 };
+                let width_weight = match share {
+                    Share::None => params.width_weight,
+                    Share::A | Share::B => params.share_width_weight,
+                };
                 let cost = 1.0 - coverage - params.anchor_bonus * anchors as f32
-                    + params.width_weight * width_mismatch(ws, r.a_range, r.b_range);
+                    + width_weight * width_mismatch(ws, r.a_range, r.b_range);
                 if r.matched >= params.min_match_points
                     && (share != Share::None || r.cov_a.max(r.cov_b) >= params.min_coverage)
                 {
