@@ -32,20 +32,31 @@ enum Pass {
     Continue,
 }
 
+/// In [`MatchWorkspace::unique_a`]: the epipolar line meets several paths, but each only near
+/// one of its ends, and those ends are one point: the junction they share, whose 3D point is
+/// unique. It counts for every path there ([`share_of`]).
+pub(super) const AT_JUNCTION: u16 = u16::MAX - 1;
+
+/// Ends of paths closer than this are one junction, and a path whose points near the line all
+/// lie this close to one of its ends meets the line only there, pixels.
+const JUNCTION_PX: f32 = 3.0;
+
 /// The only path of `view` (of `n` paths) that the epipolar coordinate `phi` crosses, and
-/// crosses once (within `margin`); [`NO_PATH`] where there is none or several. Work: `n` plus the
-/// points of that path.
+/// crosses once (within `margin`); [`AT_JUNCTION`] where it meets several only at one junction
+/// they share; [`NO_PATH`] where there is none or several otherwise. Work: `n` plus the points
+/// of the paths it meets.
 fn only_crossing(view: &prepare::ViewData, n: usize, phi: f64, margin: f64) -> u16 {
-    let mut only = NO_PATH;
-    for ii in 0..n {
-        // A path whose φ range holds φ crosses the epipolar line (it is connected).
+    // A path whose φ range holds φ crosses the epipolar line (it is connected).
+    let meets = |ii: usize| {
         let [lo, hi] = view.phi_range[ii];
-        if phi >= lo - margin && phi <= hi + margin {
-            if only != NO_PATH {
-                return NO_PATH;
-            }
-            only = ii as u16;
+        phi >= lo - margin && phi <= hi + margin
+    };
+    let mut only = NO_PATH;
+    for ii in (0..n).filter(|&ii| meets(ii)) {
+        if only != NO_PATH {
+            return at_one_junction(view, n, phi, margin, meets);
         }
+        only = ii as u16;
     }
     if only != NO_PATH {
         // Crossings of that path: sign changes of φ − φ_other along it.
@@ -59,6 +70,47 @@ fn only_crossing(view: &prepare::ViewData, n: usize, phi: f64, margin: f64) -> u
         }
     }
     only
+}
+
+/// [`AT_JUNCTION`] when every path that `meets` meets the line only near one of its ends, and
+/// those ends are one point; [`NO_PATH`] otherwise.
+fn at_one_junction(
+    view: &prepare::ViewData,
+    n: usize,
+    phi: f64,
+    margin: f64,
+    meets: impl Fn(usize) -> bool,
+) -> u16 {
+    let mut junction: Option<[f32; 2]> = None;
+    for ii in (0..n).filter(|&ii| meets(ii)) {
+        match (meets_at_end(view, ii, phi, margin), junction) {
+            (Some(p), None) => junction = Some(p),
+            (Some(p), Some(q)) if dist(p, q) <= JUNCTION_PX => {}
+            _ => return NO_PATH,
+        }
+    }
+    AT_JUNCTION
+}
+
+fn dist(p: [f32; 2], q: [f32; 2]) -> f32 {
+    libm::sqrtf((p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]))
+}
+
+/// The end of path `ii` near which, within [`JUNCTION_PX`], lie all its points within `margin`
+/// of `phi` and all its crossings of `phi`; `None` when they lie elsewhere too.
+fn meets_at_end(view: &prepare::ViewData, ii: usize, phi: f64, margin: f64) -> Option<[f32; 2]> {
+    let r = view.range(ii);
+    let (first, last) = (view.pts[r.start], view.pts[r.end - 1]);
+    let near = |q: usize| (libm::fabs(view.phi[q] - phi) <= margin).then_some(view.pts[q]);
+    let crossing = |q: usize| {
+        (q + 1 < r.end && (view.phi[q] - phi) * (view.phi[q + 1] - phi) <= 0.0)
+            .then_some(view.pts[q])
+    };
+    [first, last].into_iter().find(|&end| {
+        r.clone()
+            .filter_map(|q| near(q).or_else(|| crossing(q)))
+            .all(|p| dist(p, end) <= JUNCTION_PX)
+    })
 }
 
 /// What every search of one [`super::match_views`] call shares.
@@ -468,14 +520,72 @@ impl Search<'_> {
 }
 
 /// Share of the points `range` (first and last, absolute) whose only crossing in `unique` is
-/// path `path`; 0 without a range.
+/// path `path`, or a junction ([`AT_JUNCTION`]); 0 without a range.
 fn share_of(unique: &[u16], range: Option<[usize; 2]>, path: usize) -> f32 {
     let Some([p0, p1]) = range else {
         return 0.0;
     };
     let n = unique[p0..=p1]
         .iter()
-        .filter(|u| usize::from(**u) == path)
+        .filter(|&&u| usize::from(u) == path || u == AT_JUNCTION)
         .count();
     n as f32 / (p1 - p0 + 1) as f32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A view whose epipolar coordinate is the row: a trunk down to a junction at (120, 108),
+    /// two branches leaving it, and a vessel elsewhere that ends on row 150.
+    fn junction_view() -> Box<prepare::ViewData> {
+        let mut v = Box::new(prepare::ViewData::new());
+        let paths: [&[[f32; 2]]; 4] = [
+            &[[105.0, 6.0], [120.0, 108.0]],
+            &[[120.0, 108.0], [124.0, 195.0]],
+            &[[120.0, 108.0], [144.0, 134.0]],
+            &[[40.0, 150.0], [60.0, 190.0]],
+        ];
+        let mut q = 0;
+        for (i, ends) in paths.iter().enumerate() {
+            let [a, b] = [ends[0], ends[1]];
+            let steps = libm::fabsf(b[1] - a[1]) as usize;
+            v.start[i] = q as u32;
+            for s in 0..=steps {
+                let t = s as f32 / steps as f32;
+                let p = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+                v.pts[q] = p;
+                v.phi[q] = f64::from(p[1]);
+                q += 1;
+            }
+            v.len[i] = (steps + 1) as u32;
+            let r = v.range(i);
+            let (lo, hi) = v.phi[r.clone()]
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
+                    (l.min(x), h.max(x))
+                });
+            v.phi_range[i] = [lo, hi];
+        }
+        v
+    }
+
+    #[test]
+    fn a_line_through_the_junction_alone_meets_one_point() {
+        let v = junction_view();
+        let m = 0.5;
+        assert_eq!(only_crossing(&v, 4, 60.0, m), 0);
+        // At the junction's row the trunk ends and both branches start: one 3D point.
+        assert_eq!(only_crossing(&v, 4, 108.0, m), AT_JUNCTION);
+        // Below it the two branches are two points.
+        assert_eq!(only_crossing(&v, 4, 120.0, m), NO_PATH);
+        // The far vessel's end on row 150 is no junction of the branch that passes there.
+        assert_eq!(only_crossing(&v, 4, 150.0, m), NO_PATH);
+        assert_eq!(only_crossing(&v, 4, 170.0, m), NO_PATH);
+        // The counting: a junction point counts for each path there.
+        let unique = [0, AT_JUNCTION, NO_PATH, 1];
+        assert_eq!(share_of(&unique, Some([0, 3]), 0), 0.5);
+        assert_eq!(share_of(&unique, Some([0, 3]), 1), 0.5);
+        assert_eq!(share_of(&unique, Some([0, 3]), 2), 0.25);
+    }
 }
