@@ -147,8 +147,9 @@ fn a_branch_superposed_on_its_trunk_in_one_view_keeps_the_trunk_attached() {
 /// away from the tree. Its pair with the A branch starts that far from the trunk in 3D and never
 /// attaches; the mirror overlap pass would give the branch's first stretch to the trunk's B
 /// points, but with the width cue (B's width there is trunk and branch together) that share
-/// cost too much. Without the cue in the overlap passes the lower branch is reconstructed
-/// (measured: coverage 0.48 -> 0.60, mean 0.24 -> 0.38 mm).
+/// cost too much. Without the cue in the overlap passes both branches are reconstructed
+/// (measured: coverage 0.48 -> 0.73, mean 0.24 -> 0.52 mm; the lower branch alone, 0.60, before
+/// a line through B's junction counted as one 3D point in the overlap passes).
 #[test]
 fn overlap_pass_without_the_width_cue_attaches_a_branch_superposed_on_its_trunk() {
     let c = case(Kind::Phantom, 3);
