@@ -106,11 +106,31 @@ fn meets_at_end(view: &prepare::ViewData, ii: usize, phi: f64, margin: f64) -> O
         (q + 1 < r.end && (view.phi[q] - phi) * (view.phi[q + 1] - phi) <= 0.0)
             .then_some(view.pts[q])
     };
-    [first, last].into_iter().find(|&end| {
-        r.clone()
-            .filter_map(|q| near(q).or_else(|| crossing(q)))
-            .all(|p| dist(p, end) <= JUNCTION_PX)
-    })
+    // Cheap test first: the points within JUNCTION_PX of the end, and the next one (a crossing
+    // there lies between them), must span φ within the margin; only then the whole path.
+    let near_end = |end: [f32; 2], zone: &mut dyn Iterator<Item = usize>| {
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for q in zone {
+            lo = lo.min(view.phi[q]);
+            hi = hi.max(view.phi[q]);
+            if dist(view.pts[q], end) > JUNCTION_PX {
+                break;
+            }
+        }
+        phi >= lo - margin && phi <= hi + margin
+    };
+    let ends = [
+        (first, near_end(first, &mut r.clone())),
+        (last, near_end(last, &mut r.clone().rev())),
+    ];
+    ends.into_iter()
+        .filter(|&(_, possible)| possible)
+        .map(|(end, _)| end)
+        .find(|&end| {
+            r.clone()
+                .filter_map(|q| near(q).or_else(|| crossing(q)))
+                .all(|p| dist(p, end) <= JUNCTION_PX)
+        })
 }
 
 /// What every search of one [`super::match_views`] call shares.
