@@ -207,6 +207,15 @@ fn weight(s: &AlignScratch, phi: f64, k: usize, m: usize, margin: f64) -> Option
 /// Runs the dynamic program in one direction and traces the best alignment back into
 /// `path_k`/`path_m` (increasing `k`; `m` in DP order). Returns the best score.
 fn run(s: &mut AlignScratch, reversed: bool, margin: f64, gap: f32) -> f32 {
+    run_over(s, reversed, margin, gap, window)
+}
+
+/// The rows `k0..=k1` and columns `m0..=m1` of the program that [`run_over`] runs, given the
+/// scratch, the sample and segment counts and the margin; `None`: no cell can match.
+type Cells = fn(&AlignScratch, usize, usize, f32) -> Option<(usize, usize, usize, usize)>;
+
+/// [`run`] over the cells that `cells` picks ([`window`]; the tests also run every cell).
+fn run_over(s: &mut AlignScratch, reversed: bool, margin: f64, gap: f32, cells: Cells) -> f32 {
     let (kc, sc) = (s.k_count as usize, s.s_count as usize);
     s.n_path = 0;
     if kc == 0 || sc == 0 {
@@ -226,7 +235,7 @@ fn run(s: &mut AlignScratch, reversed: bool, margin: f64, gap: f32) -> f32 {
     // run: before them every value stays 0, after them values only carry on and decay, and the
     // trace back starts at a candidate cell and never moves down or right. Kept a little wide
     // (`slack`), so the window never cuts a candidate; the result is the full program's.
-    let Some((k0, k1, m0, m1)) = window(s, kc, sc, margin) else {
+    let Some((k0, k1, m0, m1)) = cells(s, kc, sc, margin) else {
         return 0.0;
     };
     s.h_cur[m0..=m1].fill(0.0);
@@ -746,109 +755,9 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    /// The dynamic program over every cell (the program before the window), as the oracle.
-    fn run_full(s: &mut AlignScratch, reversed: bool, margin: f64, gap: f32) -> f32 {
-        let (kc, sc) = (s.k_count as usize, s.s_count as usize);
-        s.n_path = 0;
-        if kc == 0 || sc == 0 {
-            return 0.0;
-        }
-        // Segment brackets in DP order, in f32 (φ is centred on the field of view, so f32 keeps far
-        // below a thousandth of a pixel).
-        for m in 0..sc {
-            let seg = if reversed { sc - 1 - m } else { m };
-            s.dlo[m] = s.seg_lo[seg] as f32;
-            s.dhi[m] = s.seg_hi[seg] as f32;
-            s.dok[m] = s.seg_ok[seg];
-        }
-        let margin = margin as f32;
-        let half_inv_margin = 0.5 / margin;
-        s.h_cur[..sc].fill(0.0);
-        let mut best = 0.0f32;
-        let mut end = (0usize, 0usize);
-        for k in 0..kc {
-            let row = &mut s.trace[k * N..k * N + sc];
-            let h = &mut s.h_cur[..sc];
-            if !s.a_ok[k] {
-                // A claimed point is a barrier: nothing continues across it.
-                h.fill(0.0);
-                row.fill(CODE_ZERO);
-                continue;
-            }
-            let phi = s.a_phi[k];
-            let mut left = 0.0f32;
-            for m in 0..sc {
-                let up = h[m];
-                if !s.dok[m] {
-                    h[m] = 0.0;
-                    row[m] = CODE_ZERO;
-                    left = 0.0;
-                    continue;
-                }
-                let d = (s.dlo[m] - phi).max(phi - s.dhi[m]).max(0.0);
-                let (mut hv, mut code) = (0.0f32, CODE_ZERO);
-                let mut pred = 0u8;
-                if d <= margin {
-                    let sv = 1.0 - d * half_inv_margin + up.max(0.0);
-                    if up > 0.0 {
-                        pred = PRED_UP;
-                    }
-                    if sv > best {
-                        best = sv;
-                        end = (k, m);
-                    }
-                    hv = sv;
-                    code = CODE_MATCH;
-                }
-                if up - gap > hv {
-                    hv = up - gap;
-                    code = CODE_SKIP_A;
-                }
-                if left > hv {
-                    hv = left;
-                    code = CODE_SKIP_B;
-                }
-                row[m] = code | pred;
-                h[m] = hv;
-                left = hv;
-            }
-        }
-        if best <= 0.0 {
-            return 0.0;
-        }
-        // Trace back from the best match. A step lowers k or m, except the step onto a match cell,
-        // which the next step leaves by lowering k; so 2·(k + m) + 2 steps suffice.
-        let (mut k, mut m) = end;
-        let mut at_match = true;
-        let mut n = 0usize;
-        for _ in 0..2 * (kc + sc) + 2 {
-            let t = s.trace[k * N + m];
-            if at_match {
-                s.path_k[n] = k as u16;
-                s.path_m[n] = m as u16;
-                n += 1;
-                if t & PRED_UP == 0 || k == 0 {
-                    break;
-                }
-                k -= 1;
-                at_match = false;
-                continue;
-            }
-            match t & 3 {
-                CODE_MATCH => at_match = true,
-                CODE_SKIP_A if k > 0 => k -= 1,
-                CODE_SKIP_B if m > 0 => m -= 1,
-                _ => break,
-            }
-        }
-        s.path_k[..n].reverse();
-        s.path_m[..n].reverse();
-        s.n_path = n as u32;
-        best
-    }
-
     proptest! {
-        /// The windowed program gives the full program's score and alignment, bit for bit.
+        /// The windowed program gives the score and alignment of the program over every cell,
+        /// bit for bit.
         #[test]
         fn the_window_gives_the_full_programs_alignment(
             a0 in -60.0f32..60.0,
@@ -879,7 +788,8 @@ mod tests {
             }
             let mut full = s.clone();
             let windowed = run(&mut s, reversed, margin, gap);
-            let reference = run_full(&mut full, reversed, margin, gap);
+            let every_cell: Cells = |_, kc, sc, _| Some((0, kc - 1, 0, sc - 1));
+            let reference = run_over(&mut full, reversed, margin, gap, every_cell);
             prop_assert_eq!(windowed.to_bits(), reference.to_bits());
             let n = full.n_path as usize;
             prop_assert_eq!(s.n_path as usize, n);
