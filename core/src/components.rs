@@ -13,8 +13,6 @@ pub struct ComponentsWorkspace<const W: usize, const H: usize> {
     /// Label of each pixel after [`label`]: 0 for background, 1..=n for the components.
     pub labels: Image<u32, W, H>,
     queue: Image<u32, W, H>,
-    /// Pixel count of each label (index = label; entry 0 unused). Valid for labels 1..=n.
-    pub sizes: Image<u32, W, H>,
     /// Pixel visits of the last call: its passes over the image and the in-image 3 × 3
     /// neighbourhood of every queued pixel (the bound each function states).
     pub visits: usize,
@@ -26,7 +24,6 @@ impl<const W: usize, const H: usize> ComponentsWorkspace<W, H> {
         Self {
             labels: Image::filled(0),
             queue: Image::filled(0),
-            sizes: Image::filled(0),
             visits: 0,
         }
     }
@@ -44,24 +41,56 @@ impl<const W: usize, const H: usize> Default for ComponentsWorkspace<W, H> {
     }
 }
 
+/// A component's pixel count and bounding box (inclusive pixel coordinates).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Extent {
+    size: u32,
+    x0: usize,
+    x1: usize,
+    y0: usize,
+    y1: usize,
+}
+
+impl Extent {
+    /// The squared diagonal of the bounding box over the pixel count: about length / width for
+    /// a straight band (a band 40 px long and 4 px wide gives 10), 2 to 2.6 for a square or a
+    /// disc of any size.
+    fn elongation(&self) -> f32 {
+        let w = (self.x1 - self.x0 + 1) as f32;
+        let h = (self.y1 - self.y0 + 1) as f32;
+        (w * w + h * h) / self.size as f32
+    }
+}
+
 /// Flood-fills from pixel `start` (already labelled `lab`) through pixels of `mask` that are still
-/// unlabelled, marking them `lab`. Returns the component size; adds the neighbourhood visits to
-/// `visits`.
+/// unlabelled, marking them `lab`. Returns the component's size and bounding box; adds the
+/// neighbourhood visits to `visits`.
 fn flood<const W: usize, const H: usize>(
     mask: &Mask<W, H>,
     labels: &mut [u32],
     queue: &mut [u32],
     (start, lab): (usize, u32),
     visits: &mut usize,
-) -> u32 {
+) -> Extent {
     let m = mask.as_slice();
     let mut head = 0usize;
     let mut tail = 1usize;
     queue[0] = start as u32;
+    let mut e = Extent {
+        size: 0,
+        x0: start % W,
+        x1: start % W,
+        y0: start / W,
+        y1: start / W,
+    };
     while head < tail {
         let i = queue[head] as usize;
         head += 1;
         let (x, y) = (i % W, i / W);
+        e.x0 = e.x0.min(x);
+        e.x1 = e.x1.max(x);
+        e.y0 = e.y0.min(y);
+        e.y1 = e.y1.max(y);
         let x0 = x.saturating_sub(1);
         let x1 = (x + 1).min(W - 1);
         let y0 = y.saturating_sub(1);
@@ -78,12 +107,12 @@ fn flood<const W: usize, const H: usize>(
             }
         }
     }
-    tail as u32
+    e.size = tail as u32;
+    e
 }
 
-/// Labels the 8-connected components of `mask` into `ws.labels` (row-major scan order) and their
-/// sizes into `ws.sizes`. Returns the number of components (at most `W·H / 2 + 1`). At most
-/// `10·W·H` pixel visits.
+/// Labels the 8-connected components of `mask` into `ws.labels` (row-major scan order). Returns
+/// the number of components (at most `W·H / 2 + 1`). At most `10·W·H` pixel visits.
 pub fn label<const W: usize, const H: usize>(
     mask: &Mask<W, H>,
     ws: &mut ComponentsWorkspace<W, H>,
@@ -95,14 +124,13 @@ pub fn label<const W: usize, const H: usize>(
         if mask.as_slice()[i] && ws.labels.as_slice()[i] == 0 {
             n += 1;
             ws.labels.as_mut_slice()[i] = n;
-            let size = flood(
+            flood(
                 mask,
                 ws.labels.as_mut_slice(),
                 ws.queue.as_mut_slice(),
                 (i, n),
                 &mut ws.visits,
             );
-            ws.sizes.as_mut_slice()[n as usize] = size;
         }
     }
     n as usize
@@ -127,22 +155,50 @@ pub fn remove_small<const W: usize, const H: usize>(
     min_size: usize,
     ws: &mut ComponentsWorkspace<W, H>,
 ) -> RemovalStats {
-    let n = label(mask, ws);
-    let sizes = ws.sizes.as_slice();
+    remove_small_or_compact(mask, min_size, 0.0, ws)
+}
+
+/// Removes from `mask` every 8-connected component with fewer than `min_size` pixels, and every
+/// component that is not elongated: whose bounding box's squared diagonal over its pixel count
+/// is below `min_elongation`. That ratio is about length / width for a straight band (a band
+/// 40 px long and 4 px wide gives 10) and 2 to 2.6 for a square or a disc of any size; a
+/// branching tree spans a box far larger than its pixels. `min_elongation` 0 keeps every
+/// component of `min_size` or more ([`remove_small`]). At most `11·W·H` pixel visits.
+pub fn remove_small_or_compact<const W: usize, const H: usize>(
+    mask: &mut Mask<W, H>,
+    min_size: usize,
+    min_elongation: f32,
+    ws: &mut ComponentsWorkspace<W, H>,
+) -> RemovalStats {
+    ws.labels.fill(0);
+    ws.visits = W * H;
     let mut stats = RemovalStats::default();
-    for &s in &sizes[1..=n.min(W * H - 1)] {
-        if (s as usize) < min_size {
-            stats.removed += 1;
-        } else {
-            stats.kept += 1;
+    let mut n = 0u32;
+    for i in 0..W * H {
+        if mask.as_slice()[i] && ws.labels.as_slice()[i] == 0 {
+            n += 1;
+            ws.labels.as_mut_slice()[i] = n;
+            let e = flood(
+                mask,
+                ws.labels.as_mut_slice(),
+                ws.queue.as_mut_slice(),
+                (i, n),
+                &mut ws.visits,
+            );
+            if (e.size as usize) < min_size || e.elongation() < min_elongation {
+                // The queue holds the component's pixels; they are labelled, so clearing them
+                // changes no later fill.
+                let m = mask.as_mut_slice();
+                for &q in &ws.queue.as_slice()[..e.size as usize] {
+                    m[q as usize] = false;
+                }
+                ws.visits += e.size as usize;
+                stats.removed += 1;
+            } else {
+                stats.kept += 1;
+                stats.pixels += e.size as usize;
+            }
         }
-    }
-    ws.visits += W * H;
-    for (p, &l) in mask.as_mut_slice().iter_mut().zip(ws.labels.as_slice()) {
-        if l != 0 && (sizes[l as usize] as usize) < min_size {
-            *p = false;
-        }
-        stats.pixels += *p as usize;
     }
     stats
 }
@@ -155,13 +211,38 @@ pub fn connected_to_border<const W: usize, const H: usize>(
     ws: &mut ComponentsWorkspace<W, H>,
     out: &mut Mask<W, H>,
 ) -> usize {
+    connected_to(
+        mask,
+        |x, y| x == 0 || y == 0 || x == W - 1 || y == H - 1,
+        ws,
+        out,
+    )
+}
+
+/// Writes into `out` the pixels of `mask` that are 8-connected, through `mask`, to a pixel of
+/// `seeds` in `mask`: the components of `mask` that hold a seed, whole. Returns their count.
+/// At most `10·W·H` pixel visits.
+pub fn connected_to_seeds<const W: usize, const H: usize>(
+    mask: &Mask<W, H>,
+    seeds: &Mask<W, H>,
+    ws: &mut ComponentsWorkspace<W, H>,
+    out: &mut Mask<W, H>,
+) -> usize {
+    connected_to(mask, |x, y| seeds.as_slice()[y * W + x], ws, out)
+}
+
+/// The pixels of `mask` 8-connected through it to a pixel `(x, y)` of `mask` where `seed` holds.
+fn connected_to<const W: usize, const H: usize>(
+    mask: &Mask<W, H>,
+    seed: impl Fn(usize, usize) -> bool,
+    ws: &mut ComponentsWorkspace<W, H>,
+    out: &mut Mask<W, H>,
+) -> usize {
     ws.labels.fill(0);
     ws.visits = W * H;
     let mut total = 0u32;
     for i in 0..W * H {
-        let (x, y) = (i % W, i / W);
-        let on_border = x == 0 || y == 0 || x == W - 1 || y == H - 1;
-        if on_border && mask.as_slice()[i] && ws.labels.as_slice()[i] == 0 {
+        if mask.as_slice()[i] && ws.labels.as_slice()[i] == 0 && seed(i % W, i / W) {
             ws.labels.as_mut_slice()[i] = 1;
             total += flood(
                 mask,
@@ -169,7 +250,8 @@ pub fn connected_to_border<const W: usize, const H: usize>(
                 ws.queue.as_mut_slice(),
                 (i, 1),
                 &mut ws.visits,
-            );
+            )
+            .size;
         }
     }
     for (o, &l) in out.as_mut_slice().iter_mut().zip(ws.labels.as_slice()) {
@@ -191,7 +273,9 @@ pub(crate) mod tests {
         m.set(5, 0, true);
         let mut ws = ComponentsWorkspace::new();
         assert_eq!(label(&m, &mut ws), 2);
-        assert_eq!(ws.sizes.as_slice()[1] + ws.sizes.as_slice()[2], 5);
+        let labels = ws.labels.as_slice();
+        assert_eq!(labels.iter().filter(|&&l| l == 1).count(), 4);
+        assert_eq!(labels.iter().filter(|&&l| l == 2).count(), 1);
     }
 
     #[test]
@@ -212,6 +296,56 @@ pub(crate) mod tests {
             }
         );
         assert!(!m.get(7, 7).unwrap());
+    }
+
+    #[test]
+    fn compact_components_are_removed_elongated_ones_kept() {
+        // A 12 × 2 band (elongation (144 + 4) / 24 = 6.2), a 5 × 5 square (50 / 25 = 2) and an
+        // L of two 1 × 8 arms (128 / 15 = 8.5).
+        let mut m = Mask::<24, 24>::filled(false);
+        for x in 0..12 {
+            m.set(x, 1, true);
+            m.set(x, 2, true);
+        }
+        for y in 10..15 {
+            for x in 10..15 {
+                m.set(x, y, true);
+            }
+        }
+        for i in 0..8 {
+            m.set(2, 12 + i, true);
+            m.set(2 + i, 19, true);
+        }
+        let mut ws = ComponentsWorkspace::new();
+        let mut kept = m.clone();
+        let s = remove_small_or_compact(&mut kept, 10, 3.0, &mut ws);
+        assert_eq!((s.kept, s.removed, s.pixels), (2, 1, 24 + 15));
+        assert!(kept.get(0, 1).unwrap() && !kept.get(12, 12).unwrap() && kept.get(9, 19).unwrap());
+        let s = remove_small_or_compact(&mut m, 10, 7.0, &mut ws);
+        assert_eq!((s.kept, s.removed, s.pixels), (1, 2, 15));
+        // 0 keeps every component of the size, as `remove_small` does.
+        let mut m = kept.clone();
+        assert_eq!(remove_small_or_compact(&mut m, 10, 0.0, &mut ws).kept, 2);
+        assert_eq!(m, kept);
+    }
+
+    #[test]
+    fn seeded_components_are_kept_whole() {
+        let mut m = Mask::<9, 9>::filled(false);
+        for x in 0..4 {
+            m.set(x, 1, true); // seeded at its right end
+            m.set(x + 5, 6, true); // no seed
+        }
+        m.set(8, 8, true); // a seed on its own pixel
+        let mut seeds = Mask::filled(false);
+        seeds.set(3, 1, true);
+        seeds.set(8, 8, true);
+        seeds.set(4, 4, true); // outside the mask: seeds nothing
+        let mut ws = ComponentsWorkspace::new();
+        let mut out = Mask::filled(true);
+        assert_eq!(connected_to_seeds(&m, &seeds, &mut ws, &mut out), 5);
+        assert!(out.get(0, 1).unwrap() && out.get(8, 8).unwrap());
+        assert!(!out.get(5, 6).unwrap() && !out.get(4, 4).unwrap());
     }
 
     #[test]
@@ -281,9 +415,14 @@ pub(crate) mod tests {
             }
             connected_to_border(&m, &mut ws, &mut out);
             assert!(ws.visits <= 10 * area, "{name}: border {}", ws.visits);
+            connected_to_seeds(&m, &m, &mut ws, &mut out);
+            assert!(ws.visits <= 10 * area, "{name}: seeds {}", ws.visits);
             let mut mm = m.clone();
             remove_small(&mut mm, 40, &mut ws);
             assert!(ws.visits <= 11 * area, "{name}: remove_small {}", ws.visits);
+            let mut mm = m.clone();
+            remove_small_or_compact(&mut mm, 40, 1e9, &mut ws);
+            assert!(ws.visits <= 11 * area, "{name}: compact {}", ws.visits);
         }
     }
 }

@@ -10,7 +10,9 @@
 //! caller stores it in [`VesselnessWorkspace::outside_fov`]. All-false (the zeroed workspace)
 //! means the whole image is inside.
 
-use crate::components::{connected_to_border, label, remove_small, ComponentsWorkspace};
+use crate::components::{
+    connected_to_border, connected_to_seeds, remove_small_or_compact, ComponentsWorkspace,
+};
 use crate::enhance::EnhanceScratch;
 use crate::guided::GuidedScratch;
 use crate::image::{Image, ImageF32, Mask};
@@ -100,6 +102,15 @@ pub struct VesselnessParams {
     pub classes: usize,
     /// Components smaller than this are removed, pixels. Default 40.
     pub min_component_px: usize,
+    /// Components that are not elongated are removed: those whose bounding box's squared
+    /// diagonal over their pixel count is below this (about length / width for a straight band,
+    /// 2 to 2.6 for a square or a disc; see [`remove_small_or_compact`]). Vesselness answers to
+    /// blobs of the background's texture at its larger scales; alone, they become short false
+    /// paths. Default 0 (off): at 6 the 40 real angiograms' Dice goes 0.681 -> 0.683 and the thin
+    /// kind's reconstruction 1.58 -> 1.55 mm at 19.6 -> 20.3 % coverage (26 cases), but a thin
+    /// case loses 0.75 mm; 4 changes nothing, at 8 and 11 thin coverage falls to 19.4 and
+    /// 19.0 % (`vesselnav eval-seg --min-elongation`, `eval-recon` with the default changed).
+    pub min_elongation: f32,
     /// Pixels next to the field of view's surround that are never vessel (the filter answers to
     /// the surround's edge). Default 4.
     pub fov_margin_px: usize,
@@ -142,6 +153,7 @@ impl VesselnessParams {
             },
             classes: 3,
             min_component_px: 40,
+            min_elongation: 0.0,
             fov_margin_px: 4,
             max_vessel_fraction: 0.25,
             min_peak_response: 0.3,
@@ -290,6 +302,7 @@ impl<const W: usize, const H: usize> Segmenter<W, H> for VesselnessSegmenter<'_,
             || p.classes > MAX_OTSU_CLASSES
             || !(p.max_vessel_fraction > 0.0)
             || !(0.0..1.0).contains(&p.min_low_threshold)
+            || !(0.0..f32::INFINITY).contains(&p.min_elongation)
             || !p.edges.valid::<W, H>()
         {
             return Err(SegmentError::BadParams);
@@ -381,7 +394,8 @@ impl<const W: usize, const H: usize> Segmenter<W, H> for VesselnessSegmenter<'_,
             *m &= !ex;
             inside += !ex as usize;
         }
-        let stats = remove_small(mask, p.min_component_px, &mut ws.comps);
+        let stats =
+            remove_small_or_compact(mask, p.min_component_px, p.min_elongation, &mut ws.comps);
         if stats.pixels as f32 > p.max_vessel_fraction * inside as f32 {
             mask.fill(false); // texture everywhere: noise, not vessels
             return Ok(());
@@ -470,20 +484,9 @@ pub fn field_of_view_outside<const W: usize, const H: usize>(
     for d in dark.as_mut_slice() {
         *d = !*d;
     }
-    connected_to_border(dark, ws, outside);
+    connected_to_border(dark, ws, scratch);
     dark.map_from(view, |v| v <= cut);
-    label(dark, ws);
-    const SEEDED: u32 = u32::MAX;
-    for (&o, &l) in outside.as_slice().iter().zip(ws.labels.as_slice()) {
-        if o && l != 0 {
-            ws.sizes.as_mut_slice()[l as usize] = SEEDED;
-        }
-    }
-    let mut n = 0usize;
-    for (o, &l) in outside.as_mut_slice().iter_mut().zip(ws.labels.as_slice()) {
-        *o = l != 0 && ws.sizes.as_slice()[l as usize] == SEEDED;
-        n += *o as usize;
-    }
+    let n = connected_to_seeds(dark, scratch, ws, outside);
     if n as f32 > params.max_outside_fraction * (W * H) as f32 {
         outside.fill(false);
         return 0;

@@ -132,6 +132,11 @@ fn flat_and_bad_inputs() {
     seg.params.classes = 1;
     assert_eq!(seg.segment(&flat, &mut m), Err(SegmentError::BadParams));
     seg.params.classes = 3;
+    for bad in [-1.0, f32::NAN, f32::INFINITY] {
+        seg.params.min_elongation = bad;
+        assert_eq!(seg.segment(&flat, &mut m), Err(SegmentError::BadParams));
+    }
+    seg.params.min_elongation = 0.0;
     seg.ws.outside_fov.fill(true);
     assert_eq!(
         seg.segment(&flat, &mut m),

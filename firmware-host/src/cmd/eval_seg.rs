@@ -67,6 +67,9 @@ pub struct Tune {
     /// Smallest kept component, pixels.
     #[arg(long)]
     pub min_component: Option<usize>,
+    /// Smallest kept elongation of a component (bounding box diagonal squared over pixels).
+    #[arg(long)]
+    pub min_elongation: Option<f32>,
     /// Dark-channel patch radius.
     #[arg(long)]
     pub patch_radius: Option<usize>,
@@ -116,6 +119,7 @@ impl Tune {
         let s = &mut chain.segment;
         s.classes = self.classes.unwrap_or(s.classes);
         s.min_component_px = self.min_component.unwrap_or(s.min_component_px);
+        s.min_elongation = self.min_elongation.unwrap_or(s.min_elongation);
         let e = &mut chain.enhance;
         e.patch_radius = self.patch_radius.unwrap_or(e.patch_radius);
         e.omega = self.omega.unwrap_or(e.omega);
