@@ -12,6 +12,7 @@
 //! no allocation, and every loop is bounded by the matrix size.
 
 use crate::config::MAX_ASSIGNMENT;
+use crate::flag::Flag;
 use core::fmt;
 
 const N1: usize = MAX_ASSIGNMENT + 1;
@@ -49,20 +50,23 @@ impl core::error::Error for AssignmentError {}
 /// [`AssignmentWorkspace::set`] or [`AssignmentWorkspace::cost_row_mut`], then
 /// [`AssignmentWorkspace::solve`] and read [`AssignmentWorkspace::col_of_row`]. The all-zero
 /// value is a valid, empty workspace.
-#[derive(Clone)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
 pub struct AssignmentWorkspace {
+    // Ordered by alignment, so the layout has no padding on any target.
     cost: [[f64; MAX_ASSIGNMENT]; MAX_ASSIGNMENT],
-    rows: u32,
-    cols: u32,
     u: [f64; N1],
     v: [f64; N1],
     minv: [f64; N1],
+    rows: u32,
+    cols: u32,
     p: [u32; N1],
     way: [u32; N1],
-    used: [bool; N1],
     col_of_row: [u32; MAX_ASSIGNMENT],
     row_of_col: [u32; MAX_ASSIGNMENT],
-    solved: bool,
+    used: [Flag; N1],
+    solved: Flag,
+    _pad: [u8; 6],
 }
 
 impl Default for AssignmentWorkspace {
@@ -83,16 +87,17 @@ impl AssignmentWorkspace {
             minv: [0.0; N1],
             p: [0; N1],
             way: [0; N1],
-            used: [false; N1],
+            used: [Flag::NO; N1],
             col_of_row: [0; MAX_ASSIGNMENT],
             row_of_col: [0; MAX_ASSIGNMENT],
-            solved: false,
+            solved: Flag::NO,
+            _pad: [0; 6],
         }
     }
 
     /// Starts a `rows × cols` problem with every cost 0.
     pub fn reset(&mut self, rows: usize, cols: usize) -> Result<(), AssignmentError> {
-        self.solved = false;
+        self.solved = Flag::NO;
         if rows > MAX_ASSIGNMENT || cols > MAX_ASSIGNMENT {
             self.rows = 0;
             self.cols = 0;
@@ -120,7 +125,7 @@ impl AssignmentWorkspace {
     pub fn set(&mut self, r: usize, c: usize, cost: f64) {
         if r < self.rows() && c < self.cols() {
             self.cost[r][c] = cost;
-            self.solved = false;
+            self.solved = Flag::NO;
         }
     }
 
@@ -135,7 +140,7 @@ impl AssignmentWorkspace {
 
     /// The costs of row `r` (`cols` values; empty outside the problem).
     pub fn cost_row_mut(&mut self, r: usize) -> &mut [f64] {
-        self.solved = false;
+        self.solved = Flag::NO;
         let c = self.cols();
         if r >= self.rows() {
             return &mut [];
@@ -145,7 +150,7 @@ impl AssignmentWorkspace {
 
     /// The column assigned to row `r` by the last successful [`AssignmentWorkspace::solve`].
     pub fn col_of_row(&self, r: usize) -> Option<usize> {
-        if !self.solved || r >= self.rows() || self.col_of_row[r] == NONE {
+        if !self.solved.get() || r >= self.rows() || self.col_of_row[r] == NONE {
             return None;
         }
         Some(self.col_of_row[r] as usize)
@@ -153,7 +158,7 @@ impl AssignmentWorkspace {
 
     /// The row assigned to column `c` by the last successful [`AssignmentWorkspace::solve`].
     pub fn row_of_col(&self, c: usize) -> Option<usize> {
-        if !self.solved || c >= self.cols() || self.row_of_col[c] == NONE {
+        if !self.solved.get() || c >= self.cols() || self.row_of_col[c] == NONE {
             return None;
         }
         Some(self.row_of_col[c] as usize)
@@ -162,7 +167,7 @@ impl AssignmentWorkspace {
     /// Solves the current problem and returns the minimum total cost. `min(rows, cols)` pairs are
     /// assigned. Work: at most `min·(max + 1)` augmenting-path steps of `max` operations each.
     pub fn solve(&mut self) -> Result<f64, AssignmentError> {
-        self.solved = false;
+        self.solved = Flag::NO;
         let (rows, cols) = (self.rows(), self.cols());
         for r in 0..rows {
             if !self.cost[r][..cols].iter().all(|c| c.is_finite()) {
@@ -172,7 +177,7 @@ impl AssignmentWorkspace {
         self.col_of_row[..rows].fill(NONE);
         self.row_of_col[..cols].fill(NONE);
         if rows == 0 || cols == 0 {
-            self.solved = true;
+            self.solved = Flag::YES;
             return Ok(0.0);
         }
         let transposed = rows > cols;
@@ -189,16 +194,16 @@ impl AssignmentWorkspace {
             self.p[0] = i as u32;
             let mut j0 = 0usize;
             self.minv[..=m].fill(f64::INFINITY);
-            self.used[..=m].fill(false);
+            self.used[..=m].fill(Flag::NO);
             // Each step marks one more column as used, so at most m + 1 steps find a free column.
             let mut found = false;
             for _ in 0..=m {
-                self.used[j0] = true;
+                self.used[j0] = Flag::YES;
                 let i0 = self.p[j0] as usize;
                 let mut delta = f64::INFINITY;
                 let mut j1 = 0usize;
                 for j in 1..=m {
-                    if self.used[j] {
+                    if self.used[j].get() {
                         continue;
                     }
                     let a = if transposed {
@@ -220,7 +225,7 @@ impl AssignmentWorkspace {
                     return Err(AssignmentError::Numerical);
                 }
                 for j in 0..=m {
-                    if self.used[j] {
+                    if self.used[j].get() {
                         let pj = self.p[j] as usize;
                         self.u[pj] += delta;
                         self.v[j] -= delta;
@@ -265,7 +270,7 @@ impl AssignmentWorkspace {
         if !total.is_finite() {
             return Err(AssignmentError::Numerical);
         }
-        self.solved = true;
+        self.solved = Flag::YES;
         Ok(total)
     }
 }

@@ -10,8 +10,10 @@
 
 use core::fmt;
 
-/// A `W × H` image of pixels `T`, row-major.
-#[derive(Clone, PartialEq)]
+/// A `W × H` image of pixels `T`, row-major. It is its rows and nothing else (transparent), so a
+/// workspace can see an array of images as one block of pixels.
+#[derive(Clone, PartialEq, bytemuck::TransparentWrapper)]
+#[repr(transparent)]
 pub struct Image<T, const W: usize, const H: usize> {
     rows: [[T; W]; H],
 }
@@ -146,6 +148,16 @@ impl<T: Copy + Default, const W: usize, const H: usize> Default for Image<T, W, 
 impl<T, const W: usize, const H: usize> fmt::Debug for Image<T, W, H> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "Image<{}, {W}, {H}>", core::any::type_name::<T>())
+    }
+}
+
+impl<const W: usize, const H: usize> ImageF32<W, H> {
+    /// The same memory seen as `u32` words, for a stage that borrows the image as scratch of
+    /// pixel indices while its float content is dead (every bit pattern is valid for both).
+    pub fn as_u32_mut(&mut self) -> &mut Image<u32, W, H> {
+        use bytemuck::TransparentWrapper;
+        let rows: &mut [[f32; W]; H] = Self::peel_mut(self);
+        Image::wrap_mut(bytemuck::cast_mut(rows))
     }
 }
 

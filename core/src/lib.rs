@@ -54,6 +54,7 @@ pub mod endo;
 pub mod enhance;
 pub mod epipolar;
 pub mod equalize;
+mod flag;
 pub mod geometry;
 pub mod graph;
 pub mod guided;

@@ -61,6 +61,7 @@ use crate::assignment::{AssignmentError, AssignmentWorkspace};
 use crate::config::{
     MAX_MATCHED_BRANCHES, MAX_MATCHES, MAX_PATHS, MAX_PATH_POINTS, MAX_SEED_HYPOTHESES,
 };
+use crate::flag::Flag;
 use crate::geometry::{BiplaneGeometry, GeometryError};
 use crate::paths::{NodeKind, PathSet};
 use crate::shape_context::{ShapeContextParams, ShapeContexts};
@@ -512,93 +513,148 @@ impl MatchStats {
     }
 }
 
-/// Scratch of [`match_views`]. All-zero is a valid value; [`MatchWorkspace::new`] is `const`.
-/// About 1 MB: place it in a `static` or allocate it zeroed.
-#[derive(Clone)]
-pub struct MatchWorkspace {
+/// Scratch of [`match_views`] but for its two buffers of structured results
+/// ([`MatchBuffers`]): plain data (every byte pattern is a valid value, so all-zero is too;
+/// [`MatchScratch::new`] is `const`), which lets a controller short of memory place it in
+/// memory that another stage lends while it is idle ([`crate::pipeline::CompactWorkspace`]
+/// places it in the vesselness filter's images). Every search writes what it reads, so stale
+/// content gives the same result. About 1.1 MB.
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
+pub struct MatchScratch {
+    // Ordered by alignment, so the layout has no padding on any target.
     pub(crate) view_a: prepare::ViewData,
     pub(crate) view_b: prepare::ViewData,
-    pub(crate) sc_a: ShapeContexts,
-    pub(crate) sc_b: ShapeContexts,
     pub(crate) assign: AssignmentWorkspace,
     pub(crate) align: align::AlignScratch,
-    /// Anchor partner of each end of each A path: `path_b · 2 + end_b + 1`, 0 for none.
-    pub(crate) anchor_of_a: [[u16; 2]; MAX_PATHS],
+    pub(crate) sc_a: ShapeContexts,
+    pub(crate) sc_b: ShapeContexts,
     /// Cached pair cost (`f32::INFINITY` bits are never stored: invalid pairs keep `valid` false).
     pub(crate) pair_cost: [[f32; MAX_PATHS]; MAX_PATHS],
-    pub(crate) pair_valid: [[bool; MAX_PATHS]; MAX_PATHS],
-    /// Pairs set aside because they did not attach yet (re-allowed after new matches).
-    pub(crate) pair_deferred: [[bool; MAX_PATHS]; MAX_PATHS],
-    /// The last alignment of each pair (re-used while nothing it uses is claimed).
-    pub(crate) pair_cache: [[PairCache; MAX_PATHS]; MAX_PATHS],
     /// Cached smaller coverage and aligned point count of each pair (seed test).
     pub(crate) pair_cov_min: [[f32; MAX_PATHS]; MAX_PATHS],
-    pub(crate) pair_matched: [[u16; MAX_PATHS]; MAX_PATHS],
     /// Cached coverage of the B path of each pair (overlap pass).
     pub(crate) pair_cov_b: [[f32; MAX_PATHS]; MAX_PATHS],
-    pub(crate) pair_candidate: [[bool; MAX_PATHS]; MAX_PATHS],
-    pub(crate) dirty_a: [bool; MAX_PATHS],
-    pub(crate) dirty_b: [bool; MAX_PATHS],
     /// Midpoint-triangulated world point of each kept correspondence (attachment test), mm.
     pub(crate) x3: [[f32; 3]; MAX_MATCHES],
-    /// Scratch of one pair's refined correspondences before filtering.
-    pub(crate) tmp: [Correspondence; MAX_PATH_POINTS],
     pub(crate) tmp_seg: [u32; MAX_PATH_POINTS],
     pub(crate) tmp_cond: [f32; MAX_PATH_POINTS],
+    pub(crate) seed_count: u32,
     /// Starting pairs of the seed hypotheses, cheapest first.
-    pub(crate) seed_pairs: [(u16, u16); MAX_SEED_HYPOTHESES],
-    pub(crate) seed_count: usize,
-    /// The best search so far while another one runs.
-    pub(crate) best: Matches,
+    pub(crate) seed_pairs: [[u16; 2]; MAX_SEED_HYPOTHESES],
+    /// Anchor partner of each end of each A path: `path_b · 2 + end_b + 1`, 0 for none.
+    pub(crate) anchor_of_a: [[u16; 2]; MAX_PATHS],
+    /// The last alignment of each pair (re-used while nothing it uses is claimed).
+    pub(crate) pair_cache: [[PairCache; MAX_PATHS]; MAX_PATHS],
+    pub(crate) pair_matched: [[u16; MAX_PATHS]; MAX_PATHS],
     /// Per point of B, the only path of A that its epipolar line meets (overlap pass).
     pub(crate) unique_a: [u16; MAX_PATH_POINTS],
     /// Per point of A, the only path of B that its epipolar line meets (mirror overlap pass).
     pub(crate) unique_b: [u16; MAX_PATH_POINTS],
+    pub(crate) pair_valid: [[Flag; MAX_PATHS]; MAX_PATHS],
+    /// Pairs set aside because they did not attach yet (re-allowed after new matches).
+    pub(crate) pair_deferred: [[Flag; MAX_PATHS]; MAX_PATHS],
+    pub(crate) pair_candidate: [[Flag; MAX_PATHS]; MAX_PATHS],
+    pub(crate) dirty_a: [Flag; MAX_PATHS],
+    pub(crate) dirty_b: [Flag; MAX_PATHS],
     /// Per kept pair: accepted by the overlap pass as a partial share (less than
     /// [`MatchParams::seed_min_coverage`] of its B path, by the evaluation that chose it).
-    pub(crate) partial_share: [bool; MAX_MATCHED_BRANCHES],
+    pub(crate) partial_share: [Flag; MAX_MATCHED_BRANCHES],
+    _pad: [u8; 4],
 }
 
-impl Default for MatchWorkspace {
+impl MatchScratch {
+    /// An empty scratch (usable in a `static`).
+    pub const fn new() -> Self {
+        Self {
+            view_a: prepare::ViewData::new(),
+            view_b: prepare::ViewData::new(),
+            assign: AssignmentWorkspace::new(),
+            align: align::AlignScratch::new(),
+            sc_a: ShapeContexts::new(),
+            sc_b: ShapeContexts::new(),
+            pair_cost: [[0.0; MAX_PATHS]; MAX_PATHS],
+            pair_cov_min: [[0.0; MAX_PATHS]; MAX_PATHS],
+            pair_cov_b: [[0.0; MAX_PATHS]; MAX_PATHS],
+            x3: [[0.0; 3]; MAX_MATCHES],
+            tmp_seg: [0; MAX_PATH_POINTS],
+            tmp_cond: [0.0; MAX_PATH_POINTS],
+            seed_count: 0,
+            seed_pairs: [[0, 0]; MAX_SEED_HYPOTHESES],
+            anchor_of_a: [[0; 2]; MAX_PATHS],
+            pair_cache: [[PairCache::EMPTY; MAX_PATHS]; MAX_PATHS],
+            pair_matched: [[0; MAX_PATHS]; MAX_PATHS],
+            unique_a: [0; MAX_PATH_POINTS],
+            unique_b: [0; MAX_PATH_POINTS],
+            pair_valid: [[Flag::NO; MAX_PATHS]; MAX_PATHS],
+            pair_deferred: [[Flag::NO; MAX_PATHS]; MAX_PATHS],
+            pair_candidate: [[Flag::NO; MAX_PATHS]; MAX_PATHS],
+            dirty_a: [Flag::NO; MAX_PATHS],
+            dirty_b: [Flag::NO; MAX_PATHS],
+            partial_share: [Flag::NO; MAX_MATCHED_BRANCHES],
+            _pad: [0; 4],
+        }
+    }
+}
+
+impl Default for MatchScratch {
     fn default() -> Self {
         Self::new()
     }
 }
 
-impl MatchWorkspace {
-    /// An empty workspace (usable in a `static`).
+/// The two buffers of [`match_views`] that hold structured results: one pair's refined
+/// correspondences before filtering, and the best search so far while another one runs.
+/// All-zero is a valid value; [`MatchBuffers::new`] is `const`. About 170 KB.
+#[derive(Clone)]
+pub struct MatchBuffers {
+    pub(crate) tmp: [Correspondence; MAX_PATH_POINTS],
+    pub(crate) best: Matches,
+}
+
+impl MatchBuffers {
+    /// Empty buffers (usable in a `static`).
     pub const fn new() -> Self {
         const C: Correspondence = Correspondence::ZERO;
         Self {
-            view_a: prepare::ViewData::new(),
-            view_b: prepare::ViewData::new(),
-            sc_a: ShapeContexts::new(),
-            sc_b: ShapeContexts::new(),
-            assign: AssignmentWorkspace::new(),
-            align: align::AlignScratch::new(),
-            anchor_of_a: [[0; 2]; MAX_PATHS],
-            pair_cost: [[0.0; MAX_PATHS]; MAX_PATHS],
-            pair_valid: [[false; MAX_PATHS]; MAX_PATHS],
-            pair_deferred: [[false; MAX_PATHS]; MAX_PATHS],
-            pair_cache: [[PairCache::EMPTY; MAX_PATHS]; MAX_PATHS],
-            pair_cov_min: [[0.0; MAX_PATHS]; MAX_PATHS],
-            pair_matched: [[0; MAX_PATHS]; MAX_PATHS],
-            pair_cov_b: [[0.0; MAX_PATHS]; MAX_PATHS],
-            pair_candidate: [[false; MAX_PATHS]; MAX_PATHS],
-            dirty_a: [false; MAX_PATHS],
-            dirty_b: [false; MAX_PATHS],
-            x3: [[0.0; 3]; MAX_MATCHES],
             tmp: [C; MAX_PATH_POINTS],
-            tmp_seg: [0; MAX_PATH_POINTS],
-            tmp_cond: [0.0; MAX_PATH_POINTS],
-            seed_pairs: [(0, 0); MAX_SEED_HYPOTHESES],
-            seed_count: 0,
             best: Matches::new(),
-            unique_a: [0; MAX_PATH_POINTS],
-            unique_b: [0; MAX_PATH_POINTS],
-            partial_share: [false; MAX_MATCHED_BRANCHES],
         }
     }
+}
+
+impl Default for MatchBuffers {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Scratch of [`match_views`]: a [`MatchScratch`] and [`MatchBuffers`]. All-zero is a valid
+/// value; [`MatchWorkspace::new`] is `const`. About 1.3 MB: place it in a `static` or allocate
+/// it zeroed.
+#[derive(Clone, Default)]
+pub struct MatchWorkspace {
+    /// The plain-data part.
+    pub scratch: MatchScratch,
+    /// The structured buffers.
+    pub buffers: MatchBuffers,
+}
+
+impl MatchWorkspace {
+    /// An empty workspace (usable in a `static`).
+    pub const fn new() -> Self {
+        Self {
+            scratch: MatchScratch::new(),
+            buffers: MatchBuffers::new(),
+        }
+    }
+}
+
+/// What the searches borrow: the scratch, and the correspondence buffer.
+pub(crate) struct Ws<'a> {
+    pub(crate) s: &'a mut MatchScratch,
+    /// Scratch of one pair's refined correspondences before filtering.
+    pub(crate) tmp: &'a mut [Correspondence; MAX_PATH_POINTS],
 }
 
 /// A cost no accepted pair reaches; stands for "no candidate" in the assignment matrices.
@@ -621,6 +677,28 @@ pub fn match_views(
     ws: &mut MatchWorkspace,
     out: &mut Matches,
 ) -> Result<MatchStats, MatchError> {
+    match_views_in(a, b, geom, params, &mut ws.scratch, &mut ws.buffers, out)
+}
+
+/// [`match_views`] with its scratch and buffers wherever the caller keeps them (the same
+/// result for any content they hold before).
+///
+/// # Errors
+/// As [`match_views`].
+pub fn match_views_in(
+    a: &PathSet,
+    b: &PathSet,
+    geom: &BiplaneGeometry,
+    params: &MatchParams,
+    scratch: &mut MatchScratch,
+    buffers: &mut MatchBuffers,
+    out: &mut Matches,
+) -> Result<MatchStats, MatchError> {
+    let MatchBuffers {
+        tmp,
+        best: best_so_far,
+    } = buffers;
+    let ws = &mut Ws { s: scratch, tmp };
     out.clear();
     if !params.valid() {
         return Err(MatchError::BadParams);
@@ -630,9 +708,9 @@ pub fn match_views(
     }
     let mut stats = MatchStats::default();
     let epi = prepare::Epipolar::new(geom).map_err(MatchError::Geometry)?;
-    ws.view_a
+    ws.s.view_a
         .fill(a, &epi, prepare::Side::A, params.smooth_radius);
-    ws.view_b
+    ws.s.view_b
         .fill(b, &epi, prepare::Side::B, params.smooth_radius);
     stats.anchors = prepare::anchors(a, b, &epi, params, ws);
     let margin = f64::from(params.epipolar_tol_px) * epi.rad_per_px_b;
@@ -647,15 +725,15 @@ pub fn match_views(
     // cheapest long pairs, each of which then seeds a search of its own.
     let base = stats;
     search.run(None, ws, out, &mut stats)?;
-    let n_cand = ws.seed_count.min(params.seed_hypotheses);
+    let n_cand = (ws.s.seed_count as usize).min(params.seed_hypotheses);
     let mut evaluations = stats.pair_evaluations;
     let mut best_score = search::score(out);
-    // Where the best search so far is: `out`, or `ws.best` while a trial fills `out`.
+    // Where the best search so far is: `out`, or `best_so_far` while a trial fills `out`.
     let mut best_in_out = true;
     let mut tried = 0u32;
     for h in 0..n_cand {
-        let (si, sj) = ws.seed_pairs[h];
-        let best = if best_in_out { &*out } else { &ws.best };
+        let [si, sj] = ws.s.seed_pairs[h];
+        let best = if best_in_out { &*out } else { &*best_so_far };
         // A start that the best search already matched would grow the same tree again.
         if best
             .pairs()
@@ -665,7 +743,7 @@ pub fn match_views(
             continue;
         }
         if best_in_out {
-            ws.best.copy_from(out);
+            best_so_far.copy_from(out);
         }
         let mut s = base;
         search.run(Some((si, sj)), ws, out, &mut s)?;
@@ -679,7 +757,7 @@ pub fn match_views(
         }
     }
     if !best_in_out {
-        out.copy_from(&ws.best);
+        out.copy_from(best_so_far);
     }
     stats.pair_evaluations = evaluations;
     stats.hypotheses = 1 + tried;

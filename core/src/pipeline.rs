@@ -18,7 +18,10 @@ use crate::equalize::{EqualizeError, EqualizeWorkspace, MidwayParams, MidwayStat
 use crate::geometry::BiplaneGeometry;
 use crate::graph::{build_in, CrossingParams, GraphError, SkeletonGraph};
 use crate::image::{Image, ImageF32, Mask};
-use crate::matching::{match_views, MatchError, MatchParams, MatchStats, MatchWorkspace, Matches};
+use crate::matching::{
+    match_views_in, MatchBuffers, MatchError, MatchParams, MatchScratch, MatchStats,
+    MatchWorkspace, Matches,
+};
 use crate::paths::{PathError, PathSet};
 use crate::reconstruct::{
     reconstruct, ReconStats, ReconstructError, ReconstructParams, Reconstruction,
@@ -71,6 +74,9 @@ pub enum PipelineError {
     Matching(MatchError),
     /// Triangulation of the matches failed.
     Reconstruct(ReconstructError),
+    /// The memory a workspace lends a stage does not hold that stage's scratch. The compact
+    /// workspace's lent memory is checked at compile time, so it does not occur there.
+    Workspace,
 }
 
 impl fmt::Display for PipelineError {
@@ -84,6 +90,7 @@ impl fmt::Display for PipelineError {
             Self::Paths(v, e) => write!(f, "view {v}: paths: {e}"),
             Self::Matching(e) => write!(f, "matching: {e}"),
             Self::Reconstruct(e) => write!(f, "triangulation: {e}"),
+            Self::Workspace => write!(f, "workspace: lent memory too small for a stage's scratch"),
         }
     }
 }
@@ -231,7 +238,10 @@ pub struct ReconstructorWorkspace<const W: usize, const H: usize> {
 /// Scratch of the whole pipeline for a controller short of memory: one view's workspace that
 /// both views use in turn (A, then B), and a copy of view A's paths for the matching, so one view
 /// workspace less than a [`ReconstructorWorkspace`] (see `docs/memory.md`), for views that run
-/// one after the other on one core. [`BiplaneReconstructor::reconstruct_compact`] gives the same result as
+/// one after the other on one core. The matching's [`MatchScratch`] has no memory of its own
+/// here: it lives in the view's vesselness filter images, idle once view B's chain is done
+/// (which needs `5 · W · H · 4` bytes to hold it: 256 × 256 and larger; a smaller size does not
+/// compile). [`BiplaneReconstructor::reconstruct_compact`] gives the same result as
 /// [`BiplaneReconstructor::reconstruct`]. All-zero is a valid state.
 pub struct CompactWorkspace<const W: usize, const H: usize> {
     /// The view being processed; after a reconstruction, view B's.
@@ -246,7 +256,7 @@ pub struct CompactWorkspace<const W: usize, const H: usize> {
     pub recon_stats: ReconStats,
     midway: MidwayState,
     equalize_ws: EqualizeWorkspace,
-    match_ws: MatchWorkspace,
+    match_buffers: MatchBuffers,
 }
 
 /// The biplane reconstructor: holds the parameters; all memory is in the workspace.
@@ -454,7 +464,8 @@ impl BiplaneReconstructor {
             matches: &mut ws.matches,
             match_stats: &mut ws.match_stats,
             recon_stats: &mut ws.recon_stats,
-            match_ws: &mut ws.match_ws,
+            scratch: &mut ws.match_ws.scratch,
+            buffers: &mut ws.match_ws.buffers,
         };
         self.match_paths(
             &va.paths, &vb.paths, geometry, &mut pair, clock, out, timings,
@@ -475,12 +486,13 @@ impl BiplaneReconstructor {
         let t0 = clock.now_us();
         *ws.match_stats = MatchStats::default();
         *ws.recon_stats = ReconStats::default();
-        *ws.match_stats = match_views(
+        *ws.match_stats = match_views_in(
             pa,
             pb,
             geometry,
             &self.params.matching,
-            ws.match_ws,
+            ws.scratch,
+            ws.buffers,
             ws.matches,
         )
         .map_err(PipelineError::Matching)?;
@@ -546,11 +558,24 @@ impl BiplaneReconstructor {
             }
         }
         timings.equalize_us = equalize_us;
+        const {
+            assert!(
+                5 * W * H * 4 >= size_of::<MatchScratch>() && align_of::<MatchScratch>() <= 8,
+                "a compact workspace needs 5·W·H·4 bytes of filter images for the matching scratch"
+            );
+        }
+        // The filter's images hold view B's last scale; the matching starts from zeros, as in
+        // a fresh workspace (it writes what it reads: the same result either way).
+        let lent = &mut ws.view.vesselness_ws.lend_filter_images()[..size_of::<MatchScratch>()];
+        lent.fill(0);
+        let scratch: &mut MatchScratch =
+            bytemuck::try_from_bytes_mut(lent).map_err(|_| PipelineError::Workspace)?;
         let mut pair = PairParts {
             matches: &mut ws.matches,
             match_stats: &mut ws.match_stats,
             recon_stats: &mut ws.recon_stats,
-            match_ws: &mut ws.match_ws,
+            scratch,
+            buffers: &mut ws.match_buffers,
         };
         self.match_paths(
             &ws.paths_a,
@@ -579,7 +604,8 @@ struct PairParts<'a> {
     matches: &'a mut Matches,
     match_stats: &'a mut MatchStats,
     recon_stats: &'a mut ReconStats,
-    match_ws: &'a mut MatchWorkspace,
+    scratch: &'a mut MatchScratch,
+    buffers: &'a mut MatchBuffers,
 }
 
 /// Disjoint borrows of a view's fields, so the segmenter can borrow its own workspace.

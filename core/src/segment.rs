@@ -19,7 +19,7 @@ use crate::image::{Image, ImageF32, Mask};
 use crate::segment_edges::{dilate, grow_to_half_maximum, EdgeParams, EdgeScratch};
 use crate::skeleton::SkeletonScratch;
 use crate::threshold::MAX_OTSU_CLASSES;
-use crate::threshold::{hysteresis, multi_otsu, Histogram, HysteresisWorkspace, ThresholdError};
+use crate::threshold::{hysteresis_in, multi_otsu, Histogram, ThresholdError};
 use crate::vesselness::{frangi_masked, FrangiParams, HessianWorkspace, VesselnessError};
 use core::fmt;
 
@@ -180,7 +180,8 @@ pub struct VesselnessWorkspace<const W: usize, const H: usize> {
     hessian: HessianWorkspace<W, H>,
     excluded: Mask<W, H>,
     scratch: Mask<W, H>,
-    hyst: HysteresisWorkspace<W, H>,
+    /// Pixel visits of the last hysteresis (its queue is the filter's first image).
+    hyst_visits: usize,
     comps: ComponentsWorkspace<W, H>,
     hist: Histogram,
     ring: Mask<W, H>,
@@ -193,6 +194,14 @@ pub struct VesselnessWorkspace<const W: usize, const H: usize> {
 }
 
 impl<const W: usize, const H: usize> VesselnessWorkspace<W, H> {
+    /// The vesselness filter's five images as one block of bytes (`5 · W · H · 4`, starting
+    /// 8-aligned), lent to a stage that runs after the view's chain (the pipeline's compact
+    /// workspace keeps the matching scratch there). The segmentation writes them before it
+    /// reads them.
+    pub fn lend_filter_images(&mut self) -> &mut [u8] {
+        self.hessian.lend()
+    }
+
     /// What [`field_of_view_outside`] needs, lent from this workspace before a segmentation:
     /// two scratch masks and the components' scratch (the segmentation writes them before it
     /// reads them), and `outside_fov`, which the segmentation then reads.
@@ -215,23 +224,23 @@ impl<const W: usize, const H: usize> VesselnessWorkspace<W, H> {
     /// The scratch of [`crate::enhance::enhance_in`] before a segmentation: seven of this
     /// workspace's images (the segmentation writes them before it reads them).
     pub fn enhance_scratch(&mut self) -> EnhanceScratch<'_, W, H> {
-        let h = &mut self.hessian;
+        let [tmp, smooth, shape, strength, inv_gain2] = &mut self.hessian.images;
         EnhanceScratch {
             inverted: &mut self.response,
             dark: &mut self.input,
             guided: GuidedScratch {
-                mean_i: &mut h.shape,
-                mean_p: &mut h.strength,
-                corr: &mut h.inv_gain2,
-                prod: &mut h.tmp,
-                tmp: &mut h.smooth,
+                mean_i: shape,
+                mean_p: strength,
+                corr: inv_gain2,
+                prod: tmp,
+                tmp: smooth,
             },
         }
     }
 
     /// The scratch of [`crate::skeleton::skeletonize_in`] and [`crate::graph::build_in`] after a
-    /// segmentation: the hysteresis queue and the components' labels and queue (the next
-    /// segmentation writes them before it reads them), and `mark`. The mask, `response` and
+    /// segmentation: the filter's first image (as `u32` words) and the components' labels and
+    /// queue (the next segmentation writes them before it reads them), and `mark`. The mask, `response` and
     /// `outside_fov` are not lent.
     pub fn skeleton_scratch<'a>(
         &'a mut self,
@@ -240,7 +249,7 @@ impl<const W: usize, const H: usize> VesselnessWorkspace<W, H> {
         let (aux, cand) = self.comps.labels_and_queue();
         SkeletonScratch {
             mark,
-            list: self.hyst.queue_mut(),
+            list: self.hessian.images[0].as_u32_mut(),
             aux,
             cand,
         }
@@ -255,7 +264,7 @@ impl<const W: usize, const H: usize> VesselnessWorkspace<W, H> {
             hessian: HessianWorkspace::new(),
             excluded: Mask::filled(false),
             scratch: Mask::filled(false),
-            hyst: HysteresisWorkspace::new(),
+            hyst_visits: 0,
             comps: ComponentsWorkspace::new(),
             hist: Histogram::new(),
             ring: Mask::filled(false),
@@ -270,7 +279,7 @@ impl<const W: usize, const H: usize> VesselnessWorkspace<W, H> {
     /// Pixel visits of the last call's hysteresis and small-component removal (at most
     /// `10·W·H` and `11·W·H`; 0 before the first call or when the call stopped before them).
     pub fn visits(&self) -> (usize, usize) {
-        (self.hyst.visits, self.comps.visits)
+        (self.hyst_visits, self.comps.visits)
     }
 }
 
@@ -388,7 +397,9 @@ impl<const W: usize, const H: usize> Segmenter<W, H> for VesselnessSegmenter<'_,
         }
         let high = thr[nt - 1];
         let low = thr[0].max(p.min_low_threshold).min(high);
-        hysteresis(&ws.response, low, high, &mut ws.hyst, mask);
+        // The filter's images are dead until the edges: its first holds the queue.
+        let queue = ws.hessian.images[0].as_u32_mut();
+        ws.hyst_visits = hysteresis_in(&ws.response, low, high, queue, mask).1;
         let mut inside = 0usize;
         for (m, &ex) in mask.as_mut_slice().iter_mut().zip(ws.excluded.as_slice()) {
             *m &= !ex;
@@ -400,17 +411,17 @@ impl<const W: usize, const H: usize> Segmenter<W, H> for VesselnessSegmenter<'_,
             mask.fill(false); // texture everywhere: noise, not vessels
             return Ok(());
         }
-        let h = &mut ws.hessian;
+        let [tmp, smooth, shape, strength, inv_gain2] = &mut ws.hessian.images;
         let scratch = EdgeScratch {
             ring: &mut ws.ring,
             outer: &mut ws.outer,
             tmp_mask: &mut ws.scratch,
-            fg: &mut h.smooth,
-            bg: &mut h.shape,
-            count: &mut h.strength,
-            tmp: &mut h.tmp,
+            fg: smooth,
+            bg: shape,
+            count: strength,
+            tmp,
             // The noise-gain map is dead once the response is made.
-            tmp_count: &mut h.inv_gain2,
+            tmp_count: inv_gain2,
         };
         grow_to_half_maximum(&ws.input, mask, &ws.excluded, &p.edges, scratch);
         Ok(())

@@ -79,7 +79,8 @@ impl core::error::Error for ShapeContextError {}
 ///
 /// Counts fit a `u8` because at most [`SC_MAX_REFERENCE`] (≤ 255) reference points are binned.
 /// The all-zero value is a valid empty set.
-#[derive(Clone)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
 pub struct ShapeContexts {
     counts: [[u8; SC_MAX_BINS]; MAX_PATH_POINTS],
     inv_total: [f32; MAX_PATH_POINTS],

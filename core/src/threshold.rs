@@ -244,11 +244,6 @@ impl<const W: usize, const H: usize> HysteresisWorkspace<W, H> {
             visits: 0,
         }
     }
-
-    /// The queue, lent as scratch to a later stage ([`hysteresis`] writes it before it reads it).
-    pub(crate) fn queue_mut(&mut self) -> &mut Image<u32, W, H> {
-        &mut self.queue
-    }
 }
 
 impl<const W: usize, const H: usize> Default for HysteresisWorkspace<W, H> {
@@ -268,9 +263,23 @@ pub fn hysteresis<const W: usize, const H: usize>(
     ws: &mut HysteresisWorkspace<W, H>,
     out: &mut Mask<W, H>,
 ) -> usize {
+    let (n, visits) = hysteresis_in(img, low, high, &mut ws.queue, out);
+    ws.visits = visits;
+    n
+}
+
+/// [`hysteresis`] with its queue wherever the caller keeps it (written before it is read);
+/// returns the pixel count and the pixel visits.
+pub fn hysteresis_in<const W: usize, const H: usize>(
+    img: &ImageF32<W, H>,
+    low: f32,
+    high: f32,
+    queue: &mut Image<u32, W, H>,
+    out: &mut Mask<W, H>,
+) -> (usize, usize) {
     out.fill(false);
     let src = img.as_slice();
-    let q = ws.queue.as_mut_slice();
+    let q = queue.as_mut_slice();
     let o = out.as_mut_slice();
     let mut tail = 0usize;
     for (i, &v) in src.iter().enumerate() {
@@ -303,8 +312,7 @@ pub fn hysteresis<const W: usize, const H: usize>(
             }
         }
     }
-    ws.visits = visits;
-    tail
+    (tail, visits)
 }
 
 #[cfg(test)]

@@ -161,13 +161,15 @@ impl Default for FrangiParams {
 
 /// Scratch memory of [`frangi`]: five frame-sized float images and the samples of the
 /// relative `c`. All-zero is valid.
+///
+/// The five images are one array, aligned to 8 bytes, so that a stage that runs while the
+/// filter is idle can see them as one block of memory ([`HessianWorkspace::lend`]).
+#[repr(C)]
 pub struct HessianWorkspace<const W: usize, const H: usize> {
-    pub(crate) tmp: ImageF32<W, H>,
-    pub(crate) smooth: ImageF32<W, H>,
-    pub(crate) shape: ImageF32<W, H>,
-    pub(crate) strength: ImageF32<W, H>,
-    /// `1 / g²` of the local noise gain (see [`FrangiParams::noise_radius`]).
-    pub(crate) inv_gain2: ImageF32<W, H>,
+    _align: [u64; 0],
+    /// In order: `tmp`, `smooth`, `shape`, `strength` and `inv_gain2` (`1 / g²` of the local
+    /// noise gain, see [`FrangiParams::noise_radius`]).
+    pub(crate) images: [ImageF32<W, H>; 5],
     samples: [f32; MAX_C_SAMPLES],
 }
 
@@ -187,13 +189,19 @@ impl<const W: usize, const H: usize> HessianWorkspace<W, H> {
     /// A zeroed workspace. Usable in a `static`.
     pub const fn new() -> Self {
         Self {
-            tmp: ImageF32::filled(0.0),
-            smooth: ImageF32::filled(0.0),
-            shape: ImageF32::filled(0.0),
-            strength: ImageF32::filled(0.0),
-            inv_gain2: ImageF32::filled(0.0),
+            _align: [],
+            images: [const { ImageF32::filled(0.0) }; 5],
             samples: [0.0; MAX_C_SAMPLES],
         }
+    }
+
+    /// The five images as one block of bytes (`5 · W · H · 4`, starting 8-aligned), for a
+    /// stage that runs while the filter is idle. The filter writes every image before it reads
+    /// it, so what the borrower leaves there does not change its results.
+    pub fn lend(&mut self) -> &mut [u8] {
+        let rows: &mut [[[f32; W]; H]] =
+            bytemuck::TransparentWrapper::peel_slice_mut(&mut self.images[..]);
+        bytemuck::cast_slice_mut(rows)
     }
 }
 
@@ -458,6 +466,11 @@ pub fn frangi_masked<const W: usize, const H: usize>(
         return Err(VesselnessError::NonFinite);
     }
     out.fill(0.0);
+    let HessianWorkspace {
+        images: [tmp, smooth, shape, strength, inv_gain2],
+        samples,
+        ..
+    } = ws;
     let two_beta2 = 2.0 * params.beta * params.beta;
     let two_kappa2 = 2.0 * params.kappa * params.kappa;
     // With a fixed `c` and no off-centre penalty, each scale's answer goes straight into the
@@ -471,31 +484,31 @@ pub fn frangi_masked<const W: usize, const H: usize>(
     let adaptive = params.noise_radius > 0;
     if adaptive {
         let scratch = GainScratch {
-            samples: &mut ws.samples,
-            tmp: &mut ws.tmp,
-            tmp2: &mut ws.smooth,
+            samples: &mut *samples,
+            tmp: &mut *tmp,
+            tmp2: &mut *smooth,
         };
         inverse_gain_squared(
             input,
             excluded,
             (params.noise_radius, params.noise_max_gain),
             scratch,
-            &mut ws.inv_gain2,
+            &mut *inv_gain2,
         );
     } else {
-        ws.inv_gain2.fill(1.0);
+        inv_gain2.fill(1.0);
     }
     let mut plain = [0.0f32; W];
     for k in 0..params.scales {
         let sigma = params.sigma(k);
         let radius = params.radius(sigma);
-        gaussian(input, sigma, radius, &mut ws.tmp, &mut ws.smooth);
+        gaussian(input, sigma, radius, &mut *tmp, &mut *smooth);
         let norm = sigma * sigma;
         let wide = sigma >= params.wide_stencil_sigma;
         let mut max_s2 = 0.0f32;
         let (mut hxx, mut hyy, mut hxy) = ([0.0f32; W], [0.0f32; W], [0.0f32; W]);
         let inv_two_c2 = if fused && relative {
-            let m = sampled_median_strength(&ws.smooth, norm, wide, excluded, &mut ws.samples);
+            let m = sampled_median_strength(&*smooth, norm, wide, excluded, &mut *samples);
             let c = (params.c_relative * m).max(params.c_min);
             if c > 0.0 {
                 stats.c[k] = c;
@@ -510,19 +523,19 @@ pub fn frangi_masked<const W: usize, const H: usize>(
         };
         for y in 0..H {
             let (rm, r0, rp) = (
-                ws.smooth.row(y.saturating_sub(1)),
-                ws.smooth.row(y),
-                ws.smooth.row((y + 1).min(H - 1)),
+                smooth.row(y.saturating_sub(1)),
+                smooth.row(y),
+                smooth.row((y + 1).min(H - 1)),
             );
             // Wide stencil (central difference of central differences) at coarse scales.
             let (rmm, rpp) = (
-                ws.smooth.row(y.saturating_sub(2)),
-                ws.smooth.row((y + 2).min(H - 1)),
+                smooth.row(y.saturating_sub(2)),
+                smooth.row((y + 2).min(H - 1)),
             );
             second_derivatives(rmm, rm, r0, rp, rpp, wide, &mut hxx, &mut hyy, &mut hxy);
             if fused {
                 let orow = out.row_mut(y);
-                let grow = ws.inv_gain2.row(y);
+                let grow = inv_gain2.row(y);
                 for (((((o, pl), &a), &c), &b), &ig) in orow
                     .iter_mut()
                     .zip(plain.iter_mut())
@@ -549,8 +562,8 @@ pub fn frangi_masked<const W: usize, const H: usize>(
                 stats.peak_plain = masked_row_max(&plain, ex_row, stats.peak_plain);
                 continue;
             }
-            let shape = ws.shape.row_mut(y);
-            let strength = ws.strength.row_mut(y);
+            let shape = shape.row_mut(y);
+            let strength = strength.row_mut(y);
             // Branch-free per pixel, so that it vectorises.
             for ((((sh, st), &a), &c), &b) in shape
                 .iter_mut()
@@ -591,7 +604,7 @@ pub fn frangi_masked<const W: usize, const H: usize>(
             1.0
         };
         let two_c2 = if relative {
-            let c = params.c_relative * median_strength(&ws.strength, excluded, &mut ws.samples);
+            let c = params.c_relative * median_strength(&*strength, excluded, &mut *samples);
             let c = c.max(params.c_min);
             if c > 0.0 {
                 2.0 * c * c
@@ -604,8 +617,8 @@ pub fn frangi_masked<const W: usize, const H: usize>(
         stats.c[k] = sqrt_nonneg(0.5 * two_c2);
         let (inv_c2, inv_c2_plain) = (1.0 / two_c2, 1.0 / two_c2_plain);
         for y in 0..H {
-            let (sh_row, s2_row) = (ws.shape.row(y), ws.strength.row(y));
-            let g_row = ws.inv_gain2.row(y);
+            let (sh_row, s2_row) = (shape.row(y), strength.row(y));
+            let g_row = inv_gain2.row(y);
             for (((o, &sh), &s2), &ig) in
                 out.row_mut(y).iter_mut().zip(sh_row).zip(s2_row).zip(g_row)
             {

@@ -7,7 +7,9 @@ mod support;
 use support::big_stack;
 use support::synth::{self, Degrade, Rng, Tree, CLEAN};
 use vesselnav_core::geometry::BiplaneGeometry;
-use vesselnav_core::matching::{match_views, MatchError, MatchParams, MatchWorkspace, Matches};
+use vesselnav_core::matching::{
+    match_views, match_views_in, MatchError, MatchParams, MatchWorkspace, Matches,
+};
 use vesselnav_core::paths::{NodeKind, PathSet};
 use vesselnav_core::reconstruct::{
     reconstruct, ReconstructError, ReconstructParams, Reconstruction,
@@ -332,6 +334,46 @@ fn bad_inputs_are_typed_errors() {
             ),
             Err(ReconstructError::InvalidMatches)
         );
+    });
+}
+
+/// The scratch holds nothing a search reads before it writes: scratch full of other bytes
+/// (NaN in every float, or another pattern) and buffers left by another scene give the same
+/// matches as a fresh workspace. The compact pipeline workspace relies on it: its matching
+/// scratch lives in memory the vesselness filter uses.
+#[test]
+fn stale_scratch_gives_the_same_matches() {
+    let noisy = Degrade {
+        wobble_px: 0.4,
+        truncate: 0.4,
+    };
+    big_stack(move || {
+        let params = MatchParams::default();
+        let other = case(5, 60.0, noisy);
+        for (seed, degrade) in [(11, CLEAN), (12, CLEAN), (203, noisy), (207, noisy)] {
+            let c = case(seed, 90.0, degrade);
+            let mut fresh = Buffers::new();
+            let want = match_views(&c.a, &c.b, &c.geom, &params, &mut fresh.ws, &mut fresh.m);
+            assert!(fresh.m.num_pairs() > 0, "seed {seed}: nothing matched");
+            for byte in [0xFF_u8, 0xA5] {
+                let mut stale = Buffers::new();
+                let ws = &mut *stale.ws;
+                match_views(&other.a, &other.b, &other.geom, &params, ws, &mut stale.m).unwrap();
+                bytemuck::bytes_of_mut(&mut ws.scratch).fill(byte);
+                let got = match_views_in(
+                    &c.a,
+                    &c.b,
+                    &c.geom,
+                    &params,
+                    &mut ws.scratch,
+                    &mut ws.buffers,
+                    &mut stale.m,
+                );
+                assert_eq!(got, want, "seed {seed}, scratch of {byte:#x}");
+                assert_eq!(stale.m.pairs(), fresh.m.pairs(), "seed {seed}, {byte:#x}");
+                assert_eq!(stale.m.all(), fresh.m.all(), "seed {seed}, {byte:#x}");
+            }
+        }
     });
 }
 

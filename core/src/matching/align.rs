@@ -11,10 +11,9 @@
 //! cells per direction, `K, S ≤ MAX_ALIGN_SAMPLES`.
 
 use super::prepare::{Epipolar, ViewData};
-use super::{
-    Correspondence, Ctx, MatchError, MatchParams, MatchStats, MatchWorkspace, MatchedPair, Matches,
-};
+use super::{Correspondence, Ctx, MatchError, MatchParams, MatchStats, MatchedPair, Matches, Ws};
 use crate::config::{MAX_ALIGN_SAMPLES, MAX_MATCHED_BRANCHES, MAX_MATCHES};
+use crate::flag::Flag;
 use crate::triangulate::triangulate_midpoint_with;
 use nalgebra::Point2;
 
@@ -26,45 +25,47 @@ const CODE_SKIP_B: u8 = 3;
 /// Trace bit: the match at this cell continues the alignment of the cell above.
 const PRED_UP: u8 = 4;
 
-/// Scratch of the alignment (part of [`MatchWorkspace`]).
-#[derive(Clone)]
+/// Scratch of the alignment (part of [`MatchScratch`]).
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
 pub(crate) struct AlignScratch {
-    a_idx: [u32; N],
-    a_ok: [bool; N],
-    b_idx: [u32; N],
+    // Ordered by alignment, so the layout has no padding on any target.
     seg_lo: [f64; N],
     seg_hi: [f64; N],
-    seg_ok: [bool; N],
+    a_idx: [u32; N],
+    b_idx: [u32; N],
     h_cur: [f32; N],
     a_phi: [f32; N],
     dlo: [f32; N],
     dhi: [f32; N],
-    dok: [bool; N],
-    trace: [u8; N * N],
-    path_k: [u16; N],
-    path_m: [u16; N],
-    best_k: [u16; N],
-    best_m: [u16; N],
     n_path: u32,
     n_best: u32,
     k_count: u32,
     s_count: u32,
+    path_k: [u16; N],
+    path_m: [u16; N],
+    best_k: [u16; N],
+    best_m: [u16; N],
+    a_ok: [Flag; N],
+    seg_ok: [Flag; N],
+    dok: [Flag; N],
+    trace: [u8; N * N],
 }
 
 impl AlignScratch {
     pub const fn new() -> Self {
         Self {
             a_idx: [0; N],
-            a_ok: [false; N],
+            a_ok: [Flag::NO; N],
             b_idx: [0; N],
             seg_lo: [0.0; N],
             seg_hi: [0.0; N],
-            seg_ok: [false; N],
+            seg_ok: [Flag::NO; N],
             h_cur: [0.0; N],
             a_phi: [0.0; N],
             dlo: [0.0; N],
             dhi: [0.0; N],
-            dok: [false; N],
+            dok: [Flag::NO; N],
             trace: [0; N * N],
             path_k: [0; N],
             path_m: [0; N],
@@ -95,8 +96,8 @@ pub(crate) struct Alignment {
 
 /// Samples pair `(i, j)` without aligning it; returns (available samples of A, available
 /// segments of B), `(0, 0)` when their free parts' epipolar bands do not meet.
-pub(crate) fn recount(i: usize, j: usize, margin: f64, ws: &mut MatchWorkspace) -> (usize, usize) {
-    setup(&ws.view_a, &ws.view_b, i, j, margin, &mut ws.align)
+pub(crate) fn recount(i: usize, j: usize, margin: f64, ws: &mut Ws<'_>) -> (usize, usize) {
+    setup(&ws.s.view_a, &ws.s.view_b, i, j, margin, &mut ws.s.align)
 }
 
 /// Sampling stride that keeps at most `N` samples of an `n`-point path (first and last included).
@@ -144,8 +145,8 @@ fn setup(
     let (mut a_lo, mut a_hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for k in 0..s.k_count as usize {
         let idx = s.a_idx[k] as usize;
-        let ok = !va.used[idx];
-        s.a_ok[k] = ok;
+        let ok = !va.used[idx].get();
+        s.a_ok[k] = Flag::from(ok);
         s.a_phi[k] = va.phi[idx] as f32;
         avail_a += usize::from(ok);
         if ok {
@@ -163,13 +164,13 @@ fn setup(
         for p in p0..=p1 {
             lo = lo.min(vb.phi[p]);
             hi = hi.max(vb.phi[p]);
-            if p < p1 && vb.used[p] {
+            if p < p1 && vb.used[p].get() {
                 ok = false;
             }
         }
         s.seg_lo[m] = lo;
         s.seg_hi[m] = hi;
-        s.seg_ok[m] = ok;
+        s.seg_ok[m] = Flag::from(ok);
         avail_b += usize::from(ok);
         if ok {
             b_lo = b_lo.min(lo);
@@ -186,7 +187,7 @@ fn setup(
 /// Score of matching sample `k` (epipolar coordinate `phi`) to segment `m`; `None` when it is no
 /// candidate.
 fn weight(s: &AlignScratch, phi: f64, k: usize, m: usize, margin: f64) -> Option<f32> {
-    if !s.a_ok[k] || !s.seg_ok[m] {
+    if !s.a_ok[k].get() || !s.seg_ok[m].get() {
         return None;
     }
     let (lo, hi) = (s.seg_lo[m], s.seg_hi[m]);
@@ -244,7 +245,7 @@ fn run_over(s: &mut AlignScratch, reversed: bool, margin: f64, gap: f32, cells: 
     for k in k0..=k1 {
         let row = &mut s.trace[k * N + m0..k * N + m1 + 1];
         let h = &mut s.h_cur[m0..=m1];
-        if !s.a_ok[k] {
+        if !s.a_ok[k].get() {
             // A claimed point is a barrier: nothing continues across it.
             h.fill(0.0);
             row.fill(CODE_ZERO);
@@ -254,7 +255,7 @@ fn run_over(s: &mut AlignScratch, reversed: bool, margin: f64, gap: f32, cells: 
         let mut left = 0.0f32;
         for (i, m) in (m0..=m1).enumerate() {
             let up = h[i];
-            if !s.dok[m] {
+            if !s.dok[m].get() {
                 h[i] = 0.0;
                 row[i] = CODE_ZERO;
                 left = 0.0;
@@ -334,13 +335,13 @@ fn window(
     let slack = margin * 1e-3 + 1e-3;
     let reach = margin + slack;
     let (mut b_lo, mut b_hi) = (f32::INFINITY, f32::NEG_INFINITY);
-    for m in (0..sc).filter(|&m| s.dok[m]) {
+    for m in (0..sc).filter(|&m| s.dok[m].get()) {
         b_lo = b_lo.min(s.dlo[m]);
         b_hi = b_hi.max(s.dhi[m]);
     }
     let (mut a_lo, mut a_hi) = (f32::INFINITY, f32::NEG_INFINITY);
     let (mut k0, mut k1) = (usize::MAX, 0);
-    for k in (0..kc).filter(|&k| s.a_ok[k]) {
+    for k in (0..kc).filter(|&k| s.a_ok[k].get()) {
         let phi = s.a_phi[k];
         if phi >= b_lo - reach && phi <= b_hi + reach {
             k0 = k0.min(k);
@@ -353,7 +354,7 @@ fn window(
         return None;
     }
     let (mut m0, mut m1) = (usize::MAX, 0);
-    for m in (0..sc).filter(|&m| s.dok[m]) {
+    for m in (0..sc).filter(|&m| s.dok[m].get()) {
         if s.dhi[m] >= a_lo - reach && s.dlo[m] <= a_hi + reach {
             m0 = m0.min(m);
             m1 = m;
@@ -369,17 +370,20 @@ pub(crate) fn best_alignment(
     j: usize,
     params: &MatchParams,
     margin: f64,
-    ws: &mut MatchWorkspace,
+    ws: &mut Ws<'_>,
 ) -> Option<Alignment> {
-    let s = &mut ws.align;
-    let (avail_a, avail_b) = setup(&ws.view_a, &ws.view_b, i, j, margin, s);
+    let s = &mut ws.s.align;
+    let (avail_a, avail_b) = setup(&ws.s.view_a, &ws.s.view_b, i, j, margin, s);
     if avail_a < params.min_match_points || avail_b == 0 {
         return None;
     }
     let mut result: Option<(f32, Alignment)> = None;
     // Two paths whose epipolar coordinate runs monotonically can only align in the direction
     // that pairs their trends; otherwise both directions are tried.
-    let dirs: &[bool] = match (trend(&ws.view_a, i, margin), trend(&ws.view_b, j, margin)) {
+    let dirs: &[bool] = match (
+        trend(&ws.s.view_a, i, margin),
+        trend(&ws.s.view_b, j, margin),
+    ) {
         (Some(ta), Some(tb)) if ta == tb => &[false],
         (Some(_), Some(_)) => &[true],
         _ => &[false, true],
@@ -497,13 +501,13 @@ pub(crate) fn commit_pair(
     j: usize,
     cost: f32,
     attach: bool,
-    ws: &mut MatchWorkspace,
+    ws: &mut Ws<'_>,
     out: &mut Matches,
     stats: &mut MatchStats,
 ) -> Result<bool, MatchError> {
     let (epi, params, margin) = (ctx.epi, ctx.params, ctx.margin);
     let Some(al) = best_alignment(i, j, params, margin, ws) else {
-        ws.pair_valid[i][j] = false;
+        ws.s.pair_valid[i][j] = Flag::NO;
         return Ok(false);
     };
     let rev = al.reversed;
@@ -523,7 +527,7 @@ pub(crate) fn commit_pair(
     };
     let (mut seg_lo, mut seg_hi) = (usize::MAX, 0usize);
     let (mut a_lo, mut a_hi) = (usize::MAX, 0usize);
-    let start_a = ws.view_a.range(i).start;
+    let start_a = ws.s.view_a.range(i).start;
     for q in 0..n {
         let c = ws.tmp[q];
         let ordered = if rev { c.s_b < last_s } else { c.s_b > last_s };
@@ -553,9 +557,9 @@ pub(crate) fn commit_pair(
             reproj_px: t.reproj_px[0].max(t.reproj_px[1]) as f32,
             ..c
         };
-        ws.x3[idx] = [t.point.x as f32, t.point.y as f32, t.point.z as f32];
+        ws.s.x3[idx] = [t.point.x as f32, t.point.y as f32, t.point.z as f32];
         kept += 1;
-        let seg = ws.tmp_seg[q] as usize;
+        let seg = ws.s.tmp_seg[q] as usize;
         seg_lo = seg_lo.min(seg);
         seg_hi = seg_hi.max(seg);
         let ia = start_a + c.index_a as usize;
@@ -563,13 +567,13 @@ pub(crate) fn commit_pair(
         a_hi = a_hi.max(ia);
     }
     if kept < params.min_match_points {
-        ws.pair_valid[i][j] = false;
+        ws.s.pair_valid[i][j] = Flag::NO;
         return Ok(false);
     }
     if attach && !attached(ws, out, epi, first, kept, params) {
         stats.rejected_unattached += 1;
-        ws.pair_valid[i][j] = false;
-        ws.pair_deferred[i][j] = true;
+        ws.s.pair_valid[i][j] = Flag::NO;
+        ws.s.pair_deferred[i][j] = Flag::YES;
         return Ok(false);
     }
     let np = out.n_pairs as usize;
@@ -591,14 +595,14 @@ pub(crate) fn commit_pair(
     };
     out.n_pairs += 1;
     out.n_corr += kept as u32;
-    ws.view_a.used[a_lo..=a_hi].fill(true);
-    ws.view_b.used[seg_lo..=seg_hi].fill(true);
+    ws.s.view_a.used[a_lo..=a_hi].fill(Flag::YES);
+    ws.s.view_b.used[seg_lo..=seg_hi].fill(Flag::YES);
     Ok(true)
 }
 
 /// Turns the kept alignment path into raw correspondences in `ws.tmp`; returns their number.
-fn refine(i: usize, rev: bool, margin: f64, ws: &mut MatchWorkspace) -> usize {
-    let (va, vb, s) = (&ws.view_a, &ws.view_b, &ws.align);
+fn refine(i: usize, rev: bool, margin: f64, ws: &mut Ws<'_>) -> usize {
+    let (va, vb, s) = (&ws.s.view_a, &ws.s.view_b, &ws.s.align);
     let sc = s.s_count as usize;
     let start_a = va.range(i).start;
     let mut prev = if rev {
@@ -629,31 +633,31 @@ fn refine(i: usize, rev: bool, margin: f64, ws: &mut MatchWorkspace) -> usize {
             confidence: w,
             interpolated: false,
         };
-        ws.tmp_seg[q] = p as u32;
-        ws.tmp_cond[q] = va.sin[ia].min(sin_b);
+        ws.s.tmp_seg[q] = p as u32;
+        ws.s.tmp_cond[q] = va.sin[ia].min(sin_b);
     }
     n
 }
 
 /// Interpolates along B, by A's arc length, the correspondences whose intersection is
 /// ill-conditioned and that lie between two well-conditioned ones; lowers their confidence.
-fn interpolate_ambiguous(i: usize, n: usize, min_sin: f32, ws: &mut MatchWorkspace) {
-    let (va, vb) = (&ws.view_a, &ws.view_b);
+fn interpolate_ambiguous(i: usize, n: usize, min_sin: f32, ws: &mut Ws<'_>) {
+    let (va, vb) = (&ws.s.view_a, &ws.s.view_b);
     let start_a = va.range(i).start;
     let arc_a = |c: &Correspondence| va.arc[start_a + c.index_a as usize];
     let mut q = 0;
     while q < n {
-        if ws.tmp_cond[q] >= min_sin {
+        if ws.s.tmp_cond[q] >= min_sin {
             q += 1;
             continue;
         }
         let r0 = q;
-        while q < n && ws.tmp_cond[q] < min_sin {
+        while q < n && ws.s.tmp_cond[q] < min_sin {
             q += 1;
         }
         let r1 = q; // the first well-conditioned one after the run, or n
         for r in r0..r1 {
-            let scale = (ws.tmp_cond[r] / min_sin).max(0.1);
+            let scale = (ws.s.tmp_cond[r] / min_sin).max(0.1);
             ws.tmp[r].confidence *= scale;
         }
         if r0 == 0 || r1 == n {
@@ -661,7 +665,7 @@ fn interpolate_ambiguous(i: usize, n: usize, min_sin: f32, ws: &mut MatchWorkspa
         }
         let (c0, c1) = (ws.tmp[r0 - 1], ws.tmp[r1]);
         let (a0, a1) = (arc_a(&c0), arc_a(&c1));
-        let (seg0, seg1) = (ws.tmp_seg[r0 - 1] as usize, ws.tmp_seg[r1] as usize);
+        let (seg0, seg1) = (ws.s.tmp_seg[r0 - 1] as usize, ws.s.tmp_seg[r1] as usize);
         let (sl, sh) = (seg0.min(seg1), seg0.max(seg1));
         for r in r0..r1 {
             let frac = if a1 > a0 {
@@ -686,7 +690,7 @@ fn interpolate_ambiguous(i: usize, n: usize, min_sin: f32, ws: &mut MatchWorkspa
             c.pb = pb;
             c.s_b = arc;
             c.interpolated = true;
-            ws.tmp_seg[r] = seg as u32;
+            ws.s.tmp_seg[r] = seg as u32;
         }
     }
 }
@@ -708,7 +712,7 @@ fn claimed(out: &Matches, j: usize, s: f32) -> bool {
 /// at the point's depth) of it in 3D. A pair that images the wrong vessel triangulates at the
 /// wrong depth along A's rays, so it misses its neighbours in 3D even where it touches them in 2D.
 fn attached(
-    ws: &MatchWorkspace,
+    ws: &Ws<'_>,
     out: &Matches,
     epi: &Epipolar,
     first: usize,
@@ -720,14 +724,14 @@ fn attached(
         |x: [f32; 2], y: [f32; 2]| (x[0] - y[0]) * (x[0] - y[0]) + (x[1] - y[1]) * (x[1] - y[1]);
     let mut attached = false;
     for end in [first, first + kept - 1] {
-        let x = ws.x3[end];
+        let x = ws.s.x3[end];
         let c = &out.corr[end];
         let xp = nalgebra::Point3::new(f64::from(x[0]), f64::from(x[1]), f64::from(x[2]));
         let mm_per_px =
             |cam: &crate::geometry::Camera| (cam.to_camera(&xp).z / cam.k()[(0, 0)]) as f32;
         let (sa, sb) = (mm_per_px(&epi.cams[0]), mm_per_px(&epi.cams[1]));
         let (mut near, mut joined) = (false, false);
-        for (q, o) in ws.x3[..first].iter().zip(&out.corr[..first]) {
+        for (q, o) in ws.s.x3[..first].iter().zip(&out.corr[..first]) {
             let (da2, db2) = (d2(c.pa, o.pa), d2(c.pb, o.pb));
             if da2 > px2 || db2 > px2 {
                 continue;
@@ -776,14 +780,14 @@ mod tests {
             for (k, &(step, ok)) in a.iter().enumerate() {
                 phi += step;
                 s.a_phi[k] = phi;
-                s.a_ok[k] = ok;
+                s.a_ok[k] = Flag::from(ok);
             }
             s.s_count = b.len() as u32;
             let mut q = b0;
             for (m, &(step, ok)) in b.iter().enumerate() {
                 s.seg_lo[m] = q.min(q + step);
                 s.seg_hi[m] = q.max(q + step);
-                s.seg_ok[m] = ok;
+                s.seg_ok[m] = Flag::from(ok);
                 q += step;
             }
             let mut full = s.clone();

@@ -1,9 +1,10 @@
 //! Preparation of one view for matching: smoothed paths, epipolar coordinates, arc lengths and
 //! conditioning, and the anchor pairs of tips.
 
-use super::{is_tip, MatchParams, MatchWorkspace, FORBIDDEN};
+use super::{is_tip, MatchParams, Ws, FORBIDDEN};
 use crate::config::{MAX_ASSIGNMENT, MAX_PATHS, MAX_PATH_POINTS};
 use crate::epipolar::{distance_to_line, epipolar_line, fundamental_matrix};
+use crate::flag::Flag;
 use crate::geometry::{BiplaneGeometry, Camera, GeometryError};
 use crate::paths::PathSet;
 use crate::shape_context::{chi_square, compute};
@@ -117,24 +118,25 @@ impl Epipolar {
 }
 
 /// One view's paths prepared for matching (indices as in the view's [`PathSet`]).
-#[derive(Clone)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
 pub(crate) struct ViewData {
-    /// Smoothed points, pixels.
-    pub pts: [[f32; 2]; MAX_PATH_POINTS],
     /// Epipolar coordinate of each smoothed point, radians.
     pub phi: [f64; MAX_PATH_POINTS],
+    /// Smallest and largest φ of each path.
+    pub phi_range: [[f64; 2]; MAX_PATHS],
+    /// Smoothed points, pixels.
+    pub pts: [[f32; 2]; MAX_PATH_POINTS],
     /// Arc length from the start of the point's path, pixels.
     pub arc: [f32; MAX_PATH_POINTS],
     /// Sine of the angle between the path and the epipolar lines at each point (1 = across).
     pub sin: [f32; MAX_PATH_POINTS],
     /// Vessel width at each point, millimetres at the isocentre (0: unknown).
     pub width: [f32; MAX_PATH_POINTS],
-    /// View A: the point is claimed by a pair. View B: the segment from this point to the next is.
-    pub used: [bool; MAX_PATH_POINTS],
-    /// Smallest and largest φ of each path.
-    pub phi_range: [[f64; 2]; MAX_PATHS],
     pub start: [u32; MAX_PATHS],
     pub len: [u32; MAX_PATHS],
+    /// View A: the point is claimed by a pair. View B: the segment from this point to the next is.
+    pub used: [Flag; MAX_PATH_POINTS],
 }
 
 impl ViewData {
@@ -145,7 +147,7 @@ impl ViewData {
             arc: [0.0; MAX_PATH_POINTS],
             sin: [0.0; MAX_PATH_POINTS],
             width: [0.0; MAX_PATH_POINTS],
-            used: [false; MAX_PATH_POINTS],
+            used: [Flag::NO; MAX_PATH_POINTS],
             phi_range: [[0.0; 2]; MAX_PATHS],
             start: [0; MAX_PATHS],
             len: [0; MAX_PATHS],
@@ -198,7 +200,7 @@ impl ViewData {
                     arc += libm::hypotf(x[0] - y[0], x[1] - y[1]);
                 }
                 self.arc[idx] = arc;
-                self.used[idx] = false;
+                self.used[idx] = Flag::NO;
             }
             self.phi_range[i] = [lo, hi];
             for q in 0..n {
@@ -224,7 +226,7 @@ struct Tip {
 }
 
 /// Pairs the tips of both views (shape-context chi-square plus epipolar distance over the
-/// tolerance, a min-cost assignment) and records each A tip's partner in `ws.anchor_of_a`.
+/// tolerance, a min-cost assignment) and records each A tip's partner in `ws.s.anchor_of_a`.
 /// Returns the number of anchors; 0 when a view has no tip, more than [`MAX_ASSIGNMENT`] tips, or
 /// shape contexts cannot be computed (anchors are a cue, not a requirement).
 pub(crate) fn anchors(
@@ -232,27 +234,27 @@ pub(crate) fn anchors(
     b: &PathSet,
     epi: &Epipolar,
     params: &MatchParams,
-    ws: &mut MatchWorkspace,
+    ws: &mut Ws<'_>,
 ) -> u32 {
-    ws.anchor_of_a[..a.num_paths()].fill([0; 2]);
+    ws.s.anchor_of_a[..a.num_paths()].fill([0; 2]);
     let mut tips_a = [Tip::default(); MAX_ASSIGNMENT];
     let mut tips_b = [Tip::default(); MAX_ASSIGNMENT];
     let mut pos_a = [[0.0f32; 2]; MAX_ASSIGNMENT];
     let mut pos_b = [[0.0f32; 2]; MAX_ASSIGNMENT];
-    let Some(n_a) = collect_tips(a, &ws.view_a, &mut tips_a, &mut pos_a) else {
+    let Some(n_a) = collect_tips(a, &ws.s.view_a, &mut tips_a, &mut pos_a) else {
         return 0;
     };
-    let Some(n_b) = collect_tips(b, &ws.view_b, &mut tips_b, &mut pos_b) else {
+    let Some(n_b) = collect_tips(b, &ws.s.view_b, &mut tips_b, &mut pos_b) else {
         return 0;
     };
     if n_a == 0 || n_b == 0 {
         return 0;
     }
-    let sa = &ws.view_a.pts[..a.num_points()];
-    let sb = &ws.view_b.pts[..b.num_points()];
-    if compute(&pos_a[..n_a], sa, &params.shape_context, &mut ws.sc_a).is_err()
-        || compute(&pos_b[..n_b], sb, &params.shape_context, &mut ws.sc_b).is_err()
-        || ws.assign.reset(n_a, n_b).is_err()
+    let sa = &ws.s.view_a.pts[..a.num_points()];
+    let sb = &ws.s.view_b.pts[..b.num_points()];
+    if compute(&pos_a[..n_a], sa, &params.shape_context, &mut ws.s.sc_a).is_err()
+        || compute(&pos_b[..n_b], sb, &params.shape_context, &mut ws.s.sc_b).is_err()
+        || ws.s.assign.reset(n_a, n_b).is_err()
     {
         return 0;
     }
@@ -261,22 +263,22 @@ pub(crate) fn anchors(
         for (j, pb) in pos_b.iter().enumerate().take(n_b) {
             let d = epi.distance_px(*pa, *pb);
             let c = if d <= tol {
-                f64::from(chi_square(&ws.sc_a, i, &ws.sc_b, j)) + d / tol
+                f64::from(chi_square(&ws.s.sc_a, i, &ws.s.sc_b, j)) + d / tol
             } else {
                 FORBIDDEN
             };
-            ws.assign.set(i, j, c);
+            ws.s.assign.set(i, j, c);
         }
     }
-    if ws.assign.solve().is_err() {
+    if ws.s.assign.solve().is_err() {
         return 0;
     }
     let mut n = 0;
     for (i, t) in tips_a.iter().enumerate().take(n_a) {
-        let Some(j) = ws.assign.col_of_row(i) else {
+        let Some(j) = ws.s.assign.col_of_row(i) else {
             continue;
         };
-        if ws.assign.cost(i, j) >= FORBIDDEN {
+        if ws.s.assign.cost(i, j) >= FORBIDDEN {
             continue;
         }
         if params.anchor_exclusive {
@@ -289,7 +291,7 @@ pub(crate) fn anchors(
             }
         }
         let tb = tips_b[j];
-        ws.anchor_of_a[usize::from(t.path)][usize::from(t.end)] =
+        ws.s.anchor_of_a[usize::from(t.path)][usize::from(t.end)] =
             tb.path * 2 + u16::from(tb.end) + 1;
         n += 1;
     }

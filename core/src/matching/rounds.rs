@@ -1,7 +1,8 @@
 //! The rounds of path-pair assignment: cached pair costs, seeds, attachment.
 
-use super::{align, prepare, MatchError, MatchParams, MatchStats, MatchWorkspace, Matches};
+use super::{align, prepare, MatchError, MatchParams, MatchStats, Matches, Ws};
 use crate::config::MAX_PATHS;
+use crate::flag::Flag;
 use crate::paths::PathSet;
 
 /// Which view's points an overlap pass shares (see [`evaluate_dirty`]).
@@ -26,24 +27,25 @@ pub(super) fn evaluate_dirty(
     params: &MatchParams,
     margin: f64,
     share: Share,
-    ws: &mut MatchWorkspace,
+    ws: &mut Ws<'_>,
     stats: &mut MatchStats,
 ) {
     for i in 0..a.num_paths() {
         for j in 0..b.num_paths() {
-            if !ws.pair_candidate[i][j] || !(ws.dirty_a[i] || ws.dirty_b[j]) {
+            if !ws.s.pair_candidate[i][j].get() || !(ws.s.dirty_a[i].get() || ws.s.dirty_b[j].get())
+            {
                 continue;
             }
             // An alignment that no new claim touches is still optimal (claims only remove
             // options); only the coverage denominators change.
-            let c = ws.pair_cache[i][j];
-            let best = if c.present && untouched(ws, &c) {
+            let c = ws.s.pair_cache[i][j];
+            let best = if c.present.get() && untouched(ws, &c) {
                 let (avail_a, avail_b) = align::recount(i, j, margin, ws);
                 (avail_a >= params.min_match_points && avail_b > 0).then(|| align::Alignment {
                     matched: usize::from(c.matched),
                     cov_a: f32::from(c.matched) / avail_a as f32,
                     cov_b: (f32::from(c.span) / avail_b as f32).min(1.0),
-                    reversed: c.reversed,
+                    reversed: c.reversed.get(),
                     span: usize::from(c.span),
                     a_range: [u32::from(c.a[0]), u32::from(c.a[1])],
                     b_range: [u32::from(c.b[0]), u32::from(c.b[1])],
@@ -52,19 +54,19 @@ pub(super) fn evaluate_dirty(
                 stats.pair_evaluations += 1;
                 align::best_alignment(i, j, params, margin, ws)
             };
-            ws.pair_cache[i][j] = match best {
+            ws.s.pair_cache[i][j] = match best {
                 Some(r) => PairCache {
                     a: [r.a_range[0] as u16, r.a_range[1] as u16],
                     b: [r.b_range[0] as u16, r.b_range[1] as u16],
                     matched: r.matched as u16,
                     span: r.span as u16,
-                    reversed: r.reversed,
-                    present: true,
+                    reversed: Flag::from(r.reversed),
+                    present: Flag::YES,
                 },
                 None => PairCache::EMPTY,
             };
-            ws.pair_valid[i][j] = false;
-            ws.pair_deferred[i][j] = false;
+            ws.s.pair_valid[i][j] = Flag::NO;
+            ws.s.pair_deferred[i][j] = Flag::NO;
             if let Some(r) = best {
                 let anchors = consistent_anchors(ws, i, j, r.reversed);
                 // A partial share of A's points (less than `seed_min_coverage` of its B path)
@@ -85,22 +87,22 @@ pub(super) fn evaluate_dirty(
                 if r.matched >= params.min_match_points
                     && (share != Share::None || r.cov_a.max(r.cov_b) >= params.min_coverage)
                 {
-                    ws.pair_cost[i][j] = cost;
-                    ws.pair_cov_min[i][j] = r.cov_a.min(r.cov_b);
-                    ws.pair_cov_b[i][j] = r.cov_b;
-                    ws.pair_matched[i][j] = r.matched as u16;
-                    ws.pair_valid[i][j] = true;
+                    ws.s.pair_cost[i][j] = cost;
+                    ws.s.pair_cov_min[i][j] = r.cov_a.min(r.cov_b);
+                    ws.s.pair_cov_b[i][j] = r.cov_b;
+                    ws.s.pair_matched[i][j] = r.matched as u16;
+                    ws.s.pair_valid[i][j] = Flag::YES;
                 }
             }
         }
     }
-    ws.dirty_a.fill(false);
-    ws.dirty_b.fill(false);
+    ws.s.dirty_a.fill(Flag::NO);
+    ws.s.dirty_b.fill(Flag::NO);
 }
 
 /// `|ln(w_A / w_B)|` (at most 1) of the two paths' mean vessel widths over the aligned points
 /// (`a`: points of A, `b`: vertices of B, absolute indices), 0 where a width is unknown.
-fn width_mismatch(ws: &MatchWorkspace, a: [u32; 2], b: [u32; 2]) -> f32 {
+fn width_mismatch(ws: &Ws<'_>, a: [u32; 2], b: [u32; 2]) -> f32 {
     let mean = |w: &[f32]| {
         let (mut s, mut n) = (0.0f32, 0usize);
         for &x in w {
@@ -117,8 +119,8 @@ fn width_mismatch(ws: &MatchWorkspace, a: [u32; 2], b: [u32; 2]) -> f32 {
     };
     let (a0, a1) = (a[0].min(a[1]) as usize, a[0].max(a[1]) as usize);
     let (b0, b1) = (b[0].min(b[1]) as usize, b[0].max(b[1]) as usize);
-    let wa = mean(&ws.view_a.width[a0..=a1]);
-    let wb = mean(&ws.view_b.width[b0..=b1]);
+    let wa = mean(&ws.s.view_a.width[a0..=a1]);
+    let wb = mean(&ws.s.view_b.width[b0..=b1]);
     if wa > 0.0 && wb > 0.0 {
         libm::fabsf(libm::logf(wa / wb)).min(1.0)
     } else {
@@ -127,35 +129,39 @@ fn width_mismatch(ws: &MatchWorkspace, a: [u32; 2], b: [u32; 2]) -> f32 {
 }
 
 /// `true` when no point of A or segment of B that the cached alignment uses has been claimed.
-fn untouched(ws: &MatchWorkspace, c: &PairCache) -> bool {
+fn untouched(ws: &Ws<'_>, c: &PairCache) -> bool {
     let (a0, a1) = (usize::from(c.a[0]), usize::from(c.a[1]));
     let (b0, b1) = (usize::from(c.b[0]), usize::from(c.b[1]));
-    !ws.view_a.used[a0..=a1].iter().any(|u| *u) && !ws.view_b.used[b0..b1].iter().any(|u| *u)
+    !ws.s.view_a.used[a0..=a1].iter().any(|u| (*u).get())
+        && !ws.s.view_b.used[b0..b1].iter().any(|u| (*u).get())
 }
 
 /// First and last vertex of B (absolute indices) of pair `(i, j)`'s cached alignment.
-pub(super) fn cached_b_range(ws: &MatchWorkspace, i: usize, j: usize) -> Option<[usize; 2]> {
-    let c = &ws.pair_cache[i][j];
+pub(super) fn cached_b_range(ws: &Ws<'_>, i: usize, j: usize) -> Option<[usize; 2]> {
+    let c = &ws.s.pair_cache[i][j];
     c.present
+        .get()
         .then(|| [usize::from(c.b[0]), usize::from(c.b[1])])
 }
 
 /// First and last point of A (absolute indices) of pair `(i, j)`'s cached alignment.
-pub(super) fn cached_a_range(ws: &MatchWorkspace, i: usize, j: usize) -> Option<[usize; 2]> {
-    let c = &ws.pair_cache[i][j];
+pub(super) fn cached_a_range(ws: &Ws<'_>, i: usize, j: usize) -> Option<[usize; 2]> {
+    let c = &ws.s.pair_cache[i][j];
     c.present
+        .get()
         .then(|| [usize::from(c.a[0]), usize::from(c.a[1])])
 }
 
 /// The last alignment of a pair of paths, kept between rounds.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
 pub(crate) struct PairCache {
     a: [u16; 2],
     b: [u16; 2],
     matched: u16,
     span: u16,
-    reversed: bool,
-    present: bool,
+    reversed: Flag,
+    present: Flag,
 }
 
 impl PairCache {
@@ -164,16 +170,16 @@ impl PairCache {
         b: [0; 2],
         matched: 0,
         span: 0,
-        reversed: false,
-        present: false,
+        reversed: Flag::NO,
+        present: Flag::NO,
     };
 }
 
 /// Number of ends of A path `i` whose anchor partner is the matching end of B path `j`.
-fn consistent_anchors(ws: &MatchWorkspace, i: usize, j: usize, reversed: bool) -> u32 {
+fn consistent_anchors(ws: &Ws<'_>, i: usize, j: usize, reversed: bool) -> u32 {
     let mut n = 0;
     for end in 0..2 {
-        let code = ws.anchor_of_a[i][end];
+        let code = ws.s.anchor_of_a[i][end];
         if code == 0 {
             continue;
         }
@@ -202,20 +208,20 @@ pub(crate) struct Ctx<'a> {
 
 /// `true` when pair `(i, j)` is a seed: long, covering both paths, and clearly cheaper than every
 /// other candidate of path `i` of A and path `j` of B.
-fn is_seed(ctx: &Ctx<'_>, ws: &MatchWorkspace, i: usize, j: usize) -> bool {
+fn is_seed(ctx: &Ctx<'_>, ws: &Ws<'_>, i: usize, j: usize) -> bool {
     let p = ctx.params;
-    let c = ws.pair_cost[i][j];
-    if !ws.pair_valid[i][j]
+    let c = ws.s.pair_cost[i][j];
+    if !ws.s.pair_valid[i][j].get()
         || c > p.seed_max_cost
-        || usize::from(ws.pair_matched[i][j]) < p.seed_min_points
-        || ws.pair_cov_min[i][j] < p.seed_min_coverage
+        || usize::from(ws.s.pair_matched[i][j]) < p.seed_min_points
+        || ws.s.pair_cov_min[i][j] < p.seed_min_coverage
     {
         return false;
     }
     let clear = |other: f32| other >= c + p.seed_margin;
-    (0..ctx.nb).all(|jj| jj == j || !ws.pair_valid[i][jj] || clear(ws.pair_cost[i][jj]))
+    (0..ctx.nb).all(|jj| jj == j || !ws.s.pair_valid[i][jj].get() || clear(ws.s.pair_cost[i][jj]))
         && (0..ctx.a.num_paths())
-            .all(|ii| ii == i || !ws.pair_valid[ii][j] || clear(ws.pair_cost[ii][j]))
+            .all(|ii| ii == i || !ws.s.pair_valid[ii][j].get() || clear(ws.s.pair_cost[ii][j]))
 }
 
 /// Commits the assigned pairs of one round, cheapest first: seeds as they are (when
@@ -224,7 +230,7 @@ fn is_seed(ctx: &Ctx<'_>, ws: &MatchWorkspace, i: usize, j: usize) -> bool {
 pub(super) fn accept_round(
     ctx: &Ctx<'_>,
     allow_seeds: bool,
-    ws: &mut MatchWorkspace,
+    ws: &mut Ws<'_>,
     out: &mut Matches,
     stats: &mut MatchStats,
 ) -> Result<(usize, usize), MatchError> {
@@ -239,13 +245,13 @@ pub(super) fn accept_round(
             if *t {
                 continue;
             }
-            let Some(j) = ws.assign.col_of_row(i) else {
+            let Some(j) = ws.s.assign.col_of_row(i) else {
                 continue;
             };
-            if !ws.pair_valid[i][j] || ws.pair_cost[i][j] > ctx.params.max_cost {
+            if !ws.s.pair_valid[i][j].get() || ws.s.pair_cost[i][j] > ctx.params.max_cost {
                 continue;
             }
-            let c = ws.pair_cost[i][j];
+            let c = ws.s.pair_cost[i][j];
             if best.is_none_or(|(_, _, bc)| c < bc) {
                 best = Some((i, j, c));
             }
@@ -258,8 +264,8 @@ pub(super) fn accept_round(
         }
         if align::commit_pair(ctx, i, j, cost, !seed, ws, out, stats)? {
             accepted += 1;
-            ws.dirty_a[i] = true;
-            ws.dirty_b[j] = true;
+            ws.s.dirty_a[i] = Flag::YES;
+            ws.s.dirty_b[j] = Flag::YES;
         } else {
             rejected += 1;
         }
@@ -270,15 +276,15 @@ pub(super) fn accept_round(
 /// Commits the cheapest valid pair (up to [`MatchParams::max_cost`]) as a seed.
 pub(super) fn accept_cheapest(
     ctx: &Ctx<'_>,
-    ws: &mut MatchWorkspace,
+    ws: &mut Ws<'_>,
     out: &mut Matches,
     stats: &mut MatchStats,
 ) -> Result<usize, MatchError> {
     let mut best: Option<(usize, usize, f32)> = None;
     for i in 0..ctx.a.num_paths() {
         for j in 0..ctx.nb {
-            let c = ws.pair_cost[i][j];
-            if ws.pair_valid[i][j]
+            let c = ws.s.pair_cost[i][j];
+            if ws.s.pair_valid[i][j].get()
                 && c <= ctx.params.max_cost
                 && best.is_none_or(|(_, _, bc)| c < bc)
             {
@@ -291,8 +297,8 @@ pub(super) fn accept_cheapest(
     };
     let ok = align::commit_pair(ctx, i, j, cost, false, ws, out, stats)?;
     if ok {
-        ws.dirty_a[i] = true;
-        ws.dirty_b[j] = true;
+        ws.s.dirty_a[i] = Flag::YES;
+        ws.s.dirty_b[j] = Flag::YES;
     }
     Ok(usize::from(ok))
 }

@@ -12,11 +12,12 @@ use super::rounds::{
     Share,
 };
 use super::FORBIDDEN;
-use super::{align, prepare, MatchError, MatchParams, MatchStats, MatchWorkspace, Matches};
+use super::{align, prepare, MatchError, MatchParams, MatchStats, Matches, Ws};
 use crate::config::MAX_SEED_HYPOTHESES;
+use crate::flag::Flag;
 use crate::paths::PathSet;
 
-/// No path, in [`MatchWorkspace::unique_a`].
+/// No path, in [`MatchScratch::unique_a`].
 pub(super) const NO_PATH: u16 = u16::MAX;
 
 /// Which pass of a search [`Search::rounds`] runs.
@@ -32,7 +33,7 @@ enum Pass {
     Continue,
 }
 
-/// In [`MatchWorkspace::unique_a`]: the epipolar line meets several paths, but each only near
+/// In [`MatchScratch::unique_a`]: the epipolar line meets several paths, but each only near
 /// one of its ends, and those ends are one point: the junction they share, whose 3D point is
 /// unique. It counts for every path there ([`share_of`]).
 pub(super) const AT_JUNCTION: u16 = u16::MAX - 1;
@@ -151,7 +152,7 @@ pub(super) fn score(out: &Matches) -> usize {
 impl Search<'_> {
     /// Runs one search into `out` (cleared first) from a fresh state. With `seed` the search
     /// starts from that pair of paths (committed as a seed when it still aligns); without, it
-    /// starts from the confident seeds and lists the cheapest long pairs in `ws.seed_pairs`.
+    /// starts from the confident seeds and lists the cheapest long pairs in `ws.s.seed_pairs`.
     ///
     /// With [`MatchParams::reuse_overlaps`], the overlap passes follow (points of A shared, then
     /// points of B shared); whatever they add lets the rounds grow the tree further from it,
@@ -159,7 +160,7 @@ impl Search<'_> {
     pub fn run(
         &self,
         seed: Option<(u16, u16)>,
-        ws: &mut MatchWorkspace,
+        ws: &mut Ws<'_>,
         out: &mut Matches,
         stats: &mut MatchStats,
     ) -> Result<(), MatchError> {
@@ -192,14 +193,14 @@ impl Search<'_> {
 
     /// A pair of the overlap pass that shares A's points but explains only part of its B path
     /// (less than [`MatchParams::seed_min_coverage`] of it by the evaluation that accepted it,
-    /// `MatchWorkspace::partial_share`) is kept only where the rounds
+    /// `MatchScratch::partial_share`) is kept only where the rounds
     /// after it continued that B path with another pair: a superposed stretch of A (a branch
     /// that leaves the trunk on top of it) links the tree to the rest of a B path, which a lone
     /// partial share does not. Returns whether a pair was dropped.
     fn drop_unfinished_shares(
         &self,
         shared_a: core::ops::Range<usize>,
-        ws: &mut MatchWorkspace,
+        ws: &mut Ws<'_>,
         out: &mut Matches,
     ) -> bool {
         let mut dropped = false;
@@ -207,7 +208,7 @@ impl Search<'_> {
             let Some(p) = out.pair(k).copied() else {
                 continue;
             };
-            if !ws.partial_share[k] {
+            if !ws.s.partial_share[k].get() {
                 continue;
             }
             let continued = out
@@ -215,9 +216,9 @@ impl Search<'_> {
                 .iter()
                 .enumerate()
                 .any(|(m, q)| m != k && q.path_b == p.path_b);
-            if !continued && out.remove_pair(k, &mut ws.x3) {
+            if !continued && out.remove_pair(k, &mut ws.s.x3) {
                 let n = out.num_pairs();
-                ws.partial_share.copy_within(k + 1..=n, k);
+                ws.s.partial_share.copy_within(k + 1..=n, k);
                 dropped = true;
             }
         }
@@ -225,28 +226,28 @@ impl Search<'_> {
     }
 
     /// Every point free, every candidate pair to be evaluated.
-    fn reset(&self, ws: &mut MatchWorkspace, stats: &mut MatchStats) {
+    fn reset(&self, ws: &mut Ws<'_>, stats: &mut MatchStats) {
         let (na, nb) = (self.a.num_paths(), self.b.num_paths());
         let m = self.margin;
         stats.candidate_pairs = 0;
         for i in 0..na {
             for j in 0..nb {
-                let ra = ws.view_a.phi_range[i];
-                let rb = ws.view_b.phi_range[j];
+                let ra = ws.s.view_a.phi_range[i];
+                let rb = ws.s.view_b.phi_range[j];
                 let c = ra[0] <= rb[1] + m && rb[0] <= ra[1] + m;
-                ws.pair_candidate[i][j] = c;
-                ws.pair_valid[i][j] = false;
-                ws.pair_deferred[i][j] = false;
-                ws.pair_cache[i][j] = PairCache::EMPTY;
+                ws.s.pair_candidate[i][j] = Flag::from(c);
+                ws.s.pair_valid[i][j] = Flag::NO;
+                ws.s.pair_deferred[i][j] = Flag::NO;
+                ws.s.pair_cache[i][j] = PairCache::EMPTY;
                 stats.candidate_pairs += u32::from(c);
             }
         }
-        let end_a = ws.view_a.range(na - 1).end;
-        let end_b = ws.view_b.range(nb - 1).end;
-        ws.view_a.used[..end_a].fill(false);
-        ws.view_b.used[..end_b].fill(false);
-        ws.dirty_a[..na].fill(true);
-        ws.dirty_b[..nb].fill(true);
+        let end_a = ws.s.view_a.range(na - 1).end;
+        let end_b = ws.s.view_b.range(nb - 1).end;
+        ws.s.view_a.used[..end_a].fill(Flag::NO);
+        ws.s.view_b.used[..end_b].fill(Flag::NO);
+        ws.s.dirty_a[..na].fill(Flag::YES);
+        ws.s.dirty_b[..nb].fill(Flag::YES);
     }
 
     /// Overlap pass: vessels superposed in view A share its points, so every point of A is
@@ -254,7 +255,7 @@ impl Search<'_> {
     /// only where the 3D point of each of its B points is unique (see [`Self::unique_share`]).
     fn overlap_pass(
         &self,
-        ws: &mut MatchWorkspace,
+        ws: &mut Ws<'_>,
         out: &mut Matches,
         stats: &mut MatchStats,
     ) -> Result<(), MatchError> {
@@ -262,8 +263,8 @@ impl Search<'_> {
         let na = self.a.num_paths();
         // Only paths of B left wholly unmatched look for a partner among A's shared points.
         for p in out.pairs() {
-            for row in ws.pair_candidate[..na].iter_mut() {
-                row[usize::from(p.path_b)] = false;
+            for row in ws.s.pair_candidate[..na].iter_mut() {
+                row[usize::from(p.path_b)] = Flag::NO;
             }
         }
         self.fill_unique(ws);
@@ -277,7 +278,7 @@ impl Search<'_> {
     /// meets one path of B, once), and it must attach to the tree in 3D.
     fn mirror_pass(
         &self,
-        ws: &mut MatchWorkspace,
+        ws: &mut Ws<'_>,
         out: &mut Matches,
         stats: &mut MatchStats,
     ) -> Result<(), MatchError> {
@@ -285,7 +286,7 @@ impl Search<'_> {
         self.restore_claims(ws, out);
         let nb = self.b.num_paths();
         for p in out.pairs() {
-            ws.pair_candidate[usize::from(p.path_a)][..nb].fill(false);
+            ws.s.pair_candidate[usize::from(p.path_a)][..nb].fill(Flag::NO);
         }
         self.fill_unique_b(ws);
         self.rounds(None, Pass::ShareB, ws, out, stats)
@@ -293,96 +294,96 @@ impl Search<'_> {
 
     /// Every pair of paths whose epipolar ranges overlap is a candidate again, to be evaluated
     /// afresh (an overlap pass narrows the candidates, and its claims move).
-    fn restore_candidates(&self, ws: &mut MatchWorkspace) {
+    fn restore_candidates(&self, ws: &mut Ws<'_>) {
         let (na, nb) = (self.a.num_paths(), self.b.num_paths());
         let m = self.margin;
         for i in 0..na {
             for j in 0..nb {
-                let ra = ws.view_a.phi_range[i];
-                let rb = ws.view_b.phi_range[j];
-                ws.pair_candidate[i][j] = ra[0] <= rb[1] + m && rb[0] <= ra[1] + m;
-                ws.pair_valid[i][j] = false;
-                ws.pair_deferred[i][j] = false;
+                let ra = ws.s.view_a.phi_range[i];
+                let rb = ws.s.view_b.phi_range[j];
+                ws.s.pair_candidate[i][j] = Flag::from(ra[0] <= rb[1] + m && rb[0] <= ra[1] + m);
+                ws.s.pair_valid[i][j] = Flag::NO;
+                ws.s.pair_deferred[i][j] = Flag::NO;
                 // The pass frees claims, which opens better alignments than the cached ones
                 // (within the pass, claims only grow from its start's, so caches stay valid).
-                ws.pair_cache[i][j] = PairCache::EMPTY;
+                ws.s.pair_cache[i][j] = PairCache::EMPTY;
             }
         }
-        ws.dirty_a[..na].fill(true);
-        ws.dirty_b[..nb].fill(true);
+        ws.s.dirty_a[..na].fill(Flag::YES);
+        ws.s.dirty_b[..nb].fill(Flag::YES);
     }
 
     /// Marks as claimed exactly what the kept pairs use: the points of A from each pair's first
     /// to last correspondence, and the segments of B its arc spans (an overlap pass frees one
     /// view's claims while it runs).
-    fn restore_claims(&self, ws: &mut MatchWorkspace, out: &Matches) {
+    fn restore_claims(&self, ws: &mut Ws<'_>, out: &Matches) {
         let (na, nb) = (self.a.num_paths(), self.b.num_paths());
-        let end_a = ws.view_a.range(na - 1).end;
-        let end_b = ws.view_b.range(nb - 1).end;
-        ws.view_a.used[..end_a].fill(false);
-        ws.view_b.used[..end_b].fill(false);
+        let end_a = ws.s.view_a.range(na - 1).end;
+        let end_b = ws.s.view_b.range(nb - 1).end;
+        ws.s.view_a.used[..end_a].fill(Flag::NO);
+        ws.s.view_b.used[..end_b].fill(Flag::NO);
         for (k, p) in out.pairs().iter().enumerate() {
             let cs = out.correspondences(k);
             let (Some(c0), Some(c1)) = (cs.first(), cs.last()) else {
                 continue;
             };
-            let ra = ws.view_a.range(usize::from(p.path_a));
+            let ra = ws.s.view_a.range(usize::from(p.path_a));
             let (a0, a1) = (c0.index_a as usize, c1.index_a as usize);
-            ws.view_a.used[ra.start + a0.min(a1)..=ra.start + a0.max(a1)].fill(true);
+            ws.s.view_a.used[ra.start + a0.min(a1)..=ra.start + a0.max(a1)].fill(Flag::YES);
             let (s0, s1) = (c0.s_b.min(c1.s_b), c0.s_b.max(c1.s_b));
-            let rb = ws.view_b.range(usize::from(p.path_b));
+            let rb = ws.s.view_b.range(usize::from(p.path_b));
             for q in rb.start..rb.end - 1 {
-                if ws.view_b.arc[q + 1] >= s0 && ws.view_b.arc[q] <= s1 {
-                    ws.view_b.used[q] = true;
+                if ws.s.view_b.arc[q + 1] >= s0 && ws.s.view_b.arc[q] <= s1 {
+                    ws.s.view_b.used[q] = Flag::YES;
                 }
             }
         }
-        ws.dirty_a[..na].fill(true);
-        ws.dirty_b[..nb].fill(true);
+        ws.s.dirty_a[..na].fill(Flag::YES);
+        ws.s.dirty_b[..nb].fill(Flag::YES);
     }
 
     /// For every point of B, the only path of A its epipolar line meets, and meets once
-    /// (`ws.unique_a`, [`NO_PATH`] where there is none or several): the 3D point of that B point
+    /// (`ws.s.unique_a`, [`NO_PATH`] where there is none or several): the 3D point of that B point
     /// is then the only one the two views allow, whichever vessels overlap in A. Work:
     /// `points_B · (paths_A + points of that path)`.
-    fn fill_unique(&self, ws: &mut MatchWorkspace) {
+    fn fill_unique(&self, ws: &mut Ws<'_>) {
         let (na, nb) = (self.a.num_paths(), self.b.num_paths());
         let m = self.margin;
-        let end_b = ws.view_b.range(nb - 1).end;
+        let end_b = ws.s.view_b.range(nb - 1).end;
         for q in 0..end_b {
-            ws.unique_a[q] = only_crossing(&ws.view_a, na, ws.view_b.phi[q], m);
+            ws.s.unique_a[q] = only_crossing(&ws.s.view_a, na, ws.s.view_b.phi[q], m);
         }
     }
 
     /// Share of the B points of pair `(i, j)`'s cached alignment whose 3D point is unique and
     /// on path `i` of A (from [`Self::fill_unique`]); 0 without a cached alignment.
-    fn unique_share(&self, ws: &MatchWorkspace, i: usize, j: usize) -> f32 {
-        share_of(&ws.unique_a, cached_b_range(ws, i, j), i)
+    fn unique_share(&self, ws: &Ws<'_>, i: usize, j: usize) -> f32 {
+        share_of(&ws.s.unique_a, cached_b_range(ws, i, j), i)
     }
 
     /// The mirror of [`Self::fill_unique`]: for every point of A, the only path of B its
-    /// epipolar line meets, and meets once (`ws.unique_b`, [`NO_PATH`] otherwise).
-    fn fill_unique_b(&self, ws: &mut MatchWorkspace) {
+    /// epipolar line meets, and meets once (`ws.s.unique_b`, [`NO_PATH`] otherwise).
+    fn fill_unique_b(&self, ws: &mut Ws<'_>) {
         let (na, nb) = (self.a.num_paths(), self.b.num_paths());
         let m = self.margin;
-        let end_a = ws.view_a.range(na - 1).end;
+        let end_a = ws.s.view_a.range(na - 1).end;
         for q in 0..end_a {
-            ws.unique_b[q] = only_crossing(&ws.view_b, nb, ws.view_a.phi[q], m);
+            ws.s.unique_b[q] = only_crossing(&ws.s.view_b, nb, ws.s.view_a.phi[q], m);
         }
     }
 
     /// Share of the A points of pair `(i, j)`'s cached alignment whose 3D point is unique and
     /// on path `j` of B (from [`Self::fill_unique_b`]); 0 without a cached alignment.
-    fn unique_share_a(&self, ws: &MatchWorkspace, i: usize, j: usize) -> f32 {
-        share_of(&ws.unique_b, cached_a_range(ws, i, j), j)
+    fn unique_share_a(&self, ws: &Ws<'_>, i: usize, j: usize) -> f32 {
+        share_of(&ws.s.unique_b, cached_a_range(ws, i, j), j)
     }
 
     /// Lists the cheapest valid pairs that align at least [`MatchParams::seed_min_points`]
-    /// points, at most one per path of A, cheapest first, into `ws.seed_pairs`.
-    fn list_seed_candidates(&self, ws: &mut MatchWorkspace) {
+    /// points, at most one per path of A, cheapest first, into `ws.s.seed_pairs`.
+    fn list_seed_candidates(&self, ws: &mut Ws<'_>) {
         let (na, nb) = (self.a.num_paths(), self.b.num_paths());
         let want = self.params.seed_hypotheses.min(MAX_SEED_HYPOTHESES);
-        ws.seed_count = 0;
+        ws.s.seed_count = 0;
         let mut row_taken = [false; crate::config::MAX_PATHS];
         for _ in 0..want {
             let mut best: Option<(usize, usize, f32)> = None;
@@ -391,10 +392,10 @@ impl Search<'_> {
                     continue;
                 }
                 for j in 0..nb {
-                    let c = ws.pair_cost[i][j];
-                    if ws.pair_valid[i][j]
+                    let c = ws.s.pair_cost[i][j];
+                    if ws.s.pair_valid[i][j].get()
                         && c <= self.params.max_cost
-                        && usize::from(ws.pair_matched[i][j]) >= self.params.seed_min_points
+                        && usize::from(ws.s.pair_matched[i][j]) >= self.params.seed_min_points
                         && best.is_none_or(|(_, _, bc)| c < bc)
                     {
                         best = Some((i, j, c));
@@ -403,8 +404,8 @@ impl Search<'_> {
             }
             let Some((i, j, _)) = best else { break };
             row_taken[i] = true;
-            ws.seed_pairs[ws.seed_count] = (i as u16, j as u16);
-            ws.seed_count += 1;
+            ws.s.seed_pairs[ws.s.seed_count as usize] = [i as u16, j as u16];
+            ws.s.seed_count += 1;
         }
     }
 
@@ -414,7 +415,7 @@ impl Search<'_> {
         &self,
         seed: Option<(u16, u16)>,
         pass: Pass,
-        ws: &mut MatchWorkspace,
+        ws: &mut Ws<'_>,
         out: &mut Matches,
         stats: &mut MatchStats,
     ) -> Result<(), MatchError> {
@@ -428,11 +429,11 @@ impl Search<'_> {
             // dirty already; every other pair keeps its evaluation, and so stays set aside
             // when it did not attach.
             if pass == Pass::ShareA {
-                let end_a = ws.view_a.range(na - 1).end;
-                ws.view_a.used[..end_a].fill(false);
+                let end_a = ws.s.view_a.range(na - 1).end;
+                ws.s.view_a.used[..end_a].fill(Flag::NO);
             } else if pass == Pass::ShareB {
-                let end_b = ws.view_b.range(nb - 1).end;
-                ws.view_b.used[..end_b].fill(false);
+                let end_b = ws.s.view_b.range(nb - 1).end;
+                ws.s.view_b.used[..end_b].fill(Flag::NO);
             }
 
             evaluate_dirty(
@@ -461,14 +462,14 @@ impl Search<'_> {
                 if let Some((i, j)) = seed {
                     // A given start: committed as a seed when it still aligns.
                     let (i, j) = (usize::from(i), usize::from(j));
-                    let cost = ws.pair_cost[i][j];
-                    if !ws.pair_valid[i][j]
+                    let cost = ws.s.pair_cost[i][j];
+                    if !ws.s.pair_valid[i][j].get()
                         || !align::commit_pair(&ctx, i, j, cost, false, ws, out, stats)?
                     {
                         return Ok(());
                     }
-                    ws.dirty_a[i] = true;
-                    ws.dirty_b[j] = true;
+                    ws.s.dirty_a[i] = Flag::YES;
+                    ws.s.dirty_b[j] = Flag::YES;
                     continue;
                 }
                 self.list_seed_candidates(ws);
@@ -479,31 +480,31 @@ impl Search<'_> {
                 // only if the B path is continued later (`drop_unfinished_shares`).
                 for i in 0..na {
                     for j in 0..nb {
-                        if !ws.pair_valid[i][j] {
+                        if !ws.s.pair_valid[i][j].get() {
                             continue;
                         }
-                        let ok = usize::from(ws.pair_matched[i][j]) >= params.seed_min_points
+                        let ok = usize::from(ws.s.pair_matched[i][j]) >= params.seed_min_points
                             && if pass == Pass::ShareA {
                                 self.unique_share(ws, i, j) >= params.overlap_unique_share
                             } else {
                                 self.unique_share_a(ws, i, j) >= params.overlap_unique_share
                             };
-                        ws.pair_valid[i][j] = ok;
+                        ws.s.pair_valid[i][j] = Flag::from(ok);
                     }
                 }
             }
-            ws.assign.reset(na, nb).map_err(MatchError::Assignment)?;
+            ws.s.assign.reset(na, nb).map_err(MatchError::Assignment)?;
             for i in 0..na {
                 for j in 0..nb {
-                    let c = if ws.pair_valid[i][j] {
-                        f64::from(ws.pair_cost[i][j])
+                    let c = if ws.s.pair_valid[i][j].get() {
+                        f64::from(ws.s.pair_cost[i][j])
                     } else {
                         FORBIDDEN
                     };
-                    ws.assign.set(i, j, c);
+                    ws.s.assign.set(i, j, c);
                 }
             }
-            ws.assign.solve().map_err(MatchError::Assignment)?;
+            ws.s.assign.solve().map_err(MatchError::Assignment)?;
             // Grow from what is matched; seeds only start the tree or a part that does not attach.
             let seeds = out.is_empty() && !overlap;
             let kept_before = out.num_pairs();
@@ -511,8 +512,9 @@ impl Search<'_> {
             for k in kept_before..out.num_pairs() {
                 let p = out.pairs()[k];
                 let (i, j) = (usize::from(p.path_a), usize::from(p.path_b));
-                ws.partial_share[k] =
-                    pass == Pass::ShareA && ws.pair_cov_b[i][j] < params.seed_min_coverage;
+                ws.s.partial_share[k] = Flag::from(
+                    pass == Pass::ShareA && ws.s.pair_cov_b[i][j] < params.seed_min_coverage,
+                );
             }
             if accepted == 0 && rejected == 0 && !out.is_empty() && !overlap {
                 accepted = accept_round(&ctx, true, ws, out, stats)?.0;
@@ -525,9 +527,9 @@ impl Search<'_> {
                 // New matches may let deferred pairs attach now.
                 for i in 0..na {
                     for j in 0..nb {
-                        if ws.pair_deferred[i][j] {
-                            ws.pair_deferred[i][j] = false;
-                            ws.pair_valid[i][j] = true;
+                        if ws.s.pair_deferred[i][j].get() {
+                            ws.s.pair_deferred[i][j] = Flag::NO;
+                            ws.s.pair_valid[i][j] = Flag::YES;
                         }
                     }
                 }
