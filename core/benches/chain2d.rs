@@ -87,7 +87,7 @@ fn bench(c: &mut Criterion) {
                 &fp,
                 &mut dark,
                 &mut scratch,
-                &mut comps,
+                &mut *comps,
                 &mut mask,
             )
         })
@@ -113,7 +113,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function("hysteresis + remove_small", |bn| {
         bn.iter(|| {
             hysteresis(black_box(&resp), 0.1, 0.3, &mut hyst, &mut mask);
-            remove_small(&mut mask, 40, &mut comps)
+            remove_small(&mut mask, 40, &mut *comps)
         })
     });
     g.bench_function("segment (vesselness segmenter)", |bn| {
@@ -135,7 +135,7 @@ fn bench(c: &mut Criterion) {
                 &fp,
                 &mut dark,
                 &mut scratch,
-                &mut comps,
+                &mut *comps,
                 &mut seg_ws.outside_fov,
             );
             enhance(&ea, &mut enhanced, &ep, &mut en_ws).unwrap();
@@ -154,7 +154,7 @@ fn bench(c: &mut Criterion) {
                 &fp,
                 &mut dark,
                 &mut scratch,
-                &mut comps,
+                &mut *comps,
                 &mut seg_ws.outside_fov,
             );
             enhance(&ea, &mut enhanced, &ep, &mut en_ws).unwrap();

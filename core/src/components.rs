@@ -27,17 +27,42 @@ impl<const W: usize, const H: usize> ComponentsWorkspace<W, H> {
             visits: 0,
         }
     }
-
-    /// The labels and the queue, lent as scratch to a later stage (every function here writes
-    /// them before it reads them).
-    pub(crate) fn labels_and_queue(&mut self) -> (&mut Image<u32, W, H>, &mut Image<u32, W, H>) {
-        (&mut self.labels, &mut self.queue)
-    }
 }
 
 impl<const W: usize, const H: usize> Default for ComponentsWorkspace<W, H> {
     fn default() -> Self {
         Self::new()
+    }
+}
+
+/// The memory of the functions here: the labels, the queue and the visit count. A
+/// [`ComponentsWorkspace`] owns them; [`ComponentsIn`] borrows them from another stage's idle
+/// images.
+pub trait ComponentsScratch<const W: usize, const H: usize> {
+    /// The labels, the queue and the visit count of the last call.
+    fn parts(&mut self) -> (&mut Image<u32, W, H>, &mut Image<u32, W, H>, &mut usize);
+}
+
+impl<const W: usize, const H: usize> ComponentsScratch<W, H> for ComponentsWorkspace<W, H> {
+    fn parts(&mut self) -> (&mut Image<u32, W, H>, &mut Image<u32, W, H>, &mut usize) {
+        (&mut self.labels, &mut self.queue, &mut self.visits)
+    }
+}
+
+/// The components' memory borrowed: labels and queue from images another stage lends (every
+/// function here writes them before it reads them).
+pub struct ComponentsIn<'a, const W: usize, const H: usize> {
+    /// Label of each pixel after [`label`].
+    pub labels: &'a mut Image<u32, W, H>,
+    /// The fill's queue.
+    pub queue: &'a mut Image<u32, W, H>,
+    /// Pixel visits of the last call.
+    pub visits: &'a mut usize,
+}
+
+impl<const W: usize, const H: usize> ComponentsScratch<W, H> for ComponentsIn<'_, W, H> {
+    fn parts(&mut self) -> (&mut Image<u32, W, H>, &mut Image<u32, W, H>, &mut usize) {
+        (self.labels, self.queue, self.visits)
     }
 }
 
@@ -111,25 +136,26 @@ fn flood<const W: usize, const H: usize>(
     e
 }
 
-/// Labels the 8-connected components of `mask` into `ws.labels` (row-major scan order). Returns
+/// Labels the 8-connected components of `mask` into the scratch's labels (row-major scan order). Returns
 /// the number of components (at most `W·H / 2 + 1`). At most `10·W·H` pixel visits.
 pub fn label<const W: usize, const H: usize>(
     mask: &Mask<W, H>,
-    ws: &mut ComponentsWorkspace<W, H>,
+    ws: &mut impl ComponentsScratch<W, H>,
 ) -> usize {
-    ws.labels.fill(0);
-    ws.visits = W * H;
+    let (labels, queue, visits) = ws.parts();
+    labels.fill(0);
+    *visits = W * H;
     let mut n = 0u32;
     for i in 0..W * H {
-        if mask.as_slice()[i] && ws.labels.as_slice()[i] == 0 {
+        if mask.as_slice()[i] && labels.as_slice()[i] == 0 {
             n += 1;
-            ws.labels.as_mut_slice()[i] = n;
+            labels.as_mut_slice()[i] = n;
             flood(
                 mask,
-                ws.labels.as_mut_slice(),
-                ws.queue.as_mut_slice(),
+                labels.as_mut_slice(),
+                queue.as_mut_slice(),
                 (i, n),
-                &mut ws.visits,
+                visits,
             );
         }
     }
@@ -153,7 +179,7 @@ pub struct RemovalStats {
 pub fn remove_small<const W: usize, const H: usize>(
     mask: &mut Mask<W, H>,
     min_size: usize,
-    ws: &mut ComponentsWorkspace<W, H>,
+    ws: &mut impl ComponentsScratch<W, H>,
 ) -> RemovalStats {
     remove_small_or_compact(mask, min_size, 0.0, ws)
 }
@@ -168,31 +194,32 @@ pub fn remove_small_or_compact<const W: usize, const H: usize>(
     mask: &mut Mask<W, H>,
     min_size: usize,
     min_elongation: f32,
-    ws: &mut ComponentsWorkspace<W, H>,
+    ws: &mut impl ComponentsScratch<W, H>,
 ) -> RemovalStats {
-    ws.labels.fill(0);
-    ws.visits = W * H;
+    let (labels, queue, visits) = ws.parts();
+    labels.fill(0);
+    *visits = W * H;
     let mut stats = RemovalStats::default();
     let mut n = 0u32;
     for i in 0..W * H {
-        if mask.as_slice()[i] && ws.labels.as_slice()[i] == 0 {
+        if mask.as_slice()[i] && labels.as_slice()[i] == 0 {
             n += 1;
-            ws.labels.as_mut_slice()[i] = n;
+            labels.as_mut_slice()[i] = n;
             let e = flood(
                 mask,
-                ws.labels.as_mut_slice(),
-                ws.queue.as_mut_slice(),
+                labels.as_mut_slice(),
+                queue.as_mut_slice(),
                 (i, n),
-                &mut ws.visits,
+                visits,
             );
             if (e.size as usize) < min_size || e.elongation() < min_elongation {
                 // The queue holds the component's pixels; they are labelled, so clearing them
                 // changes no later fill.
                 let m = mask.as_mut_slice();
-                for &q in &ws.queue.as_slice()[..e.size as usize] {
+                for &q in &queue.as_slice()[..e.size as usize] {
                     m[q as usize] = false;
                 }
-                ws.visits += e.size as usize;
+                *visits += e.size as usize;
                 stats.removed += 1;
             } else {
                 stats.kept += 1;
@@ -208,7 +235,7 @@ pub fn remove_small_or_compact<const W: usize, const H: usize>(
 /// At most `10·W·H` pixel visits.
 pub fn connected_to_border<const W: usize, const H: usize>(
     mask: &Mask<W, H>,
-    ws: &mut ComponentsWorkspace<W, H>,
+    ws: &mut impl ComponentsScratch<W, H>,
     out: &mut Mask<W, H>,
 ) -> usize {
     connected_to(
@@ -225,7 +252,7 @@ pub fn connected_to_border<const W: usize, const H: usize>(
 pub fn connected_to_seeds<const W: usize, const H: usize>(
     mask: &Mask<W, H>,
     seeds: &Mask<W, H>,
-    ws: &mut ComponentsWorkspace<W, H>,
+    ws: &mut impl ComponentsScratch<W, H>,
     out: &mut Mask<W, H>,
 ) -> usize {
     connected_to(mask, |x, y| seeds.as_slice()[y * W + x], ws, out)
@@ -235,26 +262,27 @@ pub fn connected_to_seeds<const W: usize, const H: usize>(
 fn connected_to<const W: usize, const H: usize>(
     mask: &Mask<W, H>,
     seed: impl Fn(usize, usize) -> bool,
-    ws: &mut ComponentsWorkspace<W, H>,
+    ws: &mut impl ComponentsScratch<W, H>,
     out: &mut Mask<W, H>,
 ) -> usize {
-    ws.labels.fill(0);
-    ws.visits = W * H;
+    let (labels, queue, visits) = ws.parts();
+    labels.fill(0);
+    *visits = W * H;
     let mut total = 0u32;
     for i in 0..W * H {
-        if mask.as_slice()[i] && ws.labels.as_slice()[i] == 0 && seed(i % W, i / W) {
-            ws.labels.as_mut_slice()[i] = 1;
+        if mask.as_slice()[i] && labels.as_slice()[i] == 0 && seed(i % W, i / W) {
+            labels.as_mut_slice()[i] = 1;
             total += flood(
                 mask,
-                ws.labels.as_mut_slice(),
-                ws.queue.as_mut_slice(),
+                labels.as_mut_slice(),
+                queue.as_mut_slice(),
                 (i, 1),
-                &mut ws.visits,
+                visits,
             )
             .size;
         }
     }
-    for (o, &l) in out.as_mut_slice().iter_mut().zip(ws.labels.as_slice()) {
+    for (o, &l) in out.as_mut_slice().iter_mut().zip(labels.as_slice()) {
         *o = l != 0;
     }
     total as usize
@@ -405,7 +433,7 @@ pub(crate) mod tests {
         let mut ws = Box::new(ComponentsWorkspace::<N, N>::new());
         let mut out = Box::new(Mask::filled(false));
         for (name, m) in adversarial_masks::<N>() {
-            label(&m, &mut ws);
+            label(&m, &mut *ws);
             assert!(ws.visits <= 10 * area, "{name}: label {}", ws.visits);
             if name == "all" {
                 assert_eq!(ws.visits, area + (3 * N - 2) * (3 * N - 2));
@@ -413,15 +441,15 @@ pub(crate) mod tests {
             if name == "none" {
                 assert_eq!(ws.visits, area);
             }
-            connected_to_border(&m, &mut ws, &mut out);
+            connected_to_border(&m, &mut *ws, &mut out);
             assert!(ws.visits <= 10 * area, "{name}: border {}", ws.visits);
-            connected_to_seeds(&m, &m, &mut ws, &mut out);
+            connected_to_seeds(&m, &m, &mut *ws, &mut out);
             assert!(ws.visits <= 10 * area, "{name}: seeds {}", ws.visits);
             let mut mm = m.clone();
-            remove_small(&mut mm, 40, &mut ws);
+            remove_small(&mut mm, 40, &mut *ws);
             assert!(ws.visits <= 11 * area, "{name}: remove_small {}", ws.visits);
             let mut mm = m.clone();
-            remove_small_or_compact(&mut mm, 40, 1e9, &mut ws);
+            remove_small_or_compact(&mut mm, 40, 1e9, &mut *ws);
             assert!(ws.visits <= 11 * area, "{name}: compact {}", ws.visits);
         }
     }

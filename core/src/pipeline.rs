@@ -312,13 +312,13 @@ impl BiplaneReconstructor {
     ) -> Result<(ViewTimings, ViewSummary), PipelineError> {
         // The surround of a circular field of view, found on the equalised frame, in scratch
         // that the segmentation overwrites afterwards.
-        let (dark, scratch, comps, outside) = vw.vesselness_ws.fov_scratch();
+        let (dark, scratch, mut comps, outside) = vw.vesselness_ws.fov_scratch();
         field_of_view_outside(
             &vw.equalized,
             &self.params.fov,
             dark,
             scratch,
-            comps,
+            &mut comps,
             outside,
         );
         let enhance_us = Self::enhance_view(&self.params, view, vw, clock)?;

@@ -11,7 +11,8 @@
 //! means the whole image is inside.
 
 use crate::components::{
-    connected_to_border, connected_to_seeds, remove_small_or_compact, ComponentsWorkspace,
+    connected_to_border, connected_to_seeds, remove_small_or_compact, ComponentsIn,
+    ComponentsScratch,
 };
 use crate::enhance::EnhanceScratch;
 use crate::guided::GuidedScratch;
@@ -182,7 +183,9 @@ pub struct VesselnessWorkspace<const W: usize, const H: usize> {
     scratch: Mask<W, H>,
     /// Pixel visits of the last hysteresis (its queue is the filter's first image).
     hyst_visits: usize,
-    comps: ComponentsWorkspace<W, H>,
+    /// Pixel visits of the last small-component removal (its labels and queue are the
+    /// filter's second and third images).
+    comps_visits: usize,
     hist: Histogram,
     ring: Mask<W, H>,
     outer: Mask<W, H>,
@@ -191,6 +194,21 @@ pub struct VesselnessWorkspace<const W: usize, const H: usize> {
     /// The strongest plain vesselness answer of the last call (what
     /// [`VesselnessParams::min_peak_response`] is compared with).
     pub peak_response: f32,
+}
+
+/// The components' labels and queue in the filter's second and third images, which are idle
+/// before the enhancement (the field of view) and from the hysteresis to the edges (the
+/// small-component removal).
+fn comps_in<'a, const W: usize, const H: usize>(
+    images: &'a mut [ImageF32<W, H>; 5],
+    visits: &'a mut usize,
+) -> ComponentsIn<'a, W, H> {
+    let [_, labels, queue, _, _] = images;
+    ComponentsIn {
+        labels: labels.as_u32_mut(),
+        queue: queue.as_u32_mut(),
+        visits,
+    }
 }
 
 impl<const W: usize, const H: usize> VesselnessWorkspace<W, H> {
@@ -203,20 +221,20 @@ impl<const W: usize, const H: usize> VesselnessWorkspace<W, H> {
     }
 
     /// What [`field_of_view_outside`] needs, lent from this workspace before a segmentation:
-    /// two scratch masks and the components' scratch (the segmentation writes them before it
-    /// reads them), and `outside_fov`, which the segmentation then reads.
+    /// two scratch masks and the components' scratch (in the filter's images; the segmentation
+    /// writes them before it reads them), and `outside_fov`, which the segmentation then reads.
     pub fn fov_scratch(
         &mut self,
     ) -> (
         &mut Mask<W, H>,
         &mut Mask<W, H>,
-        &mut ComponentsWorkspace<W, H>,
+        ComponentsIn<'_, W, H>,
         &mut Mask<W, H>,
     ) {
         (
             &mut self.ring,
             &mut self.outer,
-            &mut self.comps,
+            comps_in(&mut self.hessian.images, &mut self.comps_visits),
             &mut self.outside_fov,
         )
     }
@@ -246,12 +264,12 @@ impl<const W: usize, const H: usize> VesselnessWorkspace<W, H> {
         &'a mut self,
         mark: &'a mut Image<u8, W, H>,
     ) -> SkeletonScratch<'a, W, H> {
-        let (aux, cand) = self.comps.labels_and_queue();
+        let [list, aux, cand, _, _] = &mut self.hessian.images;
         SkeletonScratch {
             mark,
-            list: self.hessian.images[0].as_u32_mut(),
-            aux,
-            cand,
+            list: list.as_u32_mut(),
+            aux: aux.as_u32_mut(),
+            cand: cand.as_u32_mut(),
         }
     }
 
@@ -265,7 +283,7 @@ impl<const W: usize, const H: usize> VesselnessWorkspace<W, H> {
             excluded: Mask::filled(false),
             scratch: Mask::filled(false),
             hyst_visits: 0,
-            comps: ComponentsWorkspace::new(),
+            comps_visits: 0,
             hist: Histogram::new(),
             ring: Mask::filled(false),
             outer: Mask::filled(false),
@@ -279,7 +297,7 @@ impl<const W: usize, const H: usize> VesselnessWorkspace<W, H> {
     /// Pixel visits of the last call's hysteresis and small-component removal (at most
     /// `10·W·H` and `11·W·H`; 0 before the first call or when the call stopped before them).
     pub fn visits(&self) -> (usize, usize) {
-        (self.hyst_visits, self.comps.visits)
+        (self.hyst_visits, self.comps_visits)
     }
 }
 
@@ -405,8 +423,8 @@ impl<const W: usize, const H: usize> Segmenter<W, H> for VesselnessSegmenter<'_,
             *m &= !ex;
             inside += !ex as usize;
         }
-        let stats =
-            remove_small_or_compact(mask, p.min_component_px, p.min_elongation, &mut ws.comps);
+        let mut comps = comps_in(&mut ws.hessian.images, &mut ws.comps_visits);
+        let stats = remove_small_or_compact(mask, p.min_component_px, p.min_elongation, &mut comps);
         if stats.pixels as f32 > p.max_vessel_fraction * inside as f32 {
             mask.fill(false); // texture everywhere: noise, not vessels
             return Ok(());
@@ -470,7 +488,7 @@ pub fn field_of_view_outside<const W: usize, const H: usize>(
     params: &FovParams,
     dark: &mut Mask<W, H>,
     scratch: &mut Mask<W, H>,
-    ws: &mut ComponentsWorkspace<W, H>,
+    ws: &mut impl ComponentsScratch<W, H>,
     outside: &mut Mask<W, H>,
 ) -> usize {
     outside.fill(false);

@@ -156,13 +156,13 @@ fn fov_surround_found_on_dark_corners() {
     }
     let mut dark = Box::new(Mask::filled(false));
     let mut scratch = Box::new(Mask::filled(false));
-    let mut ws = Box::new(ComponentsWorkspace::new());
+    let mut ws = Box::new(crate::components::ComponentsWorkspace::new());
     let mut out = Box::new(Mask::filled(false));
     let p = FovParams {
         min_radius_px: 2,
         ..FovParams::new()
     };
-    let n = field_of_view_outside(&view, &p, &mut dark, &mut scratch, &mut ws, &mut out);
+    let n = field_of_view_outside(&view, &p, &mut dark, &mut scratch, &mut *ws, &mut out);
     assert!(n > 0 && out.get(0, 0).unwrap() && !out.get(32, 32).unwrap());
     // Without a surround, a dark vessel 3 px wide running off the border is not surround.
     view.fill(0.6);
@@ -171,11 +171,11 @@ fn fov_surround_found_on_dark_corners() {
             view.set(x, y, 0.02);
         }
     }
-    let n = field_of_view_outside(&view, &p, &mut dark, &mut scratch, &mut ws, &mut out);
+    let n = field_of_view_outside(&view, &p, &mut dark, &mut scratch, &mut *ws, &mut out);
     assert_eq!(n, 0, "the vessel was taken for surround");
     let flat = Box::new(ImageF32::<64, 64>::filled(0.3));
     assert_eq!(
-        field_of_view_outside(&flat, &p, &mut dark, &mut scratch, &mut ws, &mut out),
+        field_of_view_outside(&flat, &p, &mut dark, &mut scratch, &mut *ws, &mut out),
         0
     );
 }

@@ -38,7 +38,7 @@ fn run<const W: usize, const H: usize>(
 
 fn fg_components<const W: usize, const H: usize>(m: &Mask<W, H>) -> usize {
     let mut ws = Box::new(ComponentsWorkspace::<W, H>::new());
-    label(m, &mut ws)
+    label(m, &mut *ws)
 }
 
 /// 4-connected background components, the outside of the image counted as one background region

@@ -262,7 +262,7 @@ impl<const W: usize, const H: usize> OrtSegmenter<W, H> {
             params,
             &mut self.fov_dark,
             &mut self.fov_scratch,
-            &mut self.comps,
+            &mut *self.comps,
             &mut self.outside_fov,
         );
     }
@@ -330,7 +330,7 @@ impl<const W: usize, const H: usize> Segmenter<W, H> for OrtSegmenter<W, H> {
             &mut self.hyst,
             mask,
         );
-        remove_small(mask, self.params.min_component_px, &mut self.comps);
+        remove_small(mask, self.params.min_component_px, &mut *self.comps);
         Ok(())
     }
 }

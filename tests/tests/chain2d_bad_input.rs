@@ -36,7 +36,7 @@ fn chain(raw: &ImageU16<W, H>) -> Result<usize, ChainError> {
         &FovParams::new(),
         &mut dark,
         &mut scratch,
-        &mut comps,
+        &mut *comps,
         &mut seg_ws.outside_fov,
     );
     let mut en = boxed_zeroed::<ImageF32<W, H>>();

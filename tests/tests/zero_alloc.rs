@@ -119,7 +119,7 @@ fn zero_alloc_components_label() {
     let mut mask = boxed_zeroed::<Mask<W, H>>();
     mask.map_from(&img, |p| p > low);
     let mut ws = boxed_zeroed::<ComponentsWorkspace<W, H>>();
-    let n = assert_no_alloc("components::label", || components::label(&mask, &mut ws));
+    let n = assert_no_alloc("components::label", || components::label(&mask, &mut *ws));
     assert_eq!(n, scenes::VESSEL_COMPONENTS + scenes::BLOBS.len());
 }
 
@@ -133,7 +133,7 @@ fn zero_alloc_components_remove_small() {
     // Larger than a blob (about π·4² pixels), far smaller than a vessel.
     let min_size = 100;
     let stats = assert_no_alloc("components::remove_small", || {
-        components::remove_small(&mut mask, min_size, &mut ws)
+        components::remove_small(&mut mask, min_size, &mut *ws)
     });
     assert_eq!(stats.kept, scenes::VESSEL_COMPONENTS);
     assert_eq!(stats.removed, scenes::BLOBS.len());
@@ -302,7 +302,7 @@ fn zero_alloc_segment_vesselness() {
             &fp,
             &mut dark,
             &mut scratch,
-            &mut comps,
+            &mut *comps,
             &mut ws.outside_fov,
         )
     });
@@ -366,7 +366,7 @@ fn zero_alloc_skeleton_skeletonize() {
     assert!(!st.thin_capped && !st.prune_capped, "{st:?}");
     let mut cws = boxed_zeroed::<ComponentsWorkspace<W, H>>();
     assert_eq!(
-        components::label(&skel, &mut cws),
+        components::label(&skel, &mut *cws),
         scenes::VESSEL_COMPONENTS
     );
     assert!(skel

@@ -171,7 +171,7 @@ impl Chain2d {
             &self.fov,
             &mut self.dark,
             &mut self.fov_scratch,
-            &mut self.comps,
+            &mut *self.comps,
             &mut self.seg_ws.outside_fov,
         );
         enhance(
