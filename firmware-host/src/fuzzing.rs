@@ -16,7 +16,9 @@ use vesselnav_core::clock::Clock;
 use vesselnav_core::config::{PIPELINE_HEIGHT as H, PIPELINE_WIDTH as W};
 use vesselnav_core::geometry::{BiplaneGeometry, Camera};
 use vesselnav_core::image::Image;
-use vesselnav_core::pipeline::{BiplaneReconstructor, ReconstructorParams, ReconstructorWorkspace};
+use vesselnav_core::pipeline::{
+    BiplaneReconstructor, CompactWorkspace, ReconstructorParams, ReconstructorWorkspace,
+};
 use vesselnav_core::reconstruct::Reconstruction;
 use vesselnav_core::triangulate::TriangulationMethod;
 use vesselnav_drivers::calib::CalibrationFile;
@@ -236,7 +238,8 @@ impl Clock for Frozen {
 /// similar-triangles method (bit 5); bytes 1-8 move the geometry (see [`perturbed_geometry`]);
 /// with bit 4, 27 bytes of raw numbers follow (see [`overwrite`]); the rest feeds the frames. A
 /// calibration the contract's validation refuses is not run (the command line stops there too).
-/// What must hold: no panic, and every point of an accepted reconstruction is finite.
+/// What must hold: no panic, every point of an accepted reconstruction is finite, and the
+/// compact workspace (`reconstruct_compact`) gives the same outcome, bit for bit.
 pub fn reconstructor(data: &[u8]) {
     let Some((&flags, rest)) = data.split_first() else {
         return;
@@ -272,10 +275,30 @@ pub fn reconstructor(data: &[u8]) {
     let mut ws: Box<ReconstructorWorkspace<W, H>> = boxed_zeroed();
     let mut out: Box<Reconstruction> = boxed_zeroed();
     let rec = BiplaneReconstructor::new(params);
-    if rec
-        .reconstruct(&a, &b, &geometry, &mut ws, &Frozen, &mut out)
-        .is_ok()
-    {
+    let full = rec.reconstruct(&a, &b, &geometry, &mut ws, &Frozen, &mut out);
+    // The compact workspace (views one after the other, the matching in the filter's images)
+    // gives the same result.
+    let mut cws: Box<CompactWorkspace<W, H>> = boxed_zeroed();
+    let mut cout: Box<Reconstruction> = boxed_zeroed();
+    let compact = rec.reconstruct_compact(&a, &b, &geometry, &mut cws, &Frozen, &mut cout);
+    assert_eq!(
+        full.as_ref().err(),
+        compact.as_ref().err(),
+        "compact workspace: another outcome"
+    );
+    if full.is_ok() {
+        assert_eq!(
+            out.branches(),
+            cout.branches(),
+            "compact workspace: other branches"
+        );
+        assert_eq!(
+            out.all_points(),
+            cout.all_points(),
+            "compact workspace: other points"
+        );
+    }
+    if full.is_ok() {
         for i in 0..out.num_branches() {
             for q in out.branch_points(i) {
                 assert!(
