@@ -17,7 +17,8 @@ pub struct Args {
     #[arg(long)]
     pub real: Option<PathBuf>,
     /// A simulated case folder (with `case.json`), or a folder of such folders. Each kind is
-    /// segmented at its expected vessel widths unless `--min-width`/`--max-width` are given.
+    /// segmented at its expected vessel widths, then again at the pipeline's widths (one
+    /// summary each), unless `--min-width`/`--max-width` are given (one summary at those).
     #[arg(long)]
     pub cases: Option<PathBuf>,
     /// Print one line per image.
@@ -400,6 +401,7 @@ pub fn evaluate_cases(
             by_kind.entry(kind.clone()).or_default().add(&c);
         }
     }
+    chain.segment.frangi = defaults;
     Ok(by_kind.into_iter().map(|(k, s)| (k, s.mean())).collect())
 }
 
@@ -436,8 +438,25 @@ pub fn run(args: &Args) -> CliResult {
                 dir.display()
             )));
         }
-        for (kind, s) in by_kind {
-            print_summary(&kind, &s);
+        if fixed {
+            for (kind, s) in by_kind {
+                print_summary(&kind, &s);
+            }
+        } else {
+            // The kinds' expected widths, then the pipeline's own (what `segment` and
+            // `reconstruct` use, whatever the kind).
+            println!("at each kind's expected vessel widths:");
+            for (kind, s) in by_kind {
+                print_summary(&kind, &s);
+            }
+            let f = &chain.segment.frangi;
+            println!(
+                "at the pipeline's widths ({}-{} px, {} scales):",
+                f.min_width_px, f.max_width_px, f.scales
+            );
+            for (kind, s) in evaluate_cases(&mut chain, dir, false, true)? {
+                print_summary(&kind, &s);
+            }
         }
     }
     Ok(())
