@@ -29,7 +29,10 @@
 //!    cheaper than any alternative of either path); every other pair must attach to earlier
 //!    matches (an end whose triangulated point and pixels in both views lie close to an already
 //!    matched one, [`MatchParams::join_mm`], [`MatchParams::join_px`]): junctions are consistent
-//!    in 3D, so the tree grows from its seeds along its own topology.
+//!    in 3D, so the tree grows from its seeds along its own topology. Without a confident seed,
+//!    the cheapest pair aligning [`MatchParams::seed_min_points`] points starts the tree (the
+//!    cheapest of all when none does); where the cheapest of all is another pair, a second
+//!    search starts from it, and the one keeping more correspondences is the result.
 //!    Optionally ([`MatchParams::seed_hypotheses`]) each of the cheapest long pairs also starts a
 //!    search of its own, and the search that keeps the most correspondences wins (a wrong start
 //!    grows little where its continuations do not attach in 3D). Vessels superposed in one view
@@ -544,6 +547,9 @@ pub struct MatchScratch {
     pub(crate) seed_pairs: [[u16; 2]; MAX_SEED_HYPOTHESES],
     /// Anchor partner of each end of each A path: `path_b · 2 + end_b + 1`, 0 for none.
     pub(crate) anchor_of_a: [[u16; 2]; MAX_PATHS],
+    /// The other first pair of the last search without a confident seed (the cheapest of all,
+    /// where the cheapest long pair started the tree); `[NO_PATH; 2]` for none.
+    pub(crate) alt_start: [u16; 2],
     /// The last alignment of each pair (re-used while nothing it uses is claimed).
     pub(crate) pair_cache: [[PairCache; MAX_PATHS]; MAX_PATHS],
     pub(crate) pair_matched: [[u16; MAX_PATHS]; MAX_PATHS],
@@ -560,7 +566,6 @@ pub struct MatchScratch {
     /// Per kept pair: accepted by the overlap pass as a partial share (less than
     /// [`MatchParams::seed_min_coverage`] of its B path, by the evaluation that chose it).
     pub(crate) partial_share: [Flag; MAX_MATCHED_BRANCHES],
-    _pad: [u8; 4],
 }
 
 impl MatchScratch {
@@ -582,6 +587,7 @@ impl MatchScratch {
             seed_count: 0,
             seed_pairs: [[0, 0]; MAX_SEED_HYPOTHESES],
             anchor_of_a: [[0; 2]; MAX_PATHS],
+            alt_start: [NO_PATH; 2],
             pair_cache: [[PairCache::EMPTY; MAX_PATHS]; MAX_PATHS],
             pair_matched: [[0; MAX_PATHS]; MAX_PATHS],
             unique_a: [0; MAX_PATH_POINTS],
@@ -592,7 +598,6 @@ impl MatchScratch {
             dirty_a: [Flag::NO; MAX_PATHS],
             dirty_b: [Flag::NO; MAX_PATHS],
             partial_share: [Flag::NO; MAX_MATCHED_BRANCHES],
-            _pad: [0; 4],
         }
     }
 }
@@ -656,6 +661,9 @@ pub(crate) struct Ws<'a> {
     /// Scratch of one pair's refined correspondences before filtering.
     pub(crate) tmp: &'a mut [Correspondence; MAX_PATH_POINTS],
 }
+
+/// No path (a `u16` path index).
+pub(crate) const NO_PATH: u16 = u16::MAX;
 
 /// A cost no accepted pair reaches; stands for "no candidate" in the assignment matrices.
 const FORBIDDEN: f64 = 1e6;
@@ -721,18 +729,28 @@ pub fn match_views_in(
         params,
         margin,
     };
-    // Hypothesis 0 grows from the confident seeds (or the cheapest pair); it also lists the
+    // Hypothesis 0 grows from the confident seeds (or one first pair); it also lists the
     // cheapest long pairs, each of which then seeds a search of its own.
     let base = stats;
     search.run(None, ws, out, &mut stats)?;
-    let n_cand = (ws.s.seed_count as usize).min(params.seed_hypotheses);
+    // Further starts: the other first pair when no pair was a confident seed, then the seed
+    // hypotheses.
+    let mut starts = [[0u16; 2]; MAX_SEED_HYPOTHESES + 1];
+    let mut n_cand = 0;
+    if ws.s.alt_start != [NO_PATH; 2] {
+        starts[0] = ws.s.alt_start;
+        n_cand = 1;
+    }
+    for h in 0..(ws.s.seed_count as usize).min(params.seed_hypotheses) {
+        starts[n_cand] = ws.s.seed_pairs[h];
+        n_cand += 1;
+    }
     let mut evaluations = stats.pair_evaluations;
     let mut best_score = search::score(out);
     // Where the best search so far is: `out`, or `best_so_far` while a trial fills `out`.
     let mut best_in_out = true;
     let mut tried = 0u32;
-    for h in 0..n_cand {
-        let [si, sj] = ws.s.seed_pairs[h];
+    for &[si, sj] in &starts[..n_cand] {
         let best = if best_in_out { &*out } else { &*best_so_far };
         // A start that the best search already matched would grow the same tree again.
         if best

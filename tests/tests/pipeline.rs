@@ -66,6 +66,31 @@ fn phantom_is_reconstructed_close_to_the_truth() {
     assert!(acc.coverage > 0.35, "{acc:?}");
 }
 
+/// Thin seed 1: in view A a dozen short paths of the background's texture lie beside the
+/// vessel, view B shows the vessel alone. No pair is a confident seed, and the cheapest pair
+/// (one of A's texture paths with 14 points of B's vessel) used to start the tree; the pair of
+/// the two vessels (66 points) then did not attach to it: a 20 mm centerline of texture, 0 %
+/// coverage, mean 8.5 mm. The first pair is now the cheapest that aligns a seed's points
+/// (`MatchParams::seed_min_points`): mean 2.1 mm, coverage 0.21 (`eval-recon`). Where the
+/// cheapest pair of all is another, a second search starts from it and the one with more
+/// correspondences is kept: in coronary seed 20 the cheapest (14 points) grows the better tree
+/// (mean 2.8 mm, coverage 0.37; from the cheapest long pair alone 4.0 mm, 0.28).
+#[test]
+fn without_a_seed_both_first_pairs_are_tried() {
+    for (kind, seed, max_mean, min_coverage) in
+        [(Kind::Thin, 1, 3.0, 0.1), (Kind::Coronary, 20, 3.3, 0.33)]
+    {
+        let c = case(kind, seed);
+        let [a, b] = frames(&c);
+        let mut rec = HostReconstructor::new(Default::default(), false);
+        rec.run(&a, &b, &geometry(&c)).expect("reconstruction");
+        let recon = to_centerline(&branches(&rec.output));
+        let acc = accuracy(&recon, &truth(&c), &[], 1.0);
+        assert!(acc.mean_mm < max_mean, "{kind:?} {seed}: {acc:?}");
+        assert!(acc.coverage > min_coverage, "{kind:?} {seed}: {acc:?}");
+    }
+}
+
 #[test]
 fn two_threads_give_the_same_bits_as_one() {
     let c = case(Kind::Coronary, 2);

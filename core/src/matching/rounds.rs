@@ -273,27 +273,45 @@ pub(super) fn accept_round(
     Ok((accepted, rejected))
 }
 
-/// Commits the cheapest valid pair (up to [`MatchParams::max_cost`]) as a seed.
+/// Commits a first pair when no pair is a confident seed: the cheapest valid pair (up to
+/// [`MatchParams::max_cost`]) that aligns [`MatchParams::seed_min_points`] points, or, when
+/// none does, the cheapest valid pair. (The cheapest alone let a short pair of texture in one
+/// view start the tree, to which the long pair of the vessel itself then did not attach; the
+/// long pair alone, in some coronary frames, a small wrong tree where the cheapest grew the
+/// right one: the cheapest is kept in [`crate::matching::MatchScratch::alt_start`], and
+/// [`crate::matching::match_views`] also searches from it and keeps the search with more
+/// correspondences.)
 pub(super) fn accept_cheapest(
     ctx: &Ctx<'_>,
     ws: &mut Ws<'_>,
     out: &mut Matches,
     stats: &mut MatchStats,
 ) -> Result<usize, MatchError> {
-    let mut best: Option<(usize, usize, f32)> = None;
-    for i in 0..ctx.a.num_paths() {
-        for j in 0..ctx.nb {
-            let c = ws.s.pair_cost[i][j];
-            if ws.s.pair_valid[i][j].get()
-                && c <= ctx.params.max_cost
-                && best.is_none_or(|(_, _, bc)| c < bc)
-            {
-                best = Some((i, j, c));
+    // The cheapest pair that aligns a seed's points; only when there is none, the cheapest.
+    let cheapest = |min_points: usize| {
+        let mut best: Option<(usize, usize, f32)> = None;
+        for i in 0..ctx.a.num_paths() {
+            for j in 0..ctx.nb {
+                let c = ws.s.pair_cost[i][j];
+                if ws.s.pair_valid[i][j].get()
+                    && c <= ctx.params.max_cost
+                    && usize::from(ws.s.pair_matched[i][j]) >= min_points
+                    && best.is_none_or(|(_, _, bc)| c < bc)
+                {
+                    best = Some((i, j, c));
+                }
             }
         }
-    }
-    let Some((i, j, cost)) = best else {
+        best
+    };
+    let any = cheapest(0);
+    let Some((i, j, cost)) = cheapest(ctx.params.seed_min_points).or(any) else {
         return Ok(0);
+    };
+    // The cheapest of all, where it is another pair, is the start of a second search.
+    ws.s.alt_start = match any {
+        Some((ai, aj, _)) if (ai, aj) != (i, j) => [ai as u16, aj as u16],
+        _ => [super::NO_PATH; 2],
     };
     let ok = align::commit_pair(ctx, i, j, cost, false, ws, out, stats)?;
     if ok {

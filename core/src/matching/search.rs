@@ -248,6 +248,7 @@ impl Search<'_> {
         ws.s.view_b.used[..end_b].fill(Flag::NO);
         ws.s.dirty_a[..na].fill(Flag::YES);
         ws.s.dirty_b[..nb].fill(Flag::YES);
+        ws.s.alt_start = [super::NO_PATH; 2];
     }
 
     /// Overlap pass: vessels superposed in view A share its points, so every point of A is
@@ -520,7 +521,7 @@ impl Search<'_> {
                 accepted = accept_round(&ctx, true, ws, out, stats)?.0;
             }
             if accepted == 0 && out.is_empty() {
-                // No seed at all: start from the single cheapest pair rather than from nothing.
+                // No seed at all: start from one pair (the cheapest long one) rather than nothing.
                 accepted = accept_cheapest(&ctx, ws, out, stats)?;
             }
             if accepted > 0 {
