@@ -48,35 +48,32 @@ pub fn box_mean<const W: usize, const H: usize>(
 ) {
     let ri = r as isize;
     let norm = 1.0 / (2 * r + 1) as f32;
-    for (srow, trow) in src.rows().iter().zip(tmp.rows_mut().iter_mut()) {
-        let mut acc = 0.0f32;
-        for k in -ri..=ri {
-            acc += srow[reflect(k, W)];
-        }
-        trow[0] = acc * norm;
-        // Borders through reflection; the interior `r < x < W − r` as plain slices (no index
-        // arithmetic or bounds checks in the running sum).
-        let lo = (r + 1).min(W);
-        let hi = W.saturating_sub(r).max(lo);
-        for (x, t) in trow.iter_mut().enumerate().take(lo).skip(1) {
-            let xi = x as isize;
-            acc += srow[reflect(xi + ri, W)] - srow[reflect(xi - ri - 1, W)];
-            *t = acc * norm;
-        }
-        if hi > lo {
-            for ((t, &add), &sub) in trow[lo..hi]
-                .iter_mut()
-                .zip(&srow[lo + r..hi + r])
-                .zip(&srow[lo - r - 1..hi - r - 1])
-            {
-                acc += add - sub;
-                *t = acc * norm;
+    // Horizontal pass: a running sum along each row, `ROWS` rows at a time, so that their
+    // sums (each a chain of dependent additions) advance side by side. Each row's additions
+    // are the same, in the same order, as one row alone. Borders through reflection; the
+    // interior `r < x < W − r` without it.
+    const ROWS: usize = 8;
+    let lo = (r + 1).min(W);
+    let hi = W.saturating_sub(r).max(lo);
+    for (sblock, tblock) in src.rows().chunks(ROWS).zip(tmp.rows_mut().chunks_mut(ROWS)) {
+        let mut acc = [0.0f32; ROWS];
+        for ((a, srow), trow) in acc.iter_mut().zip(sblock).zip(tblock.iter_mut()) {
+            for k in -ri..=ri {
+                *a += srow[reflect(k, W)];
             }
+            trow[0] = *a * norm;
         }
-        for (x, t) in trow.iter_mut().enumerate().skip(hi.max(1)) {
-            let xi = x as isize;
-            acc += srow[reflect(xi + ri, W)] - srow[reflect(xi - ri - 1, W)];
-            *t = acc * norm;
+        for x in 1..W {
+            let (add, sub) = if lo <= x && x < hi {
+                (x + r, x - r - 1)
+            } else {
+                let xi = x as isize;
+                (reflect(xi + ri, W), reflect(xi - ri - 1, W))
+            };
+            for ((a, srow), trow) in acc.iter_mut().zip(sblock).zip(tblock.iter_mut()) {
+                *a += srow[add] - srow[sub];
+                trow[x] = *a * norm;
+            }
         }
     }
     // Vertical pass: running sum of whole rows (vectorises over x).
@@ -282,6 +279,44 @@ mod tests {
         assert_eq!(reflect(5, 5), 4);
         assert_eq!(reflect(6, 5), 3);
         assert_eq!(reflect(2, 5), 2);
+    }
+
+    /// Every pixel is the mean of its `(2r + 1)²` window with reflected borders, on a size whose
+    /// rows do not fill the last block of rows the horizontal pass runs together, and for radii
+    /// from 0 to beyond the image.
+    #[test]
+    fn box_mean_is_the_windows_mean_at_every_size_and_radius() {
+        const W: usize = 11;
+        const H: usize = 13;
+        let mut img = ImageF32::<W, H>::filled(0.0);
+        for y in 0..H {
+            for x in 0..W {
+                img.set(x, y, ((x * 7 + y * 13) % 17) as f32 * 0.25);
+            }
+        }
+        let (mut t, mut o) = (ImageF32::filled(0.0), ImageF32::filled(0.0));
+        for r in [0usize, 1, 2, 5, 10, 12] {
+            box_mean(&img, r, &mut t, &mut o);
+            let ri = r as isize;
+            for y in 0..H {
+                for x in 0..W {
+                    let mut sum = 0.0f64;
+                    for dy in -ri..=ri {
+                        for dx in -ri..=ri {
+                            let (sx, sy) =
+                                (reflect(x as isize + dx, W), reflect(y as isize + dy, H));
+                            sum += f64::from(img.get(sx, sy).unwrap());
+                        }
+                    }
+                    let want = sum / ((2 * r + 1) * (2 * r + 1)) as f64;
+                    let got = f64::from(o.get(x, y).unwrap());
+                    assert!(
+                        (got - want).abs() < 1e-4,
+                        "r {r} ({x}, {y}): {got} vs {want}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

@@ -96,11 +96,18 @@ impl Histogram {
         self.counts = [0; HISTOGRAM_BINS];
         self.lo = lo;
         self.hi = hi;
+        // Most pixels of a response fall in the first bin; counting those in a register keeps
+        // their increments from waiting on each other through memory.
+        let mut first = 0u32;
         for (i, &v) in img.as_slice().iter().enumerate() {
             if v.is_finite() && chosen(i) {
-                self.counts[self.bin_of(v)] += 1;
+                match self.bin_of(v) {
+                    0 => first += 1,
+                    b => self.counts[b] += 1,
+                }
             }
         }
+        self.counts[0] += first;
         Ok(())
     }
 
