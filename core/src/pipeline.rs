@@ -564,10 +564,9 @@ impl BiplaneReconstructor {
                 "a compact workspace needs 5·W·H·4 bytes of filter images for the matching scratch"
             );
         }
-        // The filter's images hold view B's last scale; the matching starts from zeros, as in
-        // a fresh workspace (it writes what it reads: the same result either way).
+        // The filter's images hold view B's last scale; the matching writes everything it
+        // reads (`stale_scratch_gives_the_same_matches`), so they need no clearing.
         let lent = &mut ws.view.vesselness_ws.lend_filter_images()[..size_of::<MatchScratch>()];
-        lent.fill(0);
         let scratch: &mut MatchScratch =
             bytemuck::try_from_bytes_mut(lent).map_err(|_| PipelineError::Workspace)?;
         let mut pair = PairParts {
