@@ -287,25 +287,27 @@ pub(super) fn accept_cheapest(
     out: &mut Matches,
     stats: &mut MatchStats,
 ) -> Result<usize, MatchError> {
-    // The cheapest pair that aligns a seed's points; only when there is none, the cheapest.
-    let cheapest = |min_points: usize| {
-        let mut best: Option<(usize, usize, f32)> = None;
-        for i in 0..ctx.a.num_paths() {
-            for j in 0..ctx.nb {
-                let c = ws.s.pair_cost[i][j];
-                if ws.s.pair_valid[i][j].get()
-                    && c <= ctx.params.max_cost
-                    && usize::from(ws.s.pair_matched[i][j]) >= min_points
-                    && best.is_none_or(|(_, _, bc)| c < bc)
-                {
-                    best = Some((i, j, c));
-                }
+    // In one pass: the cheapest valid pair (`any`) and the cheapest that aligns a seed's
+    // points (`long`), which starts the tree when there is one.
+    let mut any: Option<(usize, usize, f32)> = None;
+    let mut long = None;
+    for i in 0..ctx.a.num_paths() {
+        for j in 0..ctx.nb {
+            let c = ws.s.pair_cost[i][j];
+            if !ws.s.pair_valid[i][j].get() || c > ctx.params.max_cost {
+                continue;
+            }
+            if any.is_none_or(|(_, _, bc)| c < bc) {
+                any = Some((i, j, c));
+            }
+            if usize::from(ws.s.pair_matched[i][j]) >= ctx.params.seed_min_points
+                && long.is_none_or(|(_, _, bc)| c < bc)
+            {
+                long = Some((i, j, c));
             }
         }
-        best
-    };
-    let any = cheapest(0);
-    let Some((i, j, cost)) = cheapest(ctx.params.seed_min_points).or(any) else {
+    }
+    let Some((i, j, cost)) = long.or(any) else {
         return Ok(0);
     };
     // The cheapest of all, where it is another pair, is the start of a second search.
