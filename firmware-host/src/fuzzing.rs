@@ -297,8 +297,6 @@ pub fn reconstructor(data: &[u8]) {
             cout.all_points(),
             "compact workspace: other points"
         );
-    }
-    if full.is_ok() {
         for i in 0..out.num_branches() {
             for q in out.branch_points(i) {
                 assert!(
