@@ -32,10 +32,11 @@
 //!    in 3D, so the tree grows from its seeds along its own topology. Without a confident seed,
 //!    the cheapest pair aligning [`MatchParams::seed_min_points`] points starts the tree (the
 //!    cheapest of all when none does); where the cheapest of all is another pair, a second
-//!    search starts from it, and the one keeping more correspondences is the result.
-//!    Optionally ([`MatchParams::seed_hypotheses`]) each of the cheapest long pairs also starts a
-//!    search of its own, and the search that keeps the most correspondences wins (a wrong start
-//!    grows little where its continuations do not attach in 3D). Vessels superposed in one view
+//!    search starts from it. Then each of the cheapest long pairs
+//!    ([`MatchParams::seed_hypotheses`]) starts a search of its own too. The search with the best
+//!    score wins (its correspondences, each weighted by how well its pair aligned; a later search
+//!    must beat the best so far by [`MatchParams::hypothesis_margin`]): a wrong start grows
+//!    little where its continuations do not attach in 3D. Vessels superposed in one view
 //!    share its points: an overlap pass offers every point of A again to the paths of B left
 //!    without a partner, where the epipolar line of each B point meets A only once, so that the
 //!    3D point is unique, and a share that explains only part of its B path stays only where the
@@ -171,15 +172,28 @@ pub struct MatchParams {
     /// [`Self::seed_min_points`] points, a unique 3D point for [`Self::overlap_unique_share`]
     /// of its A points, and must attach in 3D.
     pub overlap_passes: usize,
-    /// Seed hypotheses tried besides the confident seeds (default 0, off; at most
-    /// [`MAX_SEED_HYPOTHESES`]): each of the cheapest pairs aligning at least
+    /// Seed hypotheses tried besides the confident seeds (default 3; at most
+    /// [`MAX_SEED_HYPOTHESES`], 0 turns them off): each of the cheapest pairs aligning at least
     /// [`Self::seed_min_points`] points (one per path of A) starts a search of its own, and the
-    /// search keeping the most correspondences wins. Each costs about one more matching. With 4,
-    /// simulated coronary trees gain (true masks, seeds 1-5: coverage 50% to 55%, mean 1.3 to
-    /// 1.0 mm), but phantoms whose two branches share an epipolar band of both views lose: a
-    /// ghost tree there keeps more correspondences than the true one (seeds 11-15: mean 1.4 to
-    /// 2.0 mm).
+    /// search with the best score wins: its correspondences, each weighted by how well its pair
+    /// aligned (`0.8 − cost`, at least 0), and a later search must beat the best so far by
+    /// [`Self::hypothesis_margin`]. Each costs about one more matching. Against 0 (40 simulated
+    /// cases per kind, seeds 1-6, 11-44; `vesselnav eval-recon --gt-masks`): vesselness masks,
+    /// coronary 3.18 -> 2.94 mm at 32.3 -> 35.0 % coverage, phantom 0.33 -> 0.35 mm at 78.5 ->
+    /// 81.5 %, thin 1.13 -> 1.08 mm; true masks, coronary 1.29 -> 1.16 mm at 47.4 -> 50.0 %,
+    /// phantom 0.57 -> 0.45 mm, thin 1.12 -> 1.14 mm; network masks, coronary 1.68 -> 1.75 mm
+    /// at 45.0 -> 46.5 %, phantom 0.49 -> 0.50 mm at 73.5 -> 75.2 %, thin 1.07 -> 0.96 mm at
+    /// 28.0 -> 29.2 %. Counting correspondences alone (the
+    /// score before) let ghost trees win: phantoms whose two branches share an epipolar band
+    /// of both views, early frames of a sequence.
     pub seed_hypotheses: usize,
+    /// A seed hypothesis' search (and the second first pair's, see [`match_views`]) replaces the
+    /// best search so far only where its score is more than `1 + hypothesis_margin` times the
+    /// best's (default 0.1): near ties keep the tree grown first, from the confident seeds.
+    /// On a 1000-pair coronary replay the frames' mean distance to their truth goes 3.53 mm
+    /// (no margin) -> 3.02 mm (0.1) -> 2.88 mm (0.25), while the 40 cases per kind above lose
+    /// most of their gain at 0.25 (coronary 3.14 mm).
+    pub hypothesis_margin: f32,
     /// Shape context of the tips (default: 5 radial × 12 angular bins, paper A).
     pub shape_context: ShapeContextParams,
     /// Triangulation used by the re-projection check.
@@ -213,7 +227,8 @@ impl Default for MatchParams {
             reuse_overlaps: true,
             overlap_unique_share: 0.9,
             overlap_passes: 3,
-            seed_hypotheses: 0,
+            seed_hypotheses: 3,
+            hypothesis_margin: 0.1,
             shape_context: ShapeContextParams::default(),
             triangulate: TriangulateParams::DEFAULT,
         }
@@ -241,6 +256,8 @@ impl MatchParams {
             && self.seed_margin.is_finite()
             && (1..=64).contains(&self.max_rounds)
             && self.seed_hypotheses <= MAX_SEED_HYPOTHESES
+            && self.hypothesis_margin >= 0.0
+            && self.hypothesis_margin.is_finite()
             && unit(self.overlap_unique_share)
             && self.overlap_passes <= 8
             && unit(self.ambiguity_sin)
@@ -768,7 +785,7 @@ pub fn match_views_in(
         evaluations += s.pair_evaluations;
         tried += 1;
         let score = search::score(out);
-        best_in_out = score > best_score;
+        best_in_out = score > (1.0 + params.hypothesis_margin) * best_score;
         if best_in_out {
             best_score = score;
             stats = s;

@@ -9,7 +9,8 @@ use vesselnav_core::config::{PIPELINE_HEIGHT as H, PIPELINE_WIDTH as W};
 use vesselnav_core::geometry::BiplaneGeometry;
 use vesselnav_core::image::Image;
 use vesselnav_core::pipeline::{
-    BiplaneReconstructor, CompactWorkspace, PipelineError, ReconstructorWorkspace,
+    BiplaneReconstructor, CompactWorkspace, PipelineError, ReconstructorParams,
+    ReconstructorWorkspace,
 };
 use vesselnav_core::reconstruct::Reconstruction;
 use vesselnav_drivers::heap::boxed_zeroed;
@@ -72,8 +73,8 @@ fn phantom_is_reconstructed_close_to_the_truth() {
 /// the two vessels (66 points) then did not attach to it: a 20 mm centerline of texture, 0 %
 /// coverage, mean 8.5 mm. The first pair is now the cheapest that aligns a seed's points
 /// (`MatchParams::seed_min_points`): mean 2.1 mm, coverage 0.21 (`eval-recon`). Where the
-/// cheapest pair of all is another, a second search starts from it and the one with more
-/// correspondences is kept: in coronary seed 20 the cheapest (14 points) grows the better tree
+/// cheapest pair of all is another, a second search starts from it and the one with the better
+/// score is kept: in coronary seed 20 the cheapest (14 points) grows the better tree
 /// (mean 2.8 mm, coverage 0.37; from the cheapest long pair alone 4.0 mm, 0.28).
 #[test]
 fn without_a_seed_both_first_pairs_are_tried() {
@@ -82,13 +83,41 @@ fn without_a_seed_both_first_pairs_are_tried() {
     {
         let c = case(kind, seed);
         let [a, b] = frames(&c);
-        let mut rec = HostReconstructor::new(Default::default(), false);
+        // The two first pairs alone, without the seed hypotheses that could stand in for them.
+        let mut params = ReconstructorParams::default();
+        params.matching.seed_hypotheses = 0;
+        let mut rec = HostReconstructor::new(params, false);
         rec.run(&a, &b, &geometry(&c)).expect("reconstruction");
         let recon = to_centerline(&branches(&rec.output));
         let acc = accuracy(&recon, &truth(&c), &[], 1.0);
         assert!(acc.mean_mm < max_mean, "{kind:?} {seed}: {acc:?}");
         assert!(acc.coverage > min_coverage, "{kind:?} {seed}: {acc:?}");
     }
+}
+
+/// Thin seed 42 (vesselness masks): besides the tree grown from the confident seeds (mean
+/// 1.17 mm, coverage 15 % in `eval-recon`), the seed hypotheses grow other trees. One of them
+/// keeps the most correspondences but pairs poorly aligned paths (1.18 mm, 18 %); a search's
+/// score weighs each correspondence by its pair's cost, which picks the tree of well aligned
+/// pairs (0.39 mm, 22 %), with or without `MatchParams::hypothesis_margin`.
+#[test]
+fn seed_hypotheses_are_scored_by_how_well_their_pairs_align() {
+    let c = case(Kind::Thin, 42);
+    let [a, b] = frames(&c);
+    let run = |params: ReconstructorParams| {
+        let mut rec = HostReconstructor::new(params, false);
+        rec.run(&a, &b, &geometry(&c)).expect("reconstruction");
+        let recon = to_centerline(&branches(&rec.output));
+        accuracy(&recon, &truth(&c), &[], 1.0)
+    };
+    // Without the margin, so that the score alone chooses.
+    let mut params = ReconstructorParams::default();
+    params.matching.hypothesis_margin = 0.0;
+    let mut alone = params;
+    alone.matching.seed_hypotheses = 0;
+    let (one, several) = (run(alone), run(params));
+    assert!(several.mean_mm < 0.6, "{several:?}");
+    assert!(several.coverage > one.coverage, "{one:?} vs {several:?}");
 }
 
 #[test]

@@ -3,8 +3,9 @@
 //!
 //! [`super::match_views`] runs several searches: the first grows from the confident seeds; each
 //! of the cheapest long pairs that the first one lists ([`MatchParams::seed_hypotheses`]) then
-//! starts a search of its own, and the search that explains the most points of the two views
-//! ([`score`]) is kept. A wrong start grows little, because the pairs that would continue it do
+//! starts a search of its own, and the search with the best [`score`] (its correspondences,
+//! weighted by how well their pairs aligned) is kept, a later one only where it beats the best
+//! so far by [`MatchParams::hypothesis_margin`]. A wrong start grows little, because the pairs that would continue it do
 //! not attach in 3D; so one wrong first seed no longer decides the whole reconstruction.
 
 use super::rounds::{
@@ -144,9 +145,20 @@ pub(super) struct Search<'a> {
     pub margin: f64,
 }
 
-/// The score of a search: correspondences kept (each explains one point of A and one of B).
-pub(super) fn score(out: &Matches) -> usize {
-    out.num_correspondences()
+/// Pair cost above which a pair's correspondences add nothing to a search's [`score`]: a pair
+/// accepted near [`MatchParams::max_cost`] (default 0.75) adds 0.05 per correspondence, a seed
+/// at cost −0.2 adds 1.
+pub(super) const SCORE_COST_CEILING: f32 = 0.8;
+
+/// The score of a search: its correspondences (each explains one point of A and one of B), each
+/// weighted by how well its pair aligned, `SCORE_COST_CEILING − cost` (at least 0). Counting
+/// the correspondences alone lets a wrong tree of many poorly aligned pairs outscore the true
+/// one (a ghost tree, where two vessels share an epipolar band of both views).
+pub(super) fn score(out: &Matches) -> f32 {
+    out.pairs()
+        .iter()
+        .map(|p| p.len as f32 * (SCORE_COST_CEILING - p.cost).max(0.0))
+        .sum()
 }
 
 impl Search<'_> {
