@@ -190,7 +190,7 @@ pub struct MatchParams {
     /// A seed hypothesis' search (and the second first pair's, see [`match_views`]) replaces the
     /// best search so far only where its score is more than `1 + hypothesis_margin` times the
     /// best's (default 0.1): near ties keep the tree grown first, from the confident seeds.
-    /// On a 1000-pair coronary replay the frames' mean distance to their truth goes 3.53 mm
+    /// On a 1000-pair coronary replay the frames' mean distance to their truth goes 3.52 mm
     /// (no margin) -> 3.02 mm (0.1) -> 2.88 mm (0.25), while the 40 cases per kind above lose
     /// most of their gain at 0.25 (coronary 3.14 mm).
     pub hypothesis_margin: f32,
