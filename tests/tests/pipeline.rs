@@ -14,7 +14,7 @@ use vesselnav_core::pipeline::{
 };
 use vesselnav_core::reconstruct::Reconstruction;
 use vesselnav_drivers::heap::boxed_zeroed;
-use vesselnav_firmware_host::centerline::{accuracy, Branch};
+use vesselnav_firmware_host::centerline::{accuracy, Accuracy, Branch};
 use vesselnav_firmware_host::cmd::reconstruct::{branches, to_centerline};
 use vesselnav_firmware_host::recon::HostReconstructor;
 use vesselnav_hal_sim::phantom::case::{generate, Case, CaseParams};
@@ -52,14 +52,19 @@ fn truth(c: &Case) -> Vec<Branch> {
         .collect()
 }
 
+/// Reconstructs case `c` from its frames with `params` (the vesselness segmentation); accuracy
+/// against the whole truth.
+fn reconstructed(c: &Case, params: ReconstructorParams) -> Accuracy {
+    let [a, b] = frames(c);
+    let mut rec = HostReconstructor::new(params, false);
+    rec.run(&a, &b, &geometry(c)).expect("reconstruction");
+    let recon = to_centerline(&branches(&rec.output));
+    accuracy(&recon, &truth(c), &[], 1.0)
+}
+
 #[test]
 fn phantom_is_reconstructed_close_to_the_truth() {
-    let c = case(Kind::Phantom, 1);
-    let [a, b] = frames(&c);
-    let mut rec = HostReconstructor::new(Default::default(), false);
-    rec.run(&a, &b, &geometry(&c)).expect("reconstruction");
-    let recon = to_centerline(&branches(&rec.output));
-    let acc = accuracy(&recon, &truth(&c), &[], 1.0);
+    let acc = reconstructed(&case(Kind::Phantom, 1), ReconstructorParams::default());
     assert!(acc.points > 50, "{acc:?}");
     // Seed 1 (branch plane drawn at random about the tube): mean 0.61 mm, coverage 0.42 today;
     // a face-on or oblique plane leaves the two branches in one epipolar band of both views.
@@ -81,15 +86,10 @@ fn without_a_seed_both_first_pairs_are_tried() {
     for (kind, seed, max_mean, min_coverage) in
         [(Kind::Thin, 1, 3.0, 0.1), (Kind::Coronary, 20, 3.3, 0.33)]
     {
-        let c = case(kind, seed);
-        let [a, b] = frames(&c);
         // The two first pairs alone, without the seed hypotheses that could stand in for them.
         let mut params = ReconstructorParams::default();
         params.matching.seed_hypotheses = 0;
-        let mut rec = HostReconstructor::new(params, false);
-        rec.run(&a, &b, &geometry(&c)).expect("reconstruction");
-        let recon = to_centerline(&branches(&rec.output));
-        let acc = accuracy(&recon, &truth(&c), &[], 1.0);
+        let acc = reconstructed(&case(kind, seed), params);
         assert!(acc.mean_mm < max_mean, "{kind:?} {seed}: {acc:?}");
         assert!(acc.coverage > min_coverage, "{kind:?} {seed}: {acc:?}");
     }
@@ -103,19 +103,12 @@ fn without_a_seed_both_first_pairs_are_tried() {
 #[test]
 fn seed_hypotheses_are_scored_by_how_well_their_pairs_align() {
     let c = case(Kind::Thin, 42);
-    let [a, b] = frames(&c);
-    let run = |params: ReconstructorParams| {
-        let mut rec = HostReconstructor::new(params, false);
-        rec.run(&a, &b, &geometry(&c)).expect("reconstruction");
-        let recon = to_centerline(&branches(&rec.output));
-        accuracy(&recon, &truth(&c), &[], 1.0)
-    };
     // Without the margin, so that the score alone chooses.
     let mut params = ReconstructorParams::default();
     params.matching.hypothesis_margin = 0.0;
     let mut alone = params;
     alone.matching.seed_hypotheses = 0;
-    let (one, several) = (run(alone), run(params));
+    let (one, several) = (reconstructed(&c, alone), reconstructed(&c, params));
     assert!(several.mean_mm < 0.6, "{several:?}");
     assert!(several.coverage > one.coverage, "{one:?} vs {several:?}");
 }

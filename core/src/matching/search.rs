@@ -5,8 +5,9 @@
 //! of the cheapest long pairs that the first one lists ([`MatchParams::seed_hypotheses`]) then
 //! starts a search of its own, and the search with the best [`score`] (its correspondences,
 //! weighted by how well their pairs aligned) is kept, a later one only where it beats the best
-//! so far by [`MatchParams::hypothesis_margin`]. A wrong start grows little, because the pairs that would continue it do
-//! not attach in 3D; so one wrong first seed no longer decides the whole reconstruction.
+//! so far by [`MatchParams::hypothesis_margin`]. A wrong start grows little, because the pairs
+//! that would continue it do not attach in 3D; so one wrong first seed no longer decides the
+//! whole reconstruction.
 
 use super::rounds::{
     accept_cheapest, accept_round, cached_a_range, cached_b_range, evaluate_dirty, Ctx, PairCache,
