@@ -147,3 +147,36 @@ fn replay_gives_the_same_bytes_across_runs_and_thread_counts() {
     assert_eq!(outputs[0], outputs[1], "two runs, two threads");
     assert_eq!(outputs[0], outputs[2], "one thread against two");
 }
+
+#[test]
+fn replays_seed_hypotheses_option_reaches_the_matching() {
+    // On this recording frame 3's centerline changes without the seed hypotheses (measured with
+    // the release binary); a flag that did not reach the matching would change none.
+    let d = tmp("replay_seed_hypotheses");
+    let rec = d.join("rec");
+    let seq = SequenceParams {
+        frames: 5,
+        ..SequenceParams::default()
+    };
+    write_recording(&CaseParams::new(Kind::Coronary, 4, 256), &seq, &rec).unwrap();
+    let centerlines = |name: &str, extra: &[&str]| {
+        let out = d.join(name);
+        let (rec, out_s) = (rec.display().to_string(), out.display().to_string());
+        let mut args = vec!["replay", rec.as_str(), "--out", out_s.as_str()];
+        args.extend_from_slice(extra);
+        vesselnav(&args);
+        let mut f = files(&out);
+        f.retain(|k, _| k.starts_with("centerline_"));
+        f
+    };
+    let default = centerlines("default", &[]);
+    let three = centerlines("three", &["--seed-hypotheses", "3"]);
+    let none = centerlines("none", &["--seed-hypotheses", "0"]);
+    assert!(default.len() >= 4, "{} centerlines", default.len());
+    assert_eq!(default, three, "the default is three hypotheses");
+    let changed = default
+        .iter()
+        .filter(|(k, v)| none.get(*k) != Some(v))
+        .count();
+    assert!(changed >= 1, "no centerline changed without the hypotheses");
+}

@@ -26,6 +26,7 @@ fn args(rec: &Path, out: &Path, seed: u64) -> Args {
         threads: 2,
         segmenter: SegmenterChoice::Vesselness,
         model: None,
+        seed_hypotheses: None,
     }
 }
 

@@ -10,7 +10,7 @@ use crate::error::{cli_err, CliResult};
 use crate::recon::{Frame, HostReconstructor, RunReport};
 use crate::replay::{parse_faults, replay, Options, Reconstruct};
 use std::path::PathBuf;
-use vesselnav_core::config::{PIPELINE_HEIGHT as H, PIPELINE_WIDTH as W};
+use vesselnav_core::config::{MAX_SEED_HYPOTHESES, PIPELINE_HEIGHT as H, PIPELINE_WIDTH as W};
 use vesselnav_core::geometry::BiplaneGeometry;
 use vesselnav_core::pipeline::StageTimings;
 use vesselnav_hal_sim::recording::Recording;
@@ -36,6 +36,17 @@ impl HostRecon {
             geometry,
             last: None,
         }
+    }
+
+    /// Sets how many seed hypotheses the matching tries (`MatchParams::seed_hypotheses`, at most
+    /// `MAX_SEED_HYPOTHESES`; 0 grows from the confident seeds alone, the tighter timing tail).
+    pub fn set_seed_hypotheses(&mut self, n: usize) {
+        self.rec.reconstructor.params.matching.seed_hypotheses = n.min(MAX_SEED_HYPOTHESES);
+    }
+
+    /// The seed hypotheses the matching tries.
+    pub fn seed_hypotheses(&self) -> usize {
+        self.rec.reconstructor.params.matching.seed_hypotheses
     }
 }
 
@@ -86,6 +97,11 @@ pub struct Args {
     /// ONNX model for `--segmenter net` (default: the bundled one, see models/MODEL.md).
     #[arg(long)]
     pub model: Option<PathBuf>,
+    /// Seed hypotheses the matching tries per pair (default: the core's default,
+    /// `MatchParams::seed_hypotheses`, 3). 0 grows each tree from its confident seeds alone: a
+    /// little less coverage, and a matching p99 about 4 ms shorter (docs/timing.md).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(0..=8))]
+    pub seed_hypotheses: Option<u8>,
 }
 
 /// Runs `replay`.
@@ -105,6 +121,9 @@ pub fn run(args: &Args) -> CliResult {
     };
     let geometry = rec.calibration().to_geometry().map_err(cli_err)?;
     let mut recon = HostRecon::with_threads(geometry, args.threads);
+    if let Some(n) = args.seed_hypotheses {
+        recon.set_seed_hypotheses(usize::from(n));
+    }
     recon.rec.nets = nets_for(Some(args.segmenter), args.model.as_deref())?;
     let r = replay::<_, W, H>(&rec, &args.out, &opts, &mut recon)?;
     println!(

@@ -47,6 +47,10 @@ pub struct Args {
     /// Seed of the injected faults (and of the simulated recording).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Seed hypotheses the matching tries per cycle (default: the core's default,
+    /// `MatchParams::seed_hypotheses`, 3; 0: the tighter timing tail, see `replay`).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(0..=8))]
+    pub seed_hypotheses: Option<u8>,
 }
 
 /// Polling period of the port while idle: how soon a hang-up is noticed.
@@ -83,6 +87,9 @@ pub fn run(args: &Args) -> CliResult {
     };
     let geometry = rec.calibration().to_geometry().map_err(cli_err)?;
     let mut recon = HostRecon::new(geometry);
+    if let Some(n) = args.seed_hypotheses {
+        recon.set_seed_hypotheses(usize::from(n));
+    }
     let io = open_serial(&args.port, args.baud, READ_TIMEOUT)
         .map_err(|e| cli_err(format!("cannot open {}: {e}", args.port)))?;
     let mut link = Link::new(io);
