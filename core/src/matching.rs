@@ -43,6 +43,10 @@
 //!    rounds after it continue that path ([`MatchParams::reuse_overlaps`]); its mirror does the
 //!    same for the points of B and the paths of A (a junction seen late in view B), and the
 //!    rounds then grow the tree on from what they added ([`MatchParams::overlap_passes`]).
+//!    Last, an orphan round on the winning tree ([`MatchParams::orphans`]): a cheap pair
+//!    anchored at a tip that did not attach (a branch superposed on another vessel in one view
+//!    next to its parent, whose visible rest meets that view's tree at no 3D junction) starts a
+//!    part of its own, and the rounds and overlap passes grow it.
 //! 5. **Per-point refinement**: the B position is the intersection of A's epipolar line with B's
 //!    polyline; where a vessel runs nearly parallel to the epipolar lines (the intersection is
 //!    ill-conditioned) the position is interpolated along B by arc length between well-conditioned
@@ -194,6 +198,30 @@ pub struct MatchParams {
     /// (no margin) -> 3.02 mm (0.1) -> 2.88 mm (0.25), while the 40 cases per kind above lose
     /// most of their gain at 0.25 (coronary 3.14 mm).
     pub hypothesis_margin: f32,
+    /// After the searches, an orphan round on the winning tree (default `true`): a pair of
+    /// paths that did not attach is accepted as the seed of a part of its own where it is
+    /// anchored at a tip (a consistent anchor, see [`Self::anchor_bonus`]), costs at most
+    /// [`Self::orphan_max_cost`] whatever its coverage, aligns [`Self::seed_min_points`] points
+    /// and is clearly cheaper than the other candidates of its paths
+    /// ([`Self::seed_margin`]); the rounds and the overlap passes then grow the tree on from
+    /// it. Where a branch runs superposed on another vessel in one view for its first
+    /// centimetres, that view's junction with the branch's visible rest is no junction in 3D,
+    /// and the rest never attached although its tip is anchored. Against `false` (40 simulated
+    /// cases per kind, seeds 1-6, 11-44; `vesselnav eval-recon --gt-masks`, and `--segmenter
+    /// net`): true masks, coronary coverage 50.0 -> 51.6 % at the same mean (1.16 mm), thin
+    /// 56.8 -> 57.3 % at 1.14 -> 1.13 mm; network masks, coronary 46.5 -> 47.9 % at 1.75 ->
+    /// 1.72 mm, thin 29.2 -> 29.4 %; vesselness masks, coronary 35.0 -> 35.6 % at 2.94 -> 2.93
+    /// mm; every other mean and coverage the same. On a 1000-pair coronary replay (vesselness)
+    /// the frames' mean distance to their truth 3.020 -> 3.027 mm, coverage 34.7 -> 34.9 %.
+    /// Confident seeds by the usual rule that did not attach are no orphans: admitted too, they
+    /// raised that replay's mean to 3.054 mm. Costs at most one more search.
+    pub orphans: bool,
+    /// Highest cost of an orphan ([`Self::orphans`]; default −0.1: with one consistent anchor,
+    /// more than about three fifths of both paths covered). On the cases above the wrong
+    /// orphans, whose anchor pairs two vessels' tips, cost −0.09 to 0.23, the right ones down
+    /// to −0.34; a bound of 0.3 admitted the wrong ones and raised the mean of thin trees with
+    /// vesselness masks by 0.07 mm.
+    pub orphan_max_cost: f32,
     /// Shape context of the tips (default: 5 radial × 12 angular bins, paper A).
     pub shape_context: ShapeContextParams,
     /// Triangulation used by the re-projection check.
@@ -229,6 +257,8 @@ impl Default for MatchParams {
             overlap_passes: 3,
             seed_hypotheses: 3,
             hypothesis_margin: 0.1,
+            orphans: true,
+            orphan_max_cost: -0.1,
             shape_context: ShapeContextParams::default(),
             triangulate: TriangulateParams::DEFAULT,
         }
@@ -258,6 +288,7 @@ impl MatchParams {
             && self.seed_hypotheses <= MAX_SEED_HYPOTHESES
             && self.hypothesis_margin >= 0.0
             && self.hypothesis_margin.is_finite()
+            && self.orphan_max_cost.is_finite()
             && unit(self.overlap_unique_share)
             && self.overlap_passes <= 8
             && unit(self.ambiguity_sin)
@@ -517,6 +548,9 @@ pub struct MatchStats {
     /// Searches run (the confident seeds' and each seed hypothesis'); every other figure but
     /// `pair_evaluations` (all searches together) describes the search kept.
     pub hypotheses: u32,
+    /// Pairs the orphan round ([`MatchParams::orphans`]) added to the search kept: its orphans
+    /// and what grew from them.
+    pub orphan_pairs: u32,
 }
 
 impl MatchStats {
@@ -551,8 +585,8 @@ pub struct MatchScratch {
     pub(crate) sc_b: ShapeContexts,
     /// Cached pair cost (`f32::INFINITY` bits are never stored: invalid pairs keep `valid` false).
     pub(crate) pair_cost: [[f32; MAX_PATHS]; MAX_PATHS],
-    /// Cached smaller coverage and aligned point count of each pair (seed test).
-    pub(crate) pair_cov_min: [[f32; MAX_PATHS]; MAX_PATHS],
+    /// Cached coverage of the A path of each pair (seed test).
+    pub(crate) pair_cov_a: [[f32; MAX_PATHS]; MAX_PATHS],
     /// Cached coverage of the B path of each pair (overlap pass).
     pub(crate) pair_cov_b: [[f32; MAX_PATHS]; MAX_PATHS],
     /// Midpoint-triangulated world point of each kept correspondence (attachment test), mm.
@@ -596,7 +630,7 @@ impl MatchScratch {
             sc_a: ShapeContexts::new(),
             sc_b: ShapeContexts::new(),
             pair_cost: [[0.0; MAX_PATHS]; MAX_PATHS],
-            pair_cov_min: [[0.0; MAX_PATHS]; MAX_PATHS],
+            pair_cov_a: [[0.0; MAX_PATHS]; MAX_PATHS],
             pair_cov_b: [[0.0; MAX_PATHS]; MAX_PATHS],
             x3: [[0.0; 3]; MAX_MATCHES],
             tmp_seg: [0; MAX_PATH_POINTS],
@@ -796,6 +830,11 @@ pub fn match_views_in(
     }
     stats.pair_evaluations = evaluations;
     stats.hypotheses = 1 + tried;
+    if params.orphans && !out.is_empty() {
+        let before = out.num_pairs();
+        search.orphans(ws, out, &mut stats)?;
+        stats.orphan_pairs = (out.num_pairs() - before) as u32;
+    }
     finish_stats(a, b, out, &mut stats);
     Ok(stats)
 }
@@ -854,6 +893,23 @@ mod tests {
         m.n_pairs = 3;
         m.n_corr = n;
         m
+    }
+
+    #[test]
+    fn a_non_finite_orphan_cost_or_hypothesis_margin_is_refused() {
+        assert!(MatchParams::default().valid());
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            let p = MatchParams {
+                orphan_max_cost: bad,
+                ..MatchParams::default()
+            };
+            assert!(!p.valid(), "orphan_max_cost {bad}");
+            let p = MatchParams {
+                hypothesis_margin: bad,
+                ..MatchParams::default()
+            };
+            assert!(!p.valid(), "hypothesis_margin {bad}");
+        }
     }
 
     #[test]

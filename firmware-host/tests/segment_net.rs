@@ -165,6 +165,7 @@ fn eval_recon_with_the_network() {
         gt_masks: false,
         reuse_overlaps: None,
         seed_hypotheses: None,
+        orphans: None,
         crossings: None,
         segmenter: reconstruct::SegmenterChoice::Net,
         model: None,

@@ -99,6 +99,23 @@ fn the_width_cue_keeps_a_wide_vessel_from_a_narrow_one() {
     assert!(widths.coverage > 0.4, "{widths:?}");
 }
 
+/// Coronary seed 34: branch 2 runs on the trunk in view B for its first centimetres, and its
+/// rest, which view B shows apart, meets view B's trunk at a junction that is none in 3D, so it
+/// never attached to the tree grown from the seeds (`eval-recon --gt-masks`: coverage 53.5 %).
+/// Its tip is anchored and the pair cheap: the orphan round starts a part of the tree from it
+/// (70.0 %, mean 0.36 -> 0.33 mm).
+#[test]
+fn the_orphan_round_recovers_a_branch_superposed_on_its_trunk_in_one_view() {
+    let c = case(Kind::Coronary, 34);
+    let mut no_orphans = ReconstructorParams::default();
+    no_orphans.matching.orphans = false;
+    let without = with_true_masks(&c, no_orphans);
+    let with = with_true_masks(&c, ReconstructorParams::default());
+    assert!(without.coverage < 0.6, "{without:?}");
+    assert!(with.coverage > 0.65, "{with:?}");
+    assert!(with.mean_mm < 0.4, "{with:?}");
+}
+
 /// The phantom of `seed` with its branches turned about the trunk into the plane that holds the
 /// trunk and view A's optical axis, and rendered again: the tree is edge-on to view A, whose
 /// branches then lie on the trunk (paper A's phantom placed that way on the table).

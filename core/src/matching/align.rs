@@ -600,6 +600,20 @@ pub(crate) fn commit_pair(
     Ok(true)
 }
 
+/// Fills `ws.s.x3` with the midpoint triangulation of every correspondence of `out` (the points
+/// [`attached`] compares against), for an `out` that another search's scratch did not make.
+pub(crate) fn retriangulate(epi: &Epipolar, params: &MatchParams, ws: &mut Ws<'_>, out: &Matches) {
+    for (x, c) in ws.s.x3.iter_mut().zip(out.all()) {
+        let pa = Point2::new(f64::from(c.pa[0]), f64::from(c.pa[1]));
+        let pb = Point2::new(f64::from(c.pb[0]), f64::from(c.pb[1]));
+        if let Ok(t) =
+            triangulate_midpoint_with(&params.triangulate, &epi.cams[0], &epi.cams[1], &pa, &pb)
+        {
+            *x = [t.point.x as f32, t.point.y as f32, t.point.z as f32];
+        }
+    }
+}
+
 /// Turns the kept alignment path into raw correspondences in `ws.tmp`; returns their number.
 fn refine(i: usize, rev: bool, margin: f64, ws: &mut Ws<'_>) -> usize {
     let (va, vb, s) = (&ws.s.view_a, &ws.s.view_b, &ws.s.align);

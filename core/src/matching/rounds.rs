@@ -88,7 +88,7 @@ pub(super) fn evaluate_dirty(
                     && (share != Share::None || r.cov_a.max(r.cov_b) >= params.min_coverage)
                 {
                     ws.s.pair_cost[i][j] = cost;
-                    ws.s.pair_cov_min[i][j] = r.cov_a.min(r.cov_b);
+                    ws.s.pair_cov_a[i][j] = r.cov_a;
                     ws.s.pair_cov_b[i][j] = r.cov_b;
                     ws.s.pair_matched[i][j] = r.matched as u16;
                     ws.s.pair_valid[i][j] = Flag::YES;
@@ -204,18 +204,30 @@ pub(crate) struct Ctx<'a> {
     /// Pairs accepted now may share points with earlier pairs (an overlap pass): B arcs that
     /// kept pairs hold are no barrier, and the pair is marked [`super::MatchedPair::shared`].
     pub shared: bool,
+    /// The orphan round ([`MatchParams::orphans`]): seeds may also be anchored pairs that cover
+    /// only part of their paths, and a seed need not start the tree.
+    pub orphans: bool,
 }
 
-/// `true` when pair `(i, j)` is a seed: long, covering both paths, and clearly cheaper than every
-/// other candidate of path `i` of A and path `j` of B.
+/// `true` when pair `(i, j)` is a seed: long, covering both paths (in the orphan round instead:
+/// anchored, and costing at most [`MatchParams::orphan_max_cost`]), and clearly cheaper than
+/// every other candidate of path `i` of A and path `j` of B.
 fn is_seed(ctx: &Ctx<'_>, ws: &Ws<'_>, i: usize, j: usize) -> bool {
     let p = ctx.params;
     let c = ws.s.pair_cost[i][j];
-    if !ws.s.pair_valid[i][j].get()
-        || c > p.seed_max_cost
-        || usize::from(ws.s.pair_matched[i][j]) < p.seed_min_points
-        || ws.s.pair_cov_min[i][j] < p.seed_min_coverage
-    {
+    if !ws.s.pair_valid[i][j].get() || usize::from(ws.s.pair_matched[i][j]) < p.seed_min_points {
+        return false;
+    }
+    let confident = if ctx.orphans {
+        // An orphan (`MatchParams::orphans`) need not cover both paths: anchored at a tip and
+        // cheap, it explains the part of a vessel beyond a stretch superposed in one view.
+        c <= p.orphan_max_cost
+            && consistent_anchors(ws, i, j, ws.s.pair_cache[i][j].reversed.get()) > 0
+    } else {
+        c <= p.seed_max_cost
+            && ws.s.pair_cov_a[i][j].min(ws.s.pair_cov_b[i][j]) >= p.seed_min_coverage
+    };
+    if !confident {
         return false;
     }
     let clear = |other: f32| other >= c + p.seed_margin;

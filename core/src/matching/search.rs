@@ -33,6 +33,9 @@ enum Pass {
     ShareB,
     /// The tree grows on from what the overlap passes added.
     Continue,
+    /// After the searches: anchored pairs that do not attach start parts of their own (its
+    /// first round), and the tree grows on from them.
+    Orphan,
 }
 
 /// In [`MatchScratch::unique_a`]: the epipolar line meets several paths, but each only near
@@ -180,6 +183,17 @@ impl Search<'_> {
         out.clear();
         self.reset(ws, stats);
         self.rounds(seed, Pass::Grow, ws, out, stats)?;
+        self.overlaps(ws, out, stats)
+    }
+
+    /// With [`MatchParams::reuse_overlaps`], the overlap passes and the rounds that continue
+    /// what they add, at most [`MatchParams::overlap_passes`] times.
+    fn overlaps(
+        &self,
+        ws: &mut Ws<'_>,
+        out: &mut Matches,
+        stats: &mut MatchStats,
+    ) -> Result<(), MatchError> {
         if !self.params.reuse_overlaps {
             return Ok(());
         }
@@ -202,6 +216,27 @@ impl Search<'_> {
             }
         }
         Ok(())
+    }
+
+    /// The orphan round after the searches ([`MatchParams::orphans`]), on the winning search in
+    /// `out`: anchored pairs that did not attach (a branch whose stretch next to its parent is
+    /// superposed on another vessel in one view) start parts of their own, and the rounds and
+    /// the overlap passes grow them like any other part of the tree.
+    pub fn orphans(
+        &self,
+        ws: &mut Ws<'_>,
+        out: &mut Matches,
+        stats: &mut MatchStats,
+    ) -> Result<(), MatchError> {
+        self.restore_candidates(ws);
+        self.restore_claims(ws, out);
+        align::retriangulate(self.epi, self.params, ws, out);
+        let before = out.num_pairs();
+        self.rounds(None, Pass::Orphan, ws, out, stats)?;
+        if out.num_pairs() == before {
+            return Ok(());
+        }
+        self.overlaps(ws, out, stats)
     }
 
     /// A pair of the overlap pass that shares A's points but explains only part of its B path
@@ -471,6 +506,7 @@ impl Search<'_> {
                 margin: self.margin,
                 round,
                 shared: overlap,
+                orphans: pass == Pass::Orphan && round == 0,
             };
             if round == 0 && pass == Pass::Grow {
                 if let Some((i, j)) = seed {
@@ -520,7 +556,7 @@ impl Search<'_> {
             }
             ws.s.assign.solve().map_err(MatchError::Assignment)?;
             // Grow from what is matched; seeds only start the tree or a part that does not attach.
-            let seeds = out.is_empty() && !overlap;
+            let seeds = (out.is_empty() && !overlap) || (pass == Pass::Orphan && round == 0);
             let kept_before = out.num_pairs();
             let (mut accepted, rejected) = accept_round(&ctx, seeds, ws, out, stats)?;
             for k in kept_before..out.num_pairs() {

@@ -44,6 +44,10 @@ pub struct Args {
     /// default, `MatchParams::seed_hypotheses`; 0 grows from the confident seeds alone).
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(0..=8))]
     pub seed_hypotheses: Option<u8>,
+    /// Override whether the matching runs its orphan round after the searches (`true` or
+    /// `false`; default: the core's default, `MatchParams::orphans`).
+    #[arg(long, value_name = "BOOL")]
+    pub orphans: Option<bool>,
     /// Override whether paths continue through vessel crossings (`false`: one path per skeleton
     /// graph edge; default: the core's default, `CrossingParams::enabled`).
     #[arg(long, value_name = "BOOL")]
@@ -380,6 +384,9 @@ pub fn run(args: &Args) -> CliResult {
     }
     if let Some(n) = args.seed_hypotheses {
         params.matching.seed_hypotheses = usize::from(n);
+    }
+    if let Some(o) = args.orphans {
+        params.matching.orphans = o;
     }
     if let Some(c) = args.crossings {
         params.crossings.enabled = c;
