@@ -601,7 +601,8 @@ pub(crate) fn commit_pair(
 }
 
 /// Fills `ws.s.x3` with the midpoint triangulation of every correspondence of `out` (the points
-/// [`attached`] compares against), for an `out` that another search's scratch did not make.
+/// [`attached`] compares against), for an `out` that was copied back from an earlier search
+/// while `x3` holds a later one's. Each triangulation succeeded when its pair was committed.
 pub(crate) fn retriangulate(epi: &Epipolar, params: &MatchParams, ws: &mut Ws<'_>, out: &Matches) {
     for (x, c) in ws.s.x3.iter_mut().zip(out.all()) {
         let pa = Point2::new(f64::from(c.pa[0]), f64::from(c.pa[1]));

@@ -204,8 +204,8 @@ pub(crate) struct Ctx<'a> {
     /// Pairs accepted now may share points with earlier pairs (an overlap pass): B arcs that
     /// kept pairs hold are no barrier, and the pair is marked [`super::MatchedPair::shared`].
     pub shared: bool,
-    /// The orphan round ([`MatchParams::orphans`]): seeds may also be anchored pairs that cover
-    /// only part of their paths, and a seed need not start the tree.
+    /// The orphan round ([`MatchParams::orphans`]): its seeds are anchored pairs up to
+    /// [`MatchParams::orphan_max_cost`], whatever their coverage, and need not start the tree.
     pub orphans: bool,
 }
 
