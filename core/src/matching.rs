@@ -827,13 +827,15 @@ pub fn match_views_in(
     }
     if !best_in_out {
         out.copy_from(best_so_far);
+        // `x3` holds the last search's points; the orphan round compares against the kept one's.
+        if params.orphans {
+            align::retriangulate(&epi, params, ws, out);
+        }
     }
     stats.pair_evaluations = evaluations;
     stats.hypotheses = 1 + tried;
     if params.orphans && !out.is_empty() {
-        let before = out.num_pairs();
-        search.orphans(ws, out, &mut stats)?;
-        stats.orphan_pairs = (out.num_pairs() - before) as u32;
+        stats.orphan_pairs = search.orphans(ws, out, &mut stats)? as u32;
     }
     finish_stats(a, b, out, &mut stats);
     Ok(stats)

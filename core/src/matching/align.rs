@@ -14,7 +14,8 @@ use super::prepare::{Epipolar, ViewData};
 use super::{Correspondence, Ctx, MatchError, MatchParams, MatchStats, MatchedPair, Matches, Ws};
 use crate::config::{MAX_ALIGN_SAMPLES, MAX_MATCHED_BRANCHES, MAX_MATCHES};
 use crate::flag::Flag;
-use crate::triangulate::triangulate_midpoint_with;
+use crate::geometry::GeometryError;
+use crate::triangulate::{triangulate_midpoint_with, Triangulated};
 use nalgebra::Point2;
 
 const N: usize = MAX_ALIGN_SAMPLES;
@@ -535,15 +536,7 @@ pub(crate) fn commit_pair(
             stats.rejected_order += 1;
             continue;
         }
-        let pa = Point2::new(f64::from(c.pa[0]), f64::from(c.pa[1]));
-        let pb = Point2::new(f64::from(c.pb[0]), f64::from(c.pb[1]));
-        let t = match triangulate_midpoint_with(
-            &params.triangulate,
-            &epi.cams[0],
-            &epi.cams[1],
-            &pa,
-            &pb,
-        ) {
+        let t = match midpoint(epi, params, c.pa, c.pb) {
             Ok(t) if t.reproj_px[0].max(t.reproj_px[1]) <= f64::from(params.max_reproj_px) => t,
             _ => {
                 stats.rejected_reproj += 1;
@@ -557,7 +550,7 @@ pub(crate) fn commit_pair(
             reproj_px: t.reproj_px[0].max(t.reproj_px[1]) as f32,
             ..c
         };
-        ws.s.x3[idx] = [t.point.x as f32, t.point.y as f32, t.point.z as f32];
+        ws.s.x3[idx] = point_f32(&t);
         kept += 1;
         let seg = ws.s.tmp_seg[q] as usize;
         seg_lo = seg_lo.min(seg);
@@ -600,17 +593,30 @@ pub(crate) fn commit_pair(
     Ok(true)
 }
 
+/// Midpoint triangulation of a correspondence's two pixels, with the matching's parameters.
+fn midpoint(
+    epi: &Epipolar,
+    params: &MatchParams,
+    pa: [f32; 2],
+    pb: [f32; 2],
+) -> Result<Triangulated, GeometryError> {
+    let pa = Point2::new(f64::from(pa[0]), f64::from(pa[1]));
+    let pb = Point2::new(f64::from(pb[0]), f64::from(pb[1]));
+    triangulate_midpoint_with(&params.triangulate, &epi.cams[0], &epi.cams[1], &pa, &pb)
+}
+
+/// A triangulated point as `ws.s.x3` keeps it.
+fn point_f32(t: &Triangulated) -> [f32; 3] {
+    [t.point.x as f32, t.point.y as f32, t.point.z as f32]
+}
+
 /// Fills `ws.s.x3` with the midpoint triangulation of every correspondence of `out` (the points
 /// [`attached`] compares against), for an `out` that was copied back from an earlier search
 /// while `x3` holds a later one's. Each triangulation succeeded when its pair was committed.
 pub(crate) fn retriangulate(epi: &Epipolar, params: &MatchParams, ws: &mut Ws<'_>, out: &Matches) {
     for (x, c) in ws.s.x3.iter_mut().zip(out.all()) {
-        let pa = Point2::new(f64::from(c.pa[0]), f64::from(c.pa[1]));
-        let pb = Point2::new(f64::from(c.pb[0]), f64::from(c.pb[1]));
-        if let Ok(t) =
-            triangulate_midpoint_with(&params.triangulate, &epi.cams[0], &epi.cams[1], &pa, &pb)
-        {
-            *x = [t.point.x as f32, t.point.y as f32, t.point.z as f32];
+        if let Ok(t) = midpoint(epi, params, c.pa, c.pb) {
+            *x = point_f32(&t);
         }
     }
 }

@@ -219,24 +219,24 @@ impl Search<'_> {
     }
 
     /// The orphan round after the searches ([`MatchParams::orphans`]), on the winning search in
-    /// `out`: anchored pairs that did not attach (a branch whose stretch next to its parent is
-    /// superposed on another vessel in one view) start parts of their own, and the rounds and
-    /// the overlap passes grow them like any other part of the tree.
+    /// `out` (whose 3D points `ws.s.x3` must hold): anchored pairs that did not attach (a branch
+    /// whose stretch next to its parent is superposed on another vessel in one view) start parts
+    /// of their own, and the rounds and the overlap passes grow them like any other part of the
+    /// tree. Returns how many pairs it added.
     pub fn orphans(
         &self,
         ws: &mut Ws<'_>,
         out: &mut Matches,
         stats: &mut MatchStats,
-    ) -> Result<(), MatchError> {
+    ) -> Result<usize, MatchError> {
         self.restore_candidates(ws);
         self.restore_claims(ws, out);
-        align::retriangulate(self.epi, self.params, ws, out);
         let before = out.num_pairs();
         self.rounds(None, Pass::Orphan, ws, out, stats)?;
-        if out.num_pairs() == before {
-            return Ok(());
+        if out.num_pairs() > before {
+            self.overlaps(ws, out, stats)?;
         }
-        self.overlaps(ws, out, stats)
+        Ok(out.num_pairs() - before)
     }
 
     /// A pair of the overlap pass that shares A's points but explains only part of its B path
@@ -556,7 +556,7 @@ impl Search<'_> {
             }
             ws.s.assign.solve().map_err(MatchError::Assignment)?;
             // Grow from what is matched; seeds only start the tree or a part that does not attach.
-            let seeds = (out.is_empty() && !overlap) || (pass == Pass::Orphan && round == 0);
+            let seeds = (out.is_empty() && !overlap) || ctx.orphans;
             let kept_before = out.num_pairs();
             let (mut accepted, rejected) = accept_round(&ctx, seeds, ws, out, stats)?;
             for k in kept_before..out.num_pairs() {

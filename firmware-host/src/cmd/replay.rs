@@ -43,11 +43,6 @@ impl HostRecon {
     pub fn set_seed_hypotheses(&mut self, n: usize) {
         self.rec.reconstructor.params.matching.seed_hypotheses = n.min(MAX_SEED_HYPOTHESES);
     }
-
-    /// The seed hypotheses the matching tries.
-    pub fn seed_hypotheses(&self) -> usize {
-        self.rec.reconstructor.params.matching.seed_hypotheses
-    }
 }
 
 impl Reconstruct<W, H> for HostRecon {
