@@ -196,6 +196,30 @@ pub fn multi_otsu(hist: &Histogram, thresholds: &mut [f32]) -> Result<(), Thresh
             0.0
         }
     };
+    if n_thr == 2 {
+        // Three classes (the segmenters' default): the same enumeration and sums as below, with
+        // the last class's term from a table and the first's once per first threshold (one
+        // division per pair of thresholds instead of three).
+        let mut tail = [0.0f32; HISTOGRAM_BINS];
+        for (j, t) in tail.iter_mut().enumerate().take(HISTOGRAM_BINS - 1) {
+            *t = var(j + 1, HISTOGRAM_BINS - 1);
+        }
+        let (mut best, mut best_ij) = (0.0f32, [0usize; 2]);
+        for i in 0..=HISTOGRAM_BINS - 3 {
+            let head = var(0, i);
+            for (j, &t) in tail.iter().enumerate().take(HISTOGRAM_BINS - 1).skip(i + 1) {
+                let sigma = head + t + var(i + 1, j);
+                if sigma > best {
+                    best = sigma;
+                    best_ij = [i, j];
+                }
+            }
+        }
+        for (t, &i) in thresholds.iter_mut().zip(best_ij.iter()) {
+            *t = hist.centre(i);
+        }
+        return Ok(());
+    }
     let mut idx = [0usize; MAX_OTSU_CLASSES - 1];
     let mut best_idx = [0usize; MAX_OTSU_CLASSES - 1];
     let mut best = 0.0f32;
@@ -325,6 +349,94 @@ pub fn hysteresis_in<const W: usize, const H: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Three classes by plain enumeration of every pair of thresholds (the generic loop's order
+    /// and sums): what the three-class path of [`multi_otsu`] must give.
+    fn three_classes_by_enumeration(h: &Histogram) -> [f32; 2] {
+        let total = h.total() as f64;
+        let prob = |i: usize| (h.counts[i] as f64 / total) as f32;
+        let (mut zeroth, mut first) = ([0.0f32; HISTOGRAM_BINS], [0.0f32; HISTOGRAM_BINS]);
+        zeroth[0] = prob(0);
+        first[0] = prob(0);
+        for i in 1..HISTOGRAM_BINS {
+            zeroth[i] = zeroth[i - 1] + prob(i);
+            first[i] = first[i - 1] + i as f32 * prob(i);
+        }
+        let var = |a: usize, b: usize| -> f32 {
+            if a == 0 && b == 0 {
+                return 0.0;
+            }
+            let (w, m) = if a == 0 {
+                (zeroth[b], first[b])
+            } else {
+                (zeroth[b] - zeroth[a - 1], first[b] - first[a - 1])
+            };
+            if w > 0.0 {
+                m * m / w
+            } else {
+                0.0
+            }
+        };
+        let (mut best, mut at) = (0.0f32, [0usize; 2]);
+        for i in 0..HISTOGRAM_BINS - 2 {
+            for j in i + 1..HISTOGRAM_BINS - 1 {
+                let mut sigma = var(0, i) + var(j + 1, HISTOGRAM_BINS - 1);
+                sigma += var(i + 1, j);
+                if sigma > best {
+                    best = sigma;
+                    at = [i, j];
+                }
+            }
+        }
+        at.map(|i| h.centre(i))
+    }
+
+    #[test]
+    fn three_classes_match_the_enumeration_of_every_pair() {
+        // Histograms of vesselness-like responses (most pixels in the first bins), bimodal and
+        // flat ones, from a fixed pseudo-random sequence.
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for case in 0..40 {
+            let mut h = Histogram::new();
+            h.lo = 0.0;
+            h.hi = 1.0;
+            for (i, c) in h.counts.iter_mut().enumerate() {
+                let r = (next() % 1000) as u32;
+                *c = match case % 4 {
+                    0 => r * 64 / (1 + i as u32),
+                    1 => {
+                        r % 7
+                            + if (60..80).contains(&i) || (180..200).contains(&i) {
+                                300
+                            } else {
+                                0
+                            }
+                    }
+                    2 => r % 3,
+                    _ => {
+                        if next() % 5 == 0 {
+                            r
+                        } else {
+                            0
+                        }
+                    }
+                };
+            }
+            h.counts[(next() % 256) as usize] += 1;
+            h.counts[(next() % 256) as usize] += 1;
+            h.counts[(next() % 256) as usize] += 1;
+            let mut t = [0.0f32; 2];
+            if multi_otsu(&h, &mut t).is_ok() {
+                assert_eq!(t, three_classes_by_enumeration(&h), "case {case}");
+            }
+        }
+    }
 
     #[test]
     fn otsu_two_classes_splits_bimodal() {
