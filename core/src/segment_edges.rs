@@ -3,7 +3,7 @@
 //! Thresholded vesselness finds vessel centres well but their edges poorly: Frangi's strength
 //! term falls to zero where the cross-section's second derivative changes sign, so the mask of
 //! a wide vessel stops one or two pixels inside its edges (a 14 px tube of the phantom loses a
-//! quarter of its area). [`grow_to_half_maximum`] adds to the mask the pixels within
+//! quarter of its area). `grow_to_half_maximum` adds to the mask the pixels within
 //! [`EdgeParams::grow_px`] of it whose intensity is above the local half maximum: half-way
 //! (for [`EdgeParams::fraction`] 0.5) between the local mean over the mask and the local mean
 //! of a background ring just outside the grown band, both over a `(2r+1)²` window. A vessel
@@ -12,7 +12,7 @@
 
 use crate::image::{ImageF32, Mask};
 
-/// Parameters of [`grow_to_half_maximum`].
+/// Parameters of `grow_to_half_maximum`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct EdgeParams {

@@ -234,9 +234,9 @@ impl Clock for Frozen {
 }
 
 /// `BiplaneReconstructor` on arbitrary frames and calibrations. Byte 0: frame kinds of A (bits
-/// 0-1) and B (bits 2-3) (see [`frame`]), raw numbers in the calibration (bit 4), the
-/// similar-triangles method (bit 5); bytes 1-8 move the geometry (see [`perturbed_geometry`]);
-/// with bit 4, 27 bytes of raw numbers follow (see [`overwrite`]); the rest feeds the frames. A
+/// 0-1) and B (bits 2-3) (see `frame`), raw numbers in the calibration (bit 4), the
+/// similar-triangles method (bit 5); bytes 1-8 move the geometry (see `perturbed_geometry`);
+/// with bit 4, 27 bytes of raw numbers follow (see `overwrite`); the rest feeds the frames. A
 /// calibration the contract's validation refuses is not run (the command line stops there too).
 /// What must hold: no panic, every point of an accepted reconstruction is finite, and the
 /// compact workspace (`reconstruct_compact`) gives the same outcome, bit for bit.

@@ -50,7 +50,7 @@ type PixelState = [f32; 18];
 /// Index of the motion gate's hold counter (frames left) in [`PixelState`].
 const HOLD: usize = 17;
 
-/// Parameters of the pulsation cue, defaults from paper B and its reference [2].
+/// Parameters of the pulsation cue, defaults from paper B and its reference \[2\].
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct PulsationParams {

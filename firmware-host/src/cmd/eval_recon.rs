@@ -22,7 +22,7 @@ pub struct Args {
     /// Threads for the two views' 2D chains (1 or 2).
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(1..=2))]
     pub threads: u8,
-    /// Write overlays and reconstructed CSVs of each case into DIR/<case>/.
+    /// Write overlays and reconstructed CSVs of each case into DIR/CASE/ (CASE: the case folder's name).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Write the per-case figures as JSON.
