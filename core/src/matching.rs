@@ -4,7 +4,7 @@
 //! Paper A matches skeleton endpoints by shape context and a bipartite assignment. VesselNav keeps
 //! the endpoints as anchors and adds what the calibration and the skeleton order give:
 //!
-//! 1. **Preparation** ([`prepare`]): each path is smoothed (a symmetric moving average that keeps
+//! 1. **Preparation** (`prepare`): each path is smoothed (a symmetric moving average that keeps
 //!    its ends), and every point gets its *epipolar coordinate* φ: the angle, around the baseline
 //!    joining the two sources, of the plane through the baseline and the point's ray. Corresponding
 //!    points have the same φ in both views exactly (their rays span the same epipolar plane), so
@@ -16,7 +16,7 @@
 //!    epipolar line is no candidate, a pair with a rival tip in either band is no anchor
 //!    ([`MatchParams::anchor_exclusive`]), and ends at the image border are cuts, not tips
 //!    ([`MatchParams::tip_border_px`]).
-//! 3. **Order-preserving alignment** ([`align`]): for a pair of paths, a local dynamic-programming
+//! 3. **Order-preserving alignment** (`align`): for a pair of paths, a local dynamic-programming
 //!    alignment of path A's points to path B's segments, monotone along B in either direction,
 //!    with gaps and partial overlap, scoring points of A whose φ lies on a B segment (within the
 //!    epipolar tolerance).
@@ -46,7 +46,12 @@
 //!    Last, an orphan round on the winning tree ([`MatchParams::orphans`]): a cheap pair
 //!    anchored at a tip that did not attach (a branch superposed on another vessel in one view
 //!    next to its parent, whose visible rest meets that view's tree at no 3D junction) starts a
-//!    part of its own, and the rounds and overlap passes grow it.
+//!    part of its own, and the rounds and overlap passes grow it. The first search's first-round
+//!    alignments, made with nothing claimed, are kept ([`SearchPlan`]): every later evaluation
+//!    of a pair whose alignment no claim touches starts from them and only recounts it (the
+//!    further searches' first rounds, the overlap passes, the orphan round). The searches can
+//!    also be run step by step ([`first_search_in`], [`start_search_in`], [`SearchChoice`],
+//!    [`finish_searches_in`]), the further ones on other cores, with the same result.
 //! 5. **Per-point refinement**: the B position is the intersection of A's epipolar line with B's
 //!    polyline; where a vessel runs nearly parallel to the epipolar lines (the intersection is
 //!    ill-conditioned) the position is interpolated along B by arc length between well-conditioned
@@ -62,6 +67,12 @@ mod align;
 mod prepare;
 mod rounds;
 mod search;
+mod searches;
+
+pub use searches::{
+    finish_searches_in, first_search_in, prepare_pair_in, start_search_in, SearchChoice,
+    SearchPlan, MAX_FURTHER_STARTS,
+};
 
 use rounds::{Ctx, PairCache};
 
@@ -515,7 +526,7 @@ impl Matches {
 }
 
 /// What [`match_views`] did, for logs and evaluation.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct MatchStats {
     /// Tip pairs accepted as anchors.
@@ -553,7 +564,32 @@ pub struct MatchStats {
     pub orphan_pairs: u32,
 }
 
+impl Default for MatchStats {
+    fn default() -> Self {
+        Self::ZERO
+    }
+}
+
 impl MatchStats {
+    /// All counts zero (also [`MatchStats::default`]).
+    pub const ZERO: Self = Self {
+        anchors: 0,
+        candidate_pairs: 0,
+        pair_evaluations: 0,
+        rounds: 0,
+        pairs: 0,
+        correspondences: 0,
+        interpolated: 0,
+        rejected_order: 0,
+        rejected_reproj: 0,
+        rejected_unattached: 0,
+        unmatched_paths_a: 0,
+        unmatched_paths_b: 0,
+        mean_epipolar_px: 0.0,
+        hypotheses: 0,
+        orphan_pairs: 0,
+    };
+
     /// Most passes of rounds one search runs with `params`: the growth from the seeds, then
     /// per repetition of the overlap passes ([`MatchParams::overlap_passes`]) the overlap pass,
     /// its mirror and the rounds grown from them; each pass runs at most
@@ -666,6 +702,7 @@ impl Default for MatchScratch {
 pub struct MatchBuffers {
     pub(crate) tmp: [Correspondence; MAX_PATH_POINTS],
     pub(crate) best: Matches,
+    pub(crate) plan: SearchPlan,
 }
 
 impl MatchBuffers {
@@ -675,6 +712,7 @@ impl MatchBuffers {
         Self {
             tmp: [C; MAX_PATH_POINTS],
             best: Matches::new(),
+            plan: SearchPlan::new(),
         }
     }
 }
@@ -711,6 +749,24 @@ pub(crate) struct Ws<'a> {
     pub(crate) s: &'a mut MatchScratch,
     /// Scratch of one pair's refined correspondences before filtering.
     pub(crate) tmp: &'a mut [Correspondence; MAX_PATH_POINTS],
+    /// The first round's alignments: recorded by the first search, reused by the others.
+    pub(crate) first_round: FirstRound<'a>,
+}
+
+/// Every pair's alignment, as the first round of a search leaves it in
+/// [`MatchScratch::pair_cache`].
+pub(crate) type PairCaches = [[PairCache; MAX_PATHS]; MAX_PATHS];
+
+/// What a search does with the first round's alignments. The first round of every search of a
+/// pair evaluates the same pairs from the same state (nothing claimed yet), so the later
+/// searches start from the alignments the first one found and only recount them.
+pub(crate) enum FirstRound<'a> {
+    /// Neither recorded nor reused (the orphan round, the overlap passes).
+    Ignore,
+    /// The first search: its first round's alignments are copied here.
+    Record(&'a mut PairCaches),
+    /// A further search: its alignments start as these.
+    Reuse(&'a PairCaches),
 }
 
 /// No path (a `u16` path index).
@@ -753,92 +809,40 @@ pub fn match_views_in(
     buffers: &mut MatchBuffers,
     out: &mut Matches,
 ) -> Result<MatchStats, MatchError> {
-    let MatchBuffers {
-        tmp,
-        best: best_so_far,
-    } = buffers;
-    let ws = &mut Ws { s: scratch, tmp };
     out.clear();
-    if !params.valid() {
-        return Err(MatchError::BadParams);
-    }
-    if a.is_empty() || b.is_empty() {
-        return Err(MatchError::EmptyView);
-    }
-    let mut stats = MatchStats::default();
-    let epi = prepare::Epipolar::new(geom).map_err(MatchError::Geometry)?;
-    ws.s.view_a
-        .fill(a, &epi, prepare::Side::A, params.smooth_radius);
-    ws.s.view_b
-        .fill(b, &epi, prepare::Side::B, params.smooth_radius);
-    stats.anchors = prepare::anchors(a, b, &epi, params, ws);
-    let margin = f64::from(params.epipolar_tol_px) * epi.rad_per_px_b;
-    let search = search::Search {
-        a,
-        b,
-        epi: &epi,
-        params,
-        margin,
-    };
-    // Hypothesis 0 grows from the confident seeds (or one first pair); it also lists the
-    // cheapest long pairs, each of which then seeds a search of its own.
-    let base = stats;
-    search.run(None, ws, out, &mut stats)?;
-    // Further starts: the other first pair when no pair was a confident seed, then the seed
-    // hypotheses.
-    let mut starts = [[0u16; 2]; MAX_SEED_HYPOTHESES + 1];
-    let mut n_cand = 0;
-    if ws.s.alt_start != [NO_PATH; 2] {
-        starts[0] = ws.s.alt_start;
-        n_cand = 1;
-    }
-    for h in 0..(ws.s.seed_count as usize).min(params.seed_hypotheses) {
-        starts[n_cand] = ws.s.seed_pairs[h];
-        n_cand += 1;
-    }
-    let mut evaluations = stats.pair_evaluations;
-    let mut best_score = search::score(out);
-    // Where the best search so far is: `out`, or `best_so_far` while a trial fills `out`.
-    let mut best_in_out = true;
-    let mut tried = 0u32;
-    for &[si, sj] in &starts[..n_cand] {
-        let best = if best_in_out { &*out } else { &*best_so_far };
-        // A start that the best search already matched would grow the same tree again.
-        if best
-            .pairs()
-            .iter()
-            .any(|p| p.path_a == si && p.path_b == sj)
-        {
+    let epi = searches::epipolar(a, b, geom, params)?;
+    let MatchBuffers { tmp, best, plan } = buffers;
+    searches::first_search(a, b, &epi, params, scratch, tmp, plan, out)?;
+    let mut choice = SearchChoice::new(plan, out);
+    // Where the kept search is: `out`, or `best` while a trial fills `out`.
+    let mut kept_in_out = true;
+    for k in 0..plan.len() {
+        let kept = if kept_in_out { &*out } else { &*best };
+        if !choice.wants(plan, k, kept) {
             continue;
         }
-        if best_in_out {
-            best_so_far.copy_from(out);
+        if kept_in_out {
+            best.copy_from(out);
         }
-        let mut s = base;
-        search.run(Some((si, sj)), ws, out, &mut s)?;
-        evaluations += s.pair_evaluations;
-        tried += 1;
-        let score = search::score(out);
-        best_in_out = score > (1.0 + params.hypothesis_margin) * best_score;
-        if best_in_out {
-            best_score = score;
-            stats = s;
-        }
+        let stats = searches::start_search(a, b, &epi, params, plan, k, scratch, tmp, out)?;
+        kept_in_out = choice.offer(k, out, stats, params);
     }
-    if !best_in_out {
-        out.copy_from(best_so_far);
-        // `x3` holds the last search's points; the orphan round compares against the kept one's.
-        if params.orphans {
-            align::retriangulate(&epi, params, ws, out);
-        }
+    if !kept_in_out {
+        out.copy_from(best);
     }
-    stats.pair_evaluations = evaluations;
-    stats.hypotheses = 1 + tried;
-    if params.orphans && !out.is_empty() {
-        stats.orphan_pairs = search.orphans(ws, out, &mut stats)? as u32;
-    }
-    finish_stats(a, b, out, &mut stats);
-    Ok(stats)
+    // `scratch` holds the last search's 3D points: the kept one's only where it is in `out`.
+    searches::finish_searches(
+        a,
+        b,
+        &epi,
+        params,
+        plan,
+        &choice,
+        kept_in_out,
+        scratch,
+        tmp,
+        out,
+    )
 }
 
 fn finish_stats(a: &PathSet, b: &PathSet, out: &Matches, stats: &mut MatchStats) {

@@ -259,6 +259,35 @@ pub struct CompactWorkspace<const W: usize, const H: usize> {
     match_buffers: MatchBuffers,
 }
 
+/// The matching of a pair's paths as [`match_views_in`] does it (its arguments, its result):
+/// what [`BiplaneReconstructor::match_and_triangulate_with`] takes, so that a caller can run
+/// the steps of [`crate::matching::first_search_in`] on more cores.
+pub trait PairMatcher:
+    FnOnce(
+    &PathSet,
+    &PathSet,
+    &BiplaneGeometry,
+    &MatchParams,
+    &mut MatchScratch,
+    &mut MatchBuffers,
+    &mut Matches,
+) -> Result<MatchStats, MatchError>
+{
+}
+
+impl<F> PairMatcher for F where
+    F: FnOnce(
+        &PathSet,
+        &PathSet,
+        &BiplaneGeometry,
+        &MatchParams,
+        &mut MatchScratch,
+        &mut MatchBuffers,
+        &mut Matches,
+    ) -> Result<MatchStats, MatchError>
+{
+}
+
 /// The biplane reconstructor: holds the parameters; all memory is in the workspace.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct BiplaneReconstructor {
@@ -459,6 +488,22 @@ impl BiplaneReconstructor {
         out: &mut Reconstruction,
         timings: &mut StageTimings,
     ) -> Result<(), PipelineError> {
+        self.match_and_triangulate_with(geometry, ws, clock, out, timings, match_views_in)
+    }
+
+    /// [`Self::match_and_triangulate`] with the matching done by `matcher`, called as
+    /// [`match_views_in`] is (the same arguments, in the workspace's matching scratch): a
+    /// caller with more cores runs the searches side by side with the steps of
+    /// [`crate::matching::first_search_in`] and gives the same matches.
+    pub fn match_and_triangulate_with<const W: usize, const H: usize, C: Clock, M: PairMatcher>(
+        &self,
+        geometry: &BiplaneGeometry,
+        ws: &mut ReconstructorWorkspace<W, H>,
+        clock: &C,
+        out: &mut Reconstruction,
+        timings: &mut StageTimings,
+        matcher: M,
+    ) -> Result<(), PipelineError> {
         let [va, vb] = &ws.views;
         let mut pair = PairParts {
             matches: &mut ws.matches,
@@ -468,12 +513,12 @@ impl BiplaneReconstructor {
             buffers: &mut ws.match_ws.buffers,
         };
         self.match_paths(
-            &va.paths, &vb.paths, geometry, &mut pair, clock, out, timings,
+            &va.paths, &vb.paths, geometry, &mut pair, clock, out, timings, matcher,
         )
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn match_paths<C: Clock>(
+    fn match_paths<C: Clock, M: PairMatcher>(
         &self,
         pa: &PathSet,
         pb: &PathSet,
@@ -482,11 +527,12 @@ impl BiplaneReconstructor {
         clock: &C,
         out: &mut Reconstruction,
         timings: &mut StageTimings,
+        matcher: M,
     ) -> Result<(), PipelineError> {
         let t0 = clock.now_us();
         *ws.match_stats = MatchStats::default();
         *ws.recon_stats = ReconStats::default();
-        *ws.match_stats = match_views_in(
+        *ws.match_stats = matcher(
             pa,
             pb,
             geometry,
@@ -584,6 +630,7 @@ impl BiplaneReconstructor {
             clock,
             out,
             &mut timings,
+            match_views_in,
         )?;
         timings.total_us = clock.now_us().saturating_sub(start);
         Ok(timings)

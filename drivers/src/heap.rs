@@ -104,6 +104,9 @@ unsafe impl<const W: usize, const H: usize> ZeroInit
 unsafe impl ZeroInit for vesselnav_core::matching::MatchWorkspace {}
 // SAFETY: arrays of correspondences and pairs (floats, integers, `bool`s) and counters.
 unsafe impl ZeroInit for vesselnav_core::matching::Matches {}
+// SAFETY: plain data (path indices, counts, cached alignments of integers and flags); all-zero
+// is the empty plan.
+unsafe impl ZeroInit for vesselnav_core::matching::SearchPlan {}
 // SAFETY: arrays of points and branches (floats, integers) and counters.
 unsafe impl ZeroInit for vesselnav_core::reconstruct::Reconstruction {}
 

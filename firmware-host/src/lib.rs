@@ -19,5 +19,6 @@ pub mod recon;
 pub mod replay;
 pub mod reproj;
 pub mod serve;
+pub mod two_core_matching;
 pub mod xa;
 pub mod xcat;

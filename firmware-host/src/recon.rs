@@ -5,11 +5,14 @@
 //! The two threads are made once, with the reconstructor: a two-thread pool whose thread `i`
 //! pins itself to core `i` (when the OS has two cores and allows it; otherwise it runs unpinned,
 //! see [`HostReconstructor::pinned`]) and always runs view `i`'s chain. No thread is spawned per
-//! frame.
+//! frame. After the join, the matching's further searches (where the first search lists more
+//! than one) run on the same two threads ([`crate::two_core_matching`]), with the same result as
+//! on one.
 
 use crate::error::{cli_err, CliResult};
 use crate::imageio::GrayImage;
 use crate::net::NetSegmenter;
+use crate::two_core_matching::TwoCoreMatching;
 use nalgebra::Matrix3;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -116,6 +119,8 @@ pub struct HostReconstructor {
     pub nets: Option<[Box<NetSegmenter>; 2]>,
     clock: HostClock,
     pool: Option<ViewPool>,
+    /// The matching's further searches on the pool's two threads (with the pool).
+    matching: Option<Box<TwoCoreMatching>>,
 }
 
 /// The persistent two-thread pool of the views' chains.
@@ -148,6 +153,7 @@ impl ViewPool {
 impl HostReconstructor {
     /// Allocates the workspace (once) for the given parameters.
     pub fn new(params: ReconstructorParams, parallel: bool) -> Self {
+        let pool = if parallel { ViewPool::new() } else { None };
         Self {
             reconstructor: BiplaneReconstructor::new(params),
             // Mapped now, not by page faults during the first frames.
@@ -156,7 +162,8 @@ impl HostReconstructor {
             parallel,
             nets: None,
             clock: HostClock::new(),
-            pool: if parallel { ViewPool::new() } else { None },
+            matching: pool.as_ref().map(|_| Box::new(TwoCoreMatching::new())),
+            pool,
         }
     }
 
@@ -250,13 +257,28 @@ impl HostReconstructor {
         let (ta, sa) = ra?;
         let (tb, sb) = rb?;
         timings.views = [ta, tb];
-        rec.match_and_triangulate(
-            geometry,
-            &mut self.workspace,
-            &clock,
-            &mut self.output,
-            &mut timings,
-        )?;
+        match (
+            self.pool.as_ref().filter(|_| self.parallel),
+            &mut self.matching,
+        ) {
+            (Some(pool), Some(matching)) => rec.match_and_triangulate_with(
+                geometry,
+                &mut self.workspace,
+                &clock,
+                &mut self.output,
+                &mut timings,
+                |a, b, g, p, scratch, buffers, out| {
+                    matching.run(&pool.pool, a, b, g, p, scratch, buffers, out)
+                },
+            )?,
+            _ => rec.match_and_triangulate(
+                geometry,
+                &mut self.workspace,
+                &clock,
+                &mut self.output,
+                &mut timings,
+            )?,
+        }
         let end = clock.now_us();
         timings.total_us = end - start;
         Ok(RunReport {

@@ -3,46 +3,17 @@
 //! guards below what the pipeline measures today (`vesselnav eval-recon --gt-masks`).
 
 use nalgebra::Rotation3;
-use vesselnav_core::config::{PIPELINE_HEIGHT as H, PIPELINE_WIDTH as W};
-use vesselnav_core::geometry::BiplaneGeometry;
-use vesselnav_core::image::{Image, Mask};
 use vesselnav_core::pipeline::ReconstructorParams;
-use vesselnav_drivers::heap::boxed_zeroed;
-use vesselnav_firmware_host::centerline::{accuracy, Accuracy, Branch};
+use vesselnav_firmware_host::centerline::{accuracy, Accuracy};
 use vesselnav_firmware_host::cmd::reconstruct::{branches, to_centerline};
 use vesselnav_firmware_host::recon::HostReconstructor;
-use vesselnav_hal_sim::phantom::case::{generate, Case, CaseParams};
+use vesselnav_hal_sim::phantom::case::Case;
 use vesselnav_hal_sim::phantom::tree::Kind;
-
-fn case(kind: Kind, seed: u64) -> Case {
-    generate(&CaseParams::new(kind, seed, W)).expect("simulated case")
-}
-
-fn truth(c: &Case) -> Vec<Branch> {
-    c.tree
-        .branches
-        .iter()
-        .map(|b| Branch {
-            points: b.points.iter().map(|p| [p.x, p.y, p.z]).collect(),
-            radii: Vec::new(),
-        })
-        .collect()
-}
+use vesselnav_tests::cases::{case, frames, geometry, masks, truth};
 
 /// Reconstructs case `c` from its true masks with `params`; accuracy against the whole truth.
 fn with_true_masks(c: &Case, params: ReconstructorParams) -> Accuracy {
-    let frames = c.frame.views.clone().map(|v| {
-        let mut img = boxed_zeroed::<Image<u16, W, H>>();
-        img.copy_from_slice(&v).expect("pipeline-size frame");
-        img
-    });
-    let masks = c.frame.masks.clone().map(|m| {
-        let mut mask = boxed_zeroed::<Mask<W, H>>();
-        mask.copy_from_slice(&m).expect("pipeline-size mask");
-        mask
-    });
-    let [a, b] = *c.cameras();
-    let g = BiplaneGeometry { a, b };
+    let (frames, masks, g) = (frames(c), masks(c), geometry(c));
     let mut rec = HostReconstructor::new(params, false);
     rec.run_with_masks(&frames[0], &frames[1], &g, [&masks[0], &masks[1]])
         .expect("reconstruction");

@@ -14,43 +14,16 @@ use vesselnav_core::pipeline::{
 };
 use vesselnav_core::reconstruct::Reconstruction;
 use vesselnav_drivers::heap::boxed_zeroed;
-use vesselnav_firmware_host::centerline::{accuracy, Accuracy, Branch};
+use vesselnav_firmware_host::centerline::{accuracy, Accuracy};
 use vesselnav_firmware_host::cmd::reconstruct::{branches, to_centerline};
 use vesselnav_firmware_host::recon::HostReconstructor;
-use vesselnav_hal_sim::phantom::case::{generate, Case, CaseParams};
+use vesselnav_hal_sim::phantom::case::{Case, CaseParams};
 use vesselnav_hal_sim::phantom::tree::Kind;
 use vesselnav_tests::alloc_count::{assert_no_alloc, CountingAllocator};
+use vesselnav_tests::cases::{case, frames, geometry, truth};
 
 #[global_allocator]
 static ALLOC: CountingAllocator = CountingAllocator;
-
-fn case(kind: Kind, seed: u64) -> Case {
-    generate(&CaseParams::new(kind, seed, W)).expect("simulated case")
-}
-
-fn frames(c: &Case) -> [Box<Image<u16, W, H>>; 2] {
-    c.frame.views.clone().map(|v| {
-        let mut img = boxed_zeroed::<Image<u16, W, H>>();
-        img.copy_from_slice(&v).expect("pipeline-size frame");
-        img
-    })
-}
-
-fn geometry(c: &Case) -> BiplaneGeometry {
-    let [a, b] = *c.cameras();
-    BiplaneGeometry { a, b }
-}
-
-fn truth(c: &Case) -> Vec<Branch> {
-    c.tree
-        .branches
-        .iter()
-        .map(|b| Branch {
-            points: b.points.iter().map(|p| [p.x, p.y, p.z]).collect(),
-            radii: Vec::new(),
-        })
-        .collect()
-}
 
 /// Reconstructs case `c` from its frames with `params` (the vesselness segmentation); accuracy
 /// against the whole truth.

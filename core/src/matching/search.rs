@@ -14,7 +14,7 @@ use super::rounds::{
     Share,
 };
 use super::FORBIDDEN;
-use super::{align, prepare, MatchError, MatchParams, MatchStats, Matches, Ws};
+use super::{align, prepare, FirstRound, MatchError, MatchParams, MatchStats, Matches, Ws};
 use crate::config::MAX_SEED_HYPOTHESES;
 use crate::flag::Flag;
 use crate::paths::PathSet;
@@ -182,6 +182,19 @@ impl Search<'_> {
     ) -> Result<(), MatchError> {
         out.clear();
         self.reset(ws, stats);
+        // The alignments of the first round are the first search's (the same pairs from the
+        // same state); its evaluation only recounts them. (A recording search always records:
+        // its first round evaluates every candidate pair before anything else, and
+        // `MatchParams::max_rounds` is at least 1.)
+        if let FirstRound::Reuse(first) = &ws.first_round {
+            let nb = self.b.num_paths();
+            for (row, first) in ws.s.pair_cache[..self.a.num_paths()]
+                .iter_mut()
+                .zip(first.iter())
+            {
+                row[..nb].copy_from_slice(&first[..nb]);
+            }
+        }
         self.rounds(seed, Pass::Grow, ws, out, stats)?;
         self.overlaps(ws, out, stats)
     }
@@ -346,6 +359,11 @@ impl Search<'_> {
     fn restore_candidates(&self, ws: &mut Ws<'_>) {
         let (na, nb) = (self.a.num_paths(), self.b.num_paths());
         let m = self.margin;
+        let first: Option<&super::PairCaches> = match &ws.first_round {
+            FirstRound::Record(f) => Some(f),
+            FirstRound::Reuse(f) => Some(f),
+            FirstRound::Ignore => None,
+        };
         for i in 0..na {
             for j in 0..nb {
                 let ra = ws.s.view_a.phi_range[i];
@@ -355,7 +373,9 @@ impl Search<'_> {
                 ws.s.pair_deferred[i][j] = Flag::NO;
                 // The pass frees claims, which opens better alignments than the cached ones
                 // (within the pass, claims only grow from its start's, so caches stay valid).
-                ws.s.pair_cache[i][j] = PairCache::EMPTY;
+                // The first round's, made with nothing claimed, stay optimal wherever no claim
+                // touches them.
+                ws.s.pair_cache[i][j] = first.map_or(PairCache::EMPTY, |f| f[i][j]);
             }
         }
         ws.s.dirty_a[..na].fill(Flag::YES);
@@ -498,6 +518,13 @@ impl Search<'_> {
                 ws,
                 stats,
             );
+            if round == 0 && pass == Pass::Grow && seed.is_none() {
+                if let FirstRound::Record(first) = &mut ws.first_round {
+                    for (first, row) in first.iter_mut().zip(&ws.s.pair_cache[..na]) {
+                        first[..nb].copy_from_slice(&row[..nb]);
+                    }
+                }
+            }
             let ctx = Ctx {
                 a,
                 nb,

@@ -94,7 +94,7 @@ pub struct Args {
     pub model: Option<PathBuf>,
     /// Seed hypotheses the matching tries per pair (default: the core's default,
     /// `MatchParams::seed_hypotheses`, 3). 0 grows each tree from its confident seeds alone: a
-    /// little less coverage, and a matching p99 about 4 ms shorter (docs/timing.md).
+    /// little less coverage, and a matching p99 about 3 ms shorter (docs/timing.md).
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(0..=8))]
     pub seed_hypotheses: Option<u8>,
 }

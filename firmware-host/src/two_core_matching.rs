@@ -1,0 +1,223 @@
+//! The matching on the two cores: a pair's further searches (the seed hypotheses, the other
+//! first pair) run side by side on the views' two threads, with exactly the result of
+//! [`vesselnav_core::matching::match_views_in`] on one core.
+//!
+//! With the core's steps ([`vesselnav_core::matching::first_search_in`], `start_search_in`,
+//! `SearchChoice`, `finish_searches_in`), the first search runs on the calling thread (most pairs need no other, and handing work to the pool costs its threads'
+//! wake-up). The starts that the choice wants with the first tree kept are then shared between
+//! the two threads, each search into a tree of its own (the helper prepares its own matching
+//! scratch for the pair with its first batch). The choice is replayed in the plan's order with
+//! those trees; a start that it wants only because a later tree was kept (rare) is searched
+//! then, with the later starts it may want too, in another batch. The kept tree goes to the
+//! pipeline's matches and the orphan round runs on it. Every search starts from a fresh state,
+//! so where it runs does not change what it finds (`tests/tests/searches.rs` compares the
+//! two-thread reconstructor with the one-thread one).
+//!
+//! Memory: a second matching workspace (1.6 MB) and search plan (0.23 MB), and a tree for each
+//! start a thread may search (9 + 4 of 84 KB), allocated once: 2.9 MB.
+
+use vesselnav_core::geometry::BiplaneGeometry;
+use vesselnav_core::matching::{
+    finish_searches_in, first_search_in, prepare_pair_in, start_search_in, MatchBuffers,
+    MatchError, MatchParams, MatchScratch, MatchStats, MatchWorkspace, Matches, SearchChoice,
+    SearchPlan, MAX_FURTHER_STARTS,
+};
+use vesselnav_core::paths::PathSet;
+use vesselnav_drivers::heap::boxed_zeroed_resident;
+
+/// The two threads' share of the further searches (side 0: the thread of the first search,
+/// side 1: the helper).
+const SIDES: usize = 2;
+
+/// What one side's searches found: the statistics (or the error) of each, in its order.
+type Results = [Option<Result<MatchStats, MatchError>>; MAX_FURTHER_STARTS];
+
+/// The memory of the matching on two cores, allocated once (see the module documentation).
+pub struct TwoCoreMatching {
+    helper: Box<MatchWorkspace>,
+    plan: Box<SearchPlan>,
+    /// Each side's trees, in the order of its searches.
+    trees: [Vec<Box<Matches>>; SIDES],
+}
+
+impl Default for TwoCoreMatching {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl TwoCoreMatching {
+    /// The memory, written now (not by page faults during the first frames).
+    pub fn new() -> Self {
+        let trees = |n: usize| (0..n).map(|_| boxed_zeroed_resident()).collect();
+        Self {
+            helper: boxed_zeroed_resident(),
+            plan: boxed_zeroed_resident(),
+            // Each batch gives its first start to side 0, so side 1 runs at most half of
+            // them (side 0 may run all, one per batch).
+            trees: [trees(MAX_FURTHER_STARTS), trees(MAX_FURTHER_STARTS / 2)],
+        }
+    }
+
+    /// Matches the paths of `a` and `b` as [`vesselnav_core::matching::match_views_in`] does,
+    /// with the same arguments, its searches shared by the two threads of `pool`.
+    ///
+    /// # Errors
+    /// As [`vesselnav_core::matching::match_views_in`].
+    #[allow(clippy::too_many_arguments)]
+    pub fn run(
+        &mut self,
+        pool: &rayon::ThreadPool,
+        a: &PathSet,
+        b: &PathSet,
+        geom: &BiplaneGeometry,
+        params: &MatchParams,
+        scratch: &mut MatchScratch,
+        buffers: &mut MatchBuffers,
+        out: &mut Matches,
+    ) -> Result<MatchStats, MatchError> {
+        let helper = &mut *self.helper;
+        let plan = &mut *self.plan;
+        // The first search on the calling thread: most pairs need no other, and handing work to
+        // the pool costs its threads' wake-up.
+        first_search_in(a, b, geom, params, scratch, buffers, plan, out)?;
+        let plan = &*plan;
+        // The helper's scratch is prepared with its first batch.
+        let mut helper_prepared = false;
+        // Whether a further search ran in the first search's scratch (its 3D points are then
+        // another tree's).
+        let mut first_scratch_reused = false;
+        let mut slot: [Option<(usize, usize)>; MAX_FURTHER_STARTS] = [None; MAX_FURTHER_STARTS];
+        let mut used = [0usize; SIDES];
+        let mut results: [Results; SIDES] = [const { [const { None }; MAX_FURTHER_STARTS] }; 2];
+        // Replays the choice with the trees found so far; where it wants a start not searched
+        // yet, searches that start and every later one the tree kept then does not hold (which
+        // are wanted unless an earlier of them is kept), shared by the two threads, and replays
+        // again. Each batch holds the start the replay stopped at, so this ends.
+        let choice = loop {
+            let mut choice = SearchChoice::new(plan, out);
+            let mut pending = None;
+            for k in 0..plan.len() {
+                if !choice.wants(plan, k, kept_tree(&choice, &slot, &self.trees, out)) {
+                    continue;
+                }
+                let Some((s, i)) = slot[k] else {
+                    pending = Some(k);
+                    break;
+                };
+                let stats = results[s][i].expect("a slot's search has run")?;
+                choice.offer(k, &self.trees[s][i], stats, params);
+            }
+            let Some(p) = pending else {
+                break choice;
+            };
+            let mut lists = [[0usize; MAX_FURTHER_STARTS]; SIDES];
+            let mut count = [0usize; SIDES];
+            let kept = kept_tree(&choice, &slot, &self.trees, out);
+            for (k, s) in slot.iter().enumerate().take(plan.len()).skip(p) {
+                if s.is_none() && (k == p || choice.wants(plan, k, kept)) {
+                    let side = (count[0] + count[1]) % SIDES;
+                    lists[side][count[side]] = k;
+                    count[side] += 1;
+                }
+            }
+            for (side, list) in lists.iter().enumerate() {
+                for (q, &k) in list[..count[side]].iter().enumerate() {
+                    slot[k] = Some((side, used[side] + q));
+                }
+            }
+            let [t0, t1] = &mut self.trees;
+            let [r0, r1] = &mut results;
+            let (f0, f1) = (used[0], used[1]);
+            let search = |list: &[usize],
+                          trees: &mut [Box<Matches>],
+                          res: &mut [Option<Result<MatchStats, MatchError>>],
+                          scratch: &mut MatchScratch,
+                          buffers: &mut MatchBuffers| {
+                for (q, &k) in list.iter().enumerate() {
+                    res[q] = Some(start_search_in(
+                        a,
+                        b,
+                        geom,
+                        params,
+                        plan,
+                        k,
+                        scratch,
+                        buffers,
+                        &mut trees[q],
+                    ));
+                }
+            };
+            let (l0, l1) = (&lists[0][..count[0]], &lists[1][..count[1]]);
+            if l1.is_empty() {
+                search(l0, &mut t0[f0..], &mut r0[f0..], scratch, buffers);
+            } else {
+                let ((), helper_ok) = pool.join(
+                    || search(l0, &mut t0[f0..], &mut r0[f0..], scratch, buffers),
+                    || {
+                        let ok = helper_prepared
+                            || prepare_pair_in(
+                                a,
+                                b,
+                                geom,
+                                params,
+                                &mut helper.scratch,
+                                &mut helper.buffers,
+                            )
+                            .is_ok();
+                        if ok {
+                            search(
+                                l1,
+                                &mut t1[f1..],
+                                &mut r1[f1..],
+                                &mut helper.scratch,
+                                &mut helper.buffers,
+                            );
+                        }
+                        ok
+                    },
+                );
+                helper_prepared = helper_ok;
+                if !helper_ok {
+                    // The first search's checks are the helper's, so this does not happen;
+                    // were it to, side 1's starts run in the first search's scratch.
+                    search(l1, &mut t1[f1..], &mut r1[f1..], scratch, buffers);
+                    first_scratch_reused = true;
+                }
+            }
+            first_scratch_reused |= !l0.is_empty();
+            used[0] += count[0];
+            used[1] += count[1];
+        };
+        if let Some((s, i)) = choice.kept().and_then(|j| slot[j]) {
+            out.copy_from(&self.trees[s][i]);
+        }
+        // The first search's points are still in `scratch` only where nothing ran after it.
+        let points_current = choice.kept().is_none() && !first_scratch_reused;
+        finish_searches_in(
+            a,
+            b,
+            geom,
+            params,
+            plan,
+            &choice,
+            points_current,
+            scratch,
+            buffers,
+            out,
+        )
+    }
+}
+
+/// The tree the choice keeps so far: a further search's (its `slot`'s tree) or the first one's.
+fn kept_tree<'a>(
+    choice: &SearchChoice,
+    slot: &[Option<(usize, usize)>; MAX_FURTHER_STARTS],
+    trees: &'a [Vec<Box<Matches>>; SIDES],
+    first: &'a Matches,
+) -> &'a Matches {
+    match choice.kept().and_then(|j| slot[j]) {
+        Some((s, i)) => &trees[s][i],
+        None => first,
+    }
+}

@@ -1,0 +1,225 @@
+//! The matching's searches run step by step (`first_search_in`, `start_search_in`,
+//! `finish_searches_in`) and on two threads give exactly what `match_views` gives on one: on
+//! simulated scenes where several searches run, with their true masks and with the
+//! segmentation.
+
+use vesselnav_core::config::{PIPELINE_HEIGHT as H, PIPELINE_WIDTH as W};
+use vesselnav_core::geometry::BiplaneGeometry;
+use vesselnav_core::image::{Image, Mask};
+use vesselnav_core::matching::{
+    finish_searches_in, first_search_in, match_views, start_search_in, MatchParams, MatchStats,
+    MatchWorkspace, Matches, SearchChoice, SearchPlan,
+};
+use vesselnav_core::paths::PathSet;
+use vesselnav_drivers::heap::boxed_zeroed;
+use vesselnav_firmware_host::cmd::reconstruct::branches;
+use vesselnav_firmware_host::recon::HostReconstructor;
+use vesselnav_hal_sim::phantom::tree::Kind;
+use vesselnav_tests::cases::{case, frames, geometry, masks};
+
+/// Scenes in which the first search lists further starts (2-4 searches each), and in most of
+/// them (with the true masks or the segmentation) a later search's tree is kept; in coronary 33
+/// (segmentation) the choice wants a start only after a later tree is kept.
+const SCENES: [(Kind, u64); 8] = [
+    (Kind::Coronary, 2),
+    (Kind::Coronary, 4),
+    (Kind::Coronary, 16),
+    (Kind::Coronary, 28),
+    (Kind::Coronary, 33),
+    (Kind::Thin, 2),
+    (Kind::Thin, 42),
+    (Kind::Phantom, 23),
+];
+
+struct Scene {
+    frames: [Box<Image<u16, W, H>>; 2],
+    masks: [Box<Mask<W, H>>; 2],
+    geometry: BiplaneGeometry,
+}
+
+fn scene(kind: Kind, seed: u64) -> Scene {
+    let c = case(kind, seed);
+    Scene {
+        frames: frames(&c),
+        masks: masks(&c),
+        geometry: geometry(&c),
+    }
+}
+
+/// What a reconstructor matched and reconstructed (its matches, their statistics and the
+/// centerline), after a run with the true masks or with the segmentation.
+fn run(rec: &mut HostReconstructor, s: &Scene, true_masks: bool) -> (Vec<u8>, MatchStats, String) {
+    let r = if true_masks {
+        rec.run_with_masks(
+            &s.frames[0],
+            &s.frames[1],
+            &s.geometry,
+            [&s.masks[0], &s.masks[1]],
+        )
+    } else {
+        rec.run(&s.frames[0], &s.frames[1], &s.geometry)
+    };
+    let ws = &rec.workspace;
+    (
+        matches_bytes(&ws.matches),
+        ws.match_stats,
+        format!("{:?} {:?}", r.err(), branches(&rec.output)),
+    )
+}
+
+/// The matches as comparable bytes (pairs and correspondences, every field).
+fn matches_bytes(m: &Matches) -> Vec<u8> {
+    format!("{:?} {:?}", m.pairs(), m.all()).into_bytes()
+}
+
+#[test]
+fn two_threads_match_as_one_where_several_searches_run() {
+    let mut one = HostReconstructor::new(Default::default(), false);
+    let mut two = HostReconstructor::new(Default::default(), true);
+    let mut most_searches = 0;
+    for (kind, seed) in SCENES {
+        let s = scene(kind, seed);
+        for true_masks in [true, false] {
+            let (m1, st1, c1) = run(&mut one, &s, true_masks);
+            let (m2, st2, c2) = run(&mut two, &s, true_masks);
+            let what = format!("{kind:?} {seed} true masks {true_masks}");
+            assert_eq!(st1, st2, "{what}");
+            assert!(m1 == m2, "{what}: the matches differ");
+            assert!(c1 == c2, "{what}: the centerlines differ");
+            most_searches = most_searches.max(st1.hypotheses);
+        }
+    }
+    // Two further searches at least in one scene: a batch shared by both threads.
+    assert!(
+        most_searches >= 3,
+        "at most {most_searches} searches per pair"
+    );
+}
+
+/// The paths of both views of a scene (true masks), from the reconstructor's workspace.
+fn paths(s: &Scene) -> [Box<PathSet>; 2] {
+    let mut rec = HostReconstructor::new(Default::default(), false);
+    rec.run_with_masks(
+        &s.frames[0],
+        &s.frames[1],
+        &s.geometry,
+        [&s.masks[0], &s.masks[1]],
+    )
+    .expect("reconstruction");
+    [0, 1].map(|v| {
+        let mut p = boxed_zeroed::<PathSet>();
+        p.copy_from(&rec.workspace.views[v].paths);
+        p
+    })
+}
+
+/// Every start searched in reverse order, each into its own tree, with the first round's
+/// alignments reused or forgotten; the choice replayed in the plan's order; the orphan round.
+fn stepwise(
+    a: &PathSet,
+    b: &PathSet,
+    g: &BiplaneGeometry,
+    params: &MatchParams,
+    forget: bool,
+) -> (Vec<u8>, MatchStats) {
+    let mut ws = boxed_zeroed::<MatchWorkspace>();
+    let mut plan = boxed_zeroed::<SearchPlan>();
+    let mut out = boxed_zeroed::<Matches>();
+    first_search_in(
+        a,
+        b,
+        g,
+        params,
+        &mut ws.scratch,
+        &mut ws.buffers,
+        &mut plan,
+        &mut out,
+    )
+    .expect("first search");
+    if forget {
+        plan.forget_first_round();
+    }
+    let n = plan.len();
+    let mut trees: Vec<Box<Matches>> = (0..n).map(|_| boxed_zeroed()).collect();
+    let mut stats = vec![MatchStats::default(); n];
+    for k in (0..n).rev() {
+        stats[k] = start_search_in(
+            a,
+            b,
+            g,
+            params,
+            &plan,
+            k,
+            &mut ws.scratch,
+            &mut ws.buffers,
+            &mut trees[k],
+        )
+        .expect("search");
+    }
+    let mut choice = SearchChoice::new(&plan, &out);
+    for k in 0..n {
+        let kept = choice.kept().map_or(&*out, |j| &*trees[j]);
+        if choice.wants(&plan, k, kept) {
+            choice.offer(k, &trees[k], stats[k], params);
+        }
+    }
+    if let Some(j) = choice.kept() {
+        out.copy_from(&trees[j]);
+    }
+    let st = finish_searches_in(
+        a,
+        b,
+        g,
+        params,
+        &plan,
+        &choice,
+        false,
+        &mut ws.scratch,
+        &mut ws.buffers,
+        &mut out,
+    )
+    .expect("finish");
+    (matches_bytes(&out), st)
+}
+
+#[test]
+fn searches_in_any_order_and_from_the_first_rounds_alignments_match_as_match_views() {
+    let params = MatchParams::default();
+    let mut ws = boxed_zeroed::<MatchWorkspace>();
+    let mut out = boxed_zeroed::<Matches>();
+    let mut fewer = 0;
+    for (kind, seed) in SCENES {
+        let s = scene(kind, seed);
+        let [a, b] = paths(&s);
+        let g = &s.geometry;
+        let st = match_views(&a, &b, g, &params, &mut ws, &mut out).expect("matching");
+        let whole = matches_bytes(&out);
+        let (reused, st_reused) = stepwise(&a, &b, g, &params, false);
+        let (fresh, st_fresh) = stepwise(&a, &b, g, &params, true);
+        let what = format!("{kind:?} {seed}");
+        assert!(
+            reused == whole,
+            "{what}: reused alignments change the matches"
+        );
+        assert!(
+            fresh == whole,
+            "{what}: step by step differs from match_views"
+        );
+        // Only the count of alignments computed differs.
+        assert_eq!(st_reused, st, "{what}");
+        assert_eq!(
+            MatchStats {
+                pair_evaluations: st.pair_evaluations,
+                ..st_fresh
+            },
+            st,
+            "{what}"
+        );
+        assert!(st_fresh.pair_evaluations >= st.pair_evaluations, "{what}");
+        fewer += usize::from(st_fresh.pair_evaluations > st.pair_evaluations);
+    }
+    assert!(
+        fewer >= 4,
+        "the first round's alignments saved work in {fewer} scenes"
+    );
+}
