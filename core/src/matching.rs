@@ -648,6 +648,9 @@ pub struct MatchScratch {
     /// Pairs set aside because they did not attach yet (re-allowed after new matches).
     pub(crate) pair_deferred: [[Flag; MAX_PATHS]; MAX_PATHS],
     pub(crate) pair_candidate: [[Flag; MAX_PATHS]; MAX_PATHS],
+    /// Pairs of the round being evaluated whose alignment is computed (not recounted from the
+    /// cache); cleared when the round's evaluation ends.
+    pub(crate) pair_align: [[Flag; MAX_PATHS]; MAX_PATHS],
     pub(crate) dirty_a: [Flag; MAX_PATHS],
     pub(crate) dirty_b: [Flag; MAX_PATHS],
     /// Per kept pair: accepted by the overlap pass as a partial share (less than
@@ -682,6 +685,7 @@ impl MatchScratch {
             pair_valid: [[Flag::NO; MAX_PATHS]; MAX_PATHS],
             pair_deferred: [[Flag::NO; MAX_PATHS]; MAX_PATHS],
             pair_candidate: [[Flag::NO; MAX_PATHS]; MAX_PATHS],
+            pair_align: [[Flag::NO; MAX_PATHS]; MAX_PATHS],
             dirty_a: [Flag::NO; MAX_PATHS],
             dirty_b: [Flag::NO; MAX_PATHS],
             partial_share: [Flag::NO; MAX_MATCHED_BRANCHES],
@@ -751,7 +755,33 @@ pub(crate) struct Ws<'a> {
     pub(crate) tmp: &'a mut [Correspondence; MAX_PATH_POINTS],
     /// The first round's alignments: recorded by the first search, reused by the others.
     pub(crate) first_round: FirstRound<'a>,
+    /// A second core for the rounds' alignments, if any.
+    pub(crate) fork: Option<Fork<'a>>,
 }
+
+/// Runs two closures, at once where it can: the host's thread pool on its two cores
+/// (`rayon::ThreadPool::join`). The matching's steps take one, with a [`Fork`], to share each
+/// round's alignments of candidate pairs between two cores.
+pub trait Join: Sync {
+    /// Runs `a` and `b`, and returns when both have run.
+    fn join(&self, a: &mut (dyn FnMut() + Send), b: &mut (dyn FnMut() + Send));
+}
+
+/// A second core for a search: the [`Join`] that reaches it and a scratch it aligns in. Each
+/// round that computes at least [`MIN_FORK_ALIGNMENTS`] alignments computes every second one in
+/// `scratch` (its alignment scratch and its pairs' costs are overwritten; its views are not
+/// read), through `join`. The result is the same bits as on one core: each pair's alignment
+/// depends only on what the round starts from.
+pub struct Fork<'a> {
+    /// Runs the two halves.
+    pub join: &'a dyn Join,
+    /// The second half's scratch (another core's matching scratch, between its searches).
+    pub scratch: &'a mut MatchScratch,
+}
+
+/// Fewest alignments a round splits between two cores ([`Fork`]); below it the hand-over
+/// costs more than half of them.
+pub const MIN_FORK_ALIGNMENTS: usize = 4;
 
 /// Every pair's alignment, as the first round of a search leaves it in
 /// [`MatchScratch::pair_cache`].
@@ -812,7 +842,7 @@ pub fn match_views_in(
     out.clear();
     let epi = searches::epipolar(a, b, geom, params)?;
     let MatchBuffers { tmp, best, plan } = buffers;
-    searches::first_search(a, b, &epi, params, scratch, tmp, plan, out)?;
+    searches::first_search(a, b, &epi, params, scratch, tmp, plan, out, None)?;
     let mut choice = SearchChoice::new(plan, out);
     // Where the kept search is: `out`, or `best` while a trial fills `out`.
     let mut kept_in_out = true;
@@ -824,7 +854,7 @@ pub fn match_views_in(
         if kept_in_out {
             best.copy_from(out);
         }
-        let stats = searches::start_search(a, b, &epi, params, plan, k, scratch, tmp, out)?;
+        let stats = searches::start_search(a, b, &epi, params, plan, k, scratch, tmp, out, None)?;
         kept_in_out = choice.offer(k, out, stats, params);
     }
     if !kept_in_out {
@@ -842,6 +872,7 @@ pub fn match_views_in(
         scratch,
         tmp,
         out,
+        None,
     )
 }
 

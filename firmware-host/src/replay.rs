@@ -561,8 +561,17 @@ where
     let events_file = std::fs::File::create(&events_path)
         .map_err(|e| cli_err(format!("cannot write {}: {e}", events_path.display())))?;
     let mut events = std::io::BufWriter::new(events_file);
+    // On the simulated clock the helper stages run in the background: a frame grabber writes
+    // its frames by DMA, taking no time from the cores, where the replay's decodes the
+    // recording's files (about 1 ms a frame), and the reconstruction's view threads are pinned,
+    // so a decode on a view's core would delay that view by as much. On the host clock
+    // (`realtime`) they keep the caller's priority: the triggers keep the recording's times.
+    let background = !opts.realtime;
     std::thread::scope(|s| {
         s.spawn(move || {
+            if background {
+                run_in_background();
+            }
             let mut spare: Option<Buffers<W, H>> = None;
             for (k, &t) in times.iter().enumerate() {
                 let Some((mut fa, mut fb)) = spare.take().or_else(|| free_rx.recv().ok()) else {
@@ -596,6 +605,9 @@ where
         let host = &mut host;
         let writer = s.spawn(move || -> CliResult {
             use std::io::Write as _;
+            if background {
+                run_in_background();
+            }
             let pairs_err =
                 |e: std::io::Error| cli_err(format!("cannot write {}: {e}", pairs_path.display()));
             let events_err =
@@ -680,6 +692,20 @@ where
     })?;
     report.reconstruct_ms = host.latency();
     Ok(latencies.latency())
+}
+
+/// Moves the calling thread to the background: Linux's `SCHED_IDLE`, under which it runs only
+/// on a core that no other thread wants (the reconstruction's threads, also under `chrt -f`,
+/// preempt it at once). Elsewhere, or where the system refuses, the thread keeps its priority
+/// (the outputs are the same; only the latencies may show the helper stages' work).
+fn run_in_background() {
+    #[cfg(target_os = "linux")]
+    {
+        let param = libc::sched_param { sched_priority: 0 };
+        // SAFETY: a system call on the calling thread (pid 0) with a valid parameter; lowering
+        // a thread's own policy needs no privilege and changes nothing but its scheduling.
+        let _ = unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) };
+    }
 }
 
 /// A progress bar for replays of at least [`PROGRESS_MIN_PAIRS`] pairs when `show` and stderr is

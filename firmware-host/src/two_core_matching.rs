@@ -1,26 +1,32 @@
-//! The matching on the two cores: a pair's further searches (the seed hypotheses, the other
-//! first pair) run side by side on the views' two threads, with exactly the result of
-//! [`vesselnav_core::matching::match_views_in`] on one core.
+//! The matching on the two cores, with exactly the result of
+//! [`vesselnav_core::matching::match_views_in`] on one core: a pair's further searches (the
+//! seed hypotheses, the other first pair) run side by side on the views' two threads, and a
+//! search that runs alone shares each of its rounds' alignments with the other thread
+//! ([`vesselnav_core::matching::Fork`]).
 //!
 //! With the core's steps ([`vesselnav_core::matching::first_search_in`], `start_search_in`,
-//! `SearchChoice`, `finish_searches_in`), the first search runs on the calling thread (most pairs need no other, and handing work to the pool costs its threads'
-//! wake-up). The starts that the choice wants with the first tree kept are then shared between
-//! the two threads, each search into a tree of its own (the helper prepares its own matching
-//! scratch for the pair with its first batch). The choice is replayed in the plan's order with
-//! those trees; a start that it wants only because a later tree was kept (rare) is searched
-//! then, with the later starts it may want too, in another batch. The kept tree goes to the
-//! pipeline's matches and the orphan round runs on it. Every search starts from a fresh state,
-//! so where it runs does not change what it finds (`tests/tests/searches.rs` compares the
-//! two-thread reconstructor with the one-thread one).
+//! `SearchChoice`, `finish_searches_in`), everything runs on the pool (`install`), where
+//! handing half of a round to the other thread costs little: the first search on one thread,
+//! its rounds' alignments shared; then the starts that the choice wants with the first tree
+//! kept, shared between the two threads, each search into a tree of its own (the helper
+//! prepares its own matching scratch for the pair with its first batch; a batch of one start
+//! shares its rounds instead). The choice is replayed in the plan's order with those trees; a
+//! start that it wants only because a later tree was kept (rare) is searched then, with the
+//! later starts it may want too, in another batch. The kept tree goes to the pipeline's matches
+//! and the orphan round runs on it, its rounds shared. Every search starts from a fresh state,
+//! and each alignment depends only on what its round starts from, so where they run does not
+//! change what they find (`tests/tests/searches.rs` compares the two-thread reconstructor with
+//! the one-thread one, and the split rounds with `match_views`).
 //!
-//! Memory: a second matching workspace (1.6 MB) and search plan (0.23 MB), and a tree for each
+//! Memory: a second matching workspace (1.6 MB; its scratch also holds the split rounds' second
+//! half) and search plan (0.23 MB), and a tree for each
 //! start a thread may search (9 + 4 of 84 KB), allocated once: 2.9 MB.
 
 use vesselnav_core::geometry::BiplaneGeometry;
 use vesselnav_core::matching::{
-    finish_searches_in, first_search_in, prepare_pair_in, start_search_in, MatchBuffers,
-    MatchError, MatchParams, MatchScratch, MatchStats, MatchWorkspace, Matches, SearchChoice,
-    SearchPlan, MAX_FURTHER_STARTS,
+    finish_searches_in, first_search_in, prepare_pair_in, start_search_in, Fork, Join,
+    MatchBuffers, MatchError, MatchParams, MatchScratch, MatchStats, MatchWorkspace, Matches,
+    SearchChoice, SearchPlan, MAX_FURTHER_STARTS,
 };
 use vesselnav_core::paths::PathSet;
 use vesselnav_drivers::heap::boxed_zeroed_resident;
@@ -76,11 +82,38 @@ impl TwoCoreMatching {
         buffers: &mut MatchBuffers,
         out: &mut Matches,
     ) -> Result<MatchStats, MatchError> {
+        // On the pool's threads, where handing half of a round to the other one is cheap.
+        pool.install(|| self.run_in_pool(pool, a, b, geom, params, scratch, buffers, out))
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn run_in_pool(
+        &mut self,
+        pool: &rayon::ThreadPool,
+        a: &PathSet,
+        b: &PathSet,
+        geom: &BiplaneGeometry,
+        params: &MatchParams,
+        scratch: &mut MatchScratch,
+        buffers: &mut MatchBuffers,
+        out: &mut Matches,
+    ) -> Result<MatchStats, MatchError> {
         let helper = &mut *self.helper;
         let plan = &mut *self.plan;
-        // The first search on the calling thread: most pairs need no other, and handing work to
-        // the pool costs its threads' wake-up.
-        first_search_in(a, b, geom, params, scratch, buffers, plan, out)?;
+        let join = PoolJoin(pool);
+        // The first search on this thread, its rounds' alignments shared with the other one
+        // (the helper's scratch holds their half).
+        first_search_in(
+            a,
+            b,
+            geom,
+            params,
+            scratch,
+            buffers,
+            plan,
+            out,
+            fork(&join, &mut helper.scratch),
+        )?;
         let plan = &*plan;
         // The helper's scratch is prepared with its first batch.
         let mut helper_prepared = false;
@@ -133,7 +166,8 @@ impl TwoCoreMatching {
                           trees: &mut [Box<Matches>],
                           res: &mut [Option<Result<MatchStats, MatchError>>],
                           scratch: &mut MatchScratch,
-                          buffers: &mut MatchBuffers| {
+                          buffers: &mut MatchBuffers,
+                          mut other: Option<&mut MatchScratch>| {
                 for (q, &k) in list.iter().enumerate() {
                     res[q] = Some(start_search_in(
                         a,
@@ -145,15 +179,26 @@ impl TwoCoreMatching {
                         scratch,
                         buffers,
                         &mut trees[q],
+                        other.as_deref_mut().and_then(|h| fork(&join, h)),
                     ));
                 }
             };
             let (l0, l1) = (&lists[0][..count[0]], &lists[1][..count[1]]);
             if l1.is_empty() {
-                search(l0, &mut t0[f0..], &mut r0[f0..], scratch, buffers);
+                // One search: its rounds' alignments shared by the two threads. (This
+                // overwrites the helper's pair costs, not its prepared views: every search
+                // starts by resetting the costs.)
+                search(
+                    l0,
+                    &mut t0[f0..],
+                    &mut r0[f0..],
+                    scratch,
+                    buffers,
+                    Some(&mut helper.scratch),
+                );
             } else {
                 let ((), helper_ok) = pool.join(
-                    || search(l0, &mut t0[f0..], &mut r0[f0..], scratch, buffers),
+                    || search(l0, &mut t0[f0..], &mut r0[f0..], scratch, buffers, None),
                     || {
                         let ok = helper_prepared
                             || prepare_pair_in(
@@ -172,6 +217,7 @@ impl TwoCoreMatching {
                                 &mut r1[f1..],
                                 &mut helper.scratch,
                                 &mut helper.buffers,
+                                None,
                             );
                         }
                         ok
@@ -181,7 +227,7 @@ impl TwoCoreMatching {
                 if !helper_ok {
                     // The first search's checks are the helper's, so this does not happen;
                     // were it to, side 1's starts run in the first search's scratch.
-                    search(l1, &mut t1[f1..], &mut r1[f1..], scratch, buffers);
+                    search(l1, &mut t1[f1..], &mut r1[f1..], scratch, buffers, None);
                     first_scratch_reused = true;
                 }
             }
@@ -205,7 +251,25 @@ impl TwoCoreMatching {
             scratch,
             buffers,
             out,
+            fork(&join, &mut helper.scratch),
         )
+    }
+}
+
+/// The second core for a search: `join`, with `helper` for its half of the alignments.
+fn fork<'a>(join: &'a PoolJoin<'_>, helper: &'a mut MatchScratch) -> Option<Fork<'a>> {
+    Some(Fork {
+        join,
+        scratch: helper,
+    })
+}
+
+/// The pool's two threads as the matching's [`Join`].
+struct PoolJoin<'a>(&'a rayon::ThreadPool);
+
+impl Join for PoolJoin<'_> {
+    fn join(&self, a: &mut (dyn FnMut() + Send), b: &mut (dyn FnMut() + Send)) {
+        self.0.join(a, b);
     }
 }
 

@@ -1,14 +1,16 @@
 //! The matching's searches run step by step (`first_search_in`, `start_search_in`,
-//! `finish_searches_in`) and on two threads give exactly what `match_views` gives on one: on
-//! simulated scenes where several searches run, with their true masks and with the
-//! segmentation.
+//! `finish_searches_in`), with their rounds' alignments split between two threads (`Fork`), and
+//! on two threads give exactly what `match_views` gives on one: on simulated scenes where
+//! several searches run, with their true masks and with the segmentation.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use vesselnav_core::config::{PIPELINE_HEIGHT as H, PIPELINE_WIDTH as W};
 use vesselnav_core::geometry::BiplaneGeometry;
 use vesselnav_core::image::{Image, Mask};
 use vesselnav_core::matching::{
-    finish_searches_in, first_search_in, match_views, start_search_in, MatchParams, MatchStats,
-    MatchWorkspace, Matches, SearchChoice, SearchPlan,
+    finish_searches_in, first_search_in, match_views, start_search_in, Fork, Join, MatchParams,
+    MatchScratch, MatchStats, MatchWorkspace, Matches, SearchChoice, SearchPlan,
 };
 use vesselnav_core::paths::PathSet;
 use vesselnav_drivers::heap::boxed_zeroed;
@@ -113,18 +115,43 @@ fn paths(s: &Scene) -> [Box<PathSet>; 2] {
     })
 }
 
+/// Two scoped threads (`b` on a new one), counting the joins.
+#[derive(Default)]
+struct Threads(AtomicUsize);
+
+impl Join for Threads {
+    fn join(&self, a: &mut (dyn FnMut() + Send), b: &mut (dyn FnMut() + Send)) {
+        self.0.fetch_add(1, Ordering::Relaxed);
+        std::thread::scope(|s| {
+            s.spawn(b);
+            a();
+        });
+    }
+}
+
+/// The fork of `threads` with `helper`'s scratch, if any.
+fn fork<'a>(threads: Option<&'a Threads>, helper: &'a mut MatchScratch) -> Option<Fork<'a>> {
+    threads.map(|join| Fork {
+        join,
+        scratch: helper,
+    })
+}
+
 /// Every start searched in reverse order, each into its own tree, with the first round's
-/// alignments reused or forgotten; the choice replayed in the plan's order; the orphan round.
+/// alignments reused or forgotten, and with every step's alignments split between two threads
+/// where `threads` is given; the choice replayed in the plan's order; the orphan round.
 fn stepwise(
     a: &PathSet,
     b: &PathSet,
     g: &BiplaneGeometry,
     params: &MatchParams,
     forget: bool,
+    threads: Option<&Threads>,
 ) -> (Vec<u8>, MatchStats) {
     let mut ws = boxed_zeroed::<MatchWorkspace>();
     let mut plan = boxed_zeroed::<SearchPlan>();
     let mut out = boxed_zeroed::<Matches>();
+    let mut helper = boxed_zeroed::<MatchWorkspace>();
     first_search_in(
         a,
         b,
@@ -134,6 +161,7 @@ fn stepwise(
         &mut ws.buffers,
         &mut plan,
         &mut out,
+        fork(threads, &mut helper.scratch),
     )
     .expect("first search");
     if forget {
@@ -153,6 +181,7 @@ fn stepwise(
             &mut ws.scratch,
             &mut ws.buffers,
             &mut trees[k],
+            fork(threads, &mut helper.scratch),
         )
         .expect("search");
     }
@@ -177,26 +206,39 @@ fn stepwise(
         &mut ws.scratch,
         &mut ws.buffers,
         &mut out,
+        fork(threads, &mut helper.scratch),
     )
     .expect("finish");
     (matches_bytes(&out), st)
 }
 
 #[test]
-fn searches_in_any_order_and_from_the_first_rounds_alignments_match_as_match_views() {
+fn searches_in_any_order_from_the_first_rounds_alignments_and_split_match_as_match_views() {
     let params = MatchParams::default();
     let mut ws = boxed_zeroed::<MatchWorkspace>();
     let mut out = boxed_zeroed::<Matches>();
     let mut fewer = 0;
+    let threads = Threads::default();
     for (kind, seed) in SCENES {
         let s = scene(kind, seed);
         let [a, b] = paths(&s);
         let g = &s.geometry;
         let st = match_views(&a, &b, g, &params, &mut ws, &mut out).expect("matching");
         let whole = matches_bytes(&out);
-        let (reused, st_reused) = stepwise(&a, &b, g, &params, false);
-        let (fresh, st_fresh) = stepwise(&a, &b, g, &params, true);
+        let (reused, st_reused) = stepwise(&a, &b, g, &params, false, None);
+        let (fresh, st_fresh) = stepwise(&a, &b, g, &params, true, None);
+        let joins_before = threads.0.load(Ordering::Relaxed);
+        let (split, st_split) = stepwise(&a, &b, g, &params, false, Some(&threads));
         let what = format!("{kind:?} {seed}");
+        assert!(
+            threads.0.load(Ordering::Relaxed) > joins_before,
+            "{what}: no round split its alignments"
+        );
+        assert!(
+            split == whole,
+            "{what}: alignments split between two threads change the matches"
+        );
+        assert_eq!(st_split, st, "{what}");
         assert!(
             reused == whole,
             "{what}: reused alignments change the matches"

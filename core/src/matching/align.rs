@@ -373,18 +373,36 @@ pub(crate) fn best_alignment(
     margin: f64,
     ws: &mut Ws<'_>,
 ) -> Option<Alignment> {
-    let s = &mut ws.s.align;
-    let (avail_a, avail_b) = setup(&ws.s.view_a, &ws.s.view_b, i, j, margin, s);
+    best_alignment_in(
+        i,
+        j,
+        params,
+        margin,
+        &ws.s.view_a,
+        &ws.s.view_b,
+        &mut ws.s.align,
+    )
+}
+
+/// [`best_alignment`] of the views `va` and `vb` in the scratch `s` (another core's, where the
+/// round's evaluations are split, `super::rounds::evaluate_dirty`).
+pub(crate) fn best_alignment_in(
+    i: usize,
+    j: usize,
+    params: &MatchParams,
+    margin: f64,
+    va: &ViewData,
+    vb: &ViewData,
+    s: &mut AlignScratch,
+) -> Option<Alignment> {
+    let (avail_a, avail_b) = setup(va, vb, i, j, margin, s);
     if avail_a < params.min_match_points || avail_b == 0 {
         return None;
     }
     let mut result: Option<(f32, Alignment)> = None;
     // Two paths whose epipolar coordinate runs monotonically can only align in the direction
     // that pairs their trends; otherwise both directions are tried.
-    let dirs: &[bool] = match (
-        trend(&ws.s.view_a, i, margin),
-        trend(&ws.s.view_b, j, margin),
-    ) {
+    let dirs: &[bool] = match (trend(va, i, margin), trend(vb, j, margin)) {
         (Some(ta), Some(tb)) if ta == tb => &[false],
         (Some(_), Some(_)) => &[true],
         _ => &[false, true],

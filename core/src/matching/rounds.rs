@@ -1,6 +1,6 @@
 //! The rounds of path-pair assignment: cached pair costs, seeds, attachment.
 
-use super::{align, prepare, MatchError, MatchParams, MatchStats, Matches, Ws};
+use super::{align, prepare, MatchError, MatchParams, MatchScratch, MatchStats, Matches, Ws};
 use crate::config::MAX_PATHS;
 use crate::flag::Flag;
 use crate::paths::PathSet;
@@ -21,6 +21,11 @@ pub(super) enum Share {
 /// With `share_b` (the mirror overlap pass, where B's points are shared) a pair is scored by
 /// its coverage of A alone and needs no least coverage: its B path is explained by other pairs
 /// already, and its A path may continue into another B path that attaches only after it.
+///
+/// A pair whose cached alignment no new claim touches is recounted; the others are aligned
+/// afresh, every second one on the second core where `ws.fork` gives one and there are at
+/// least [`super::MIN_FORK_ALIGNMENTS`] of them. Each pair's result depends only on what the
+/// round starts from, so the order and the split do not change it.
 pub(super) fn evaluate_dirty(
     a: &PathSet,
     b: &PathSet,
@@ -30,8 +35,10 @@ pub(super) fn evaluate_dirty(
     ws: &mut Ws<'_>,
     stats: &mut MatchStats,
 ) {
-    for i in 0..a.num_paths() {
-        for j in 0..b.num_paths() {
+    let (na, nb) = (a.num_paths(), b.num_paths());
+    let mut n_align = 0usize;
+    for i in 0..na {
+        for j in 0..nb {
             if !ws.s.pair_candidate[i][j].get() || !(ws.s.dirty_a[i].get() || ws.s.dirty_b[j].get())
             {
                 continue;
@@ -39,8 +46,13 @@ pub(super) fn evaluate_dirty(
             // An alignment that no new claim touches is still optimal (claims only remove
             // options); only the coverage denominators change.
             let c = ws.s.pair_cache[i][j];
-            let best = if c.present.get() && untouched(ws, &c) {
-                let (avail_a, avail_b) = align::recount(i, j, margin, ws);
+            if !(c.present.get() && untouched(ws, &c)) {
+                ws.s.pair_align[i][j] = Flag::YES;
+                n_align += 1;
+                continue;
+            }
+            let (avail_a, avail_b) = align::recount(i, j, margin, ws);
+            let best =
                 (avail_a >= params.min_match_points && avail_b > 0).then(|| align::Alignment {
                     matched: usize::from(c.matched),
                     cov_a: f32::from(c.matched) / avail_a as f32,
@@ -49,60 +61,312 @@ pub(super) fn evaluate_dirty(
                     span: usize::from(c.span),
                     a_range: [u32::from(c.a[0]), u32::from(c.a[1])],
                     b_range: [u32::from(c.b[0]), u32::from(c.b[1])],
-                })
-            } else {
-                stats.pair_evaluations += 1;
-                align::best_alignment(i, j, params, margin, ws)
-            };
-            ws.s.pair_cache[i][j] = match best {
-                Some(r) => PairCache {
-                    a: [r.a_range[0] as u16, r.a_range[1] as u16],
-                    b: [r.b_range[0] as u16, r.b_range[1] as u16],
-                    matched: r.matched as u16,
-                    span: r.span as u16,
-                    reversed: Flag::from(r.reversed),
-                    present: Flag::YES,
-                },
-                None => PairCache::EMPTY,
-            };
-            ws.s.pair_valid[i][j] = Flag::NO;
-            ws.s.pair_deferred[i][j] = Flag::NO;
-            if let Some(r) = best {
-                let anchors = consistent_anchors(ws, i, j, r.reversed);
-                // A partial share of A's points (less than `seed_min_coverage` of its B path)
-                // is provisional: its A path is explained already and the rest of its B path
-                // must be by a continuation (`Search::drop_unfinished_shares`), so it is scored
-                // by its B coverage alone.
-                let coverage = match share {
-                    Share::A if r.cov_b < params.seed_min_coverage => r.cov_b,
-                    Share::B => r.cov_a,
-                    _ => 0.5 * (r.cov_a + r.cov_b),
-                };
-                let width_weight = match share {
-                    Share::None => params.width_weight,
-                    Share::A | Share::B => params.share_width_weight,
-                };
-                let cost = 1.0 - coverage - params.anchor_bonus * anchors as f32
-                    + width_weight * width_mismatch(ws, r.a_range, r.b_range);
-                if r.matched >= params.min_match_points
-                    && (share != Share::None || r.cov_a.max(r.cov_b) >= params.min_coverage)
-                {
-                    ws.s.pair_cost[i][j] = cost;
-                    ws.s.pair_cov_a[i][j] = r.cov_a;
-                    ws.s.pair_cov_b[i][j] = r.cov_b;
-                    ws.s.pair_matched[i][j] = r.matched as u16;
-                    ws.s.pair_valid[i][j] = Flag::YES;
-                }
-            }
+                });
+            let e = PairEval::of(best, i, j, params, share, ws.s);
+            Slots::of(ws.s).store(i, j, &e);
         }
+    }
+    stats.pair_evaluations += n_align as u32;
+    if n_align > 0 {
+        align_marked(na, nb, params, margin, share, n_align, ws);
     }
     ws.s.dirty_a.fill(Flag::NO);
     ws.s.dirty_b.fill(Flag::NO);
 }
 
+/// Aligns the `n` pairs marked in `pair_align` (and clears the marks): every second one in the
+/// fork's scratch where there is a fork and `n` reaches [`super::MIN_FORK_ALIGNMENTS`].
+fn align_marked(
+    na: usize,
+    nb: usize,
+    params: &MatchParams,
+    margin: f64,
+    share: Share,
+    n: usize,
+    ws: &mut Ws<'_>,
+) {
+    let MatchScratch {
+        view_a,
+        view_b,
+        align,
+        anchor_of_a,
+        pair_align,
+        pair_cache,
+        pair_valid,
+        pair_deferred,
+        pair_cost,
+        pair_cov_a,
+        pair_cov_b,
+        pair_matched,
+        ..
+    } = &mut *ws.s;
+    let views = Views {
+        view_a,
+        view_b,
+        anchor_of_a,
+        marks: pair_align,
+        na,
+        nb,
+    };
+    let mut mine = Slots {
+        cache: pair_cache,
+        valid: pair_valid,
+        deferred: pair_deferred,
+        cost: pair_cost,
+        cov_a: pair_cov_a,
+        cov_b: pair_cov_b,
+        matched: pair_matched,
+    };
+    match ws.fork.as_mut() {
+        Some(fork) if n >= super::MIN_FORK_ALIGNMENTS => {
+            let (mut theirs, helper_align) = Slots::with_align(&mut *fork.scratch);
+            fork.join.join(
+                &mut || views.align_side(Some(0), params, margin, share, align, &mut mine),
+                &mut || views.align_side(Some(1), params, margin, share, helper_align, &mut theirs),
+            );
+            let mut k = 0usize;
+            for i in 0..na {
+                for j in 0..nb {
+                    if views.marks[i][j].get() {
+                        if k % 2 == 1 {
+                            mine.copy_from(&theirs, i, j);
+                        }
+                        k += 1;
+                    }
+                }
+            }
+        }
+        _ => views.align_side(None, params, margin, share, align, &mut mine),
+    }
+    for row in pair_align[..na].iter_mut() {
+        row[..nb].fill(Flag::NO);
+    }
+}
+
+/// What the alignments of a round read: the prepared views, the anchors and the marked pairs.
+struct Views<'a> {
+    view_a: &'a prepare::ViewData,
+    view_b: &'a prepare::ViewData,
+    anchor_of_a: &'a [[u16; 2]; MAX_PATHS],
+    marks: &'a [[Flag; MAX_PATHS]; MAX_PATHS],
+    na: usize,
+    nb: usize,
+}
+
+impl Views<'_> {
+    /// Aligns the marked pairs of `side` (0: the even ones in scan order, 1: the odd ones;
+    /// `None`: all) in `align`, into `slots`.
+    fn align_side(
+        &self,
+        side: Option<usize>,
+        params: &MatchParams,
+        margin: f64,
+        share: Share,
+        align: &mut align::AlignScratch,
+        slots: &mut Slots<'_>,
+    ) {
+        let mut k = 0usize;
+        for i in 0..self.na {
+            for j in 0..self.nb {
+                if !self.marks[i][j].get() {
+                    continue;
+                }
+                let mine = side.is_none_or(|s| k % 2 == s);
+                k += 1;
+                if !mine {
+                    continue;
+                }
+                let best =
+                    align::best_alignment_in(i, j, params, margin, self.view_a, self.view_b, align);
+                let e = PairEval::scored(
+                    best,
+                    i,
+                    j,
+                    params,
+                    share,
+                    self.view_a,
+                    self.view_b,
+                    self.anchor_of_a,
+                );
+                slots.store(i, j, &e);
+            }
+        }
+    }
+}
+
+/// What a pair's evaluation writes: its cached alignment and, where it is valid, its cost.
+struct PairEval {
+    cache: PairCache,
+    scored: Option<Scored>,
+}
+
+/// The cost of a valid pair and what the rounds test besides it.
+struct Scored {
+    cost: f32,
+    cov_a: f32,
+    cov_b: f32,
+    matched: u16,
+}
+
+impl PairEval {
+    fn of(
+        best: Option<align::Alignment>,
+        i: usize,
+        j: usize,
+        params: &MatchParams,
+        share: Share,
+        s: &MatchScratch,
+    ) -> Self {
+        Self::scored(
+            best,
+            i,
+            j,
+            params,
+            share,
+            &s.view_a,
+            &s.view_b,
+            &s.anchor_of_a,
+        )
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn scored(
+        best: Option<align::Alignment>,
+        i: usize,
+        j: usize,
+        params: &MatchParams,
+        share: Share,
+        view_a: &prepare::ViewData,
+        view_b: &prepare::ViewData,
+        anchor_of_a: &[[u16; 2]; MAX_PATHS],
+    ) -> Self {
+        let Some(r) = best else {
+            return Self {
+                cache: PairCache::EMPTY,
+                scored: None,
+            };
+        };
+        let cache = PairCache {
+            a: [r.a_range[0] as u16, r.a_range[1] as u16],
+            b: [r.b_range[0] as u16, r.b_range[1] as u16],
+            matched: r.matched as u16,
+            span: r.span as u16,
+            reversed: Flag::from(r.reversed),
+            present: Flag::YES,
+        };
+        let anchors = consistent_anchors(anchor_of_a, i, j, r.reversed);
+        // A partial share of A's points (less than `seed_min_coverage` of its B path) is
+        // provisional: its A path is explained already and the rest of its B path must be by a
+        // continuation (`Search::drop_unfinished_shares`), so it is scored by its B coverage
+        // alone.
+        let coverage = match share {
+            Share::A if r.cov_b < params.seed_min_coverage => r.cov_b,
+            Share::B => r.cov_a,
+            _ => 0.5 * (r.cov_a + r.cov_b),
+        };
+        let width_weight = match share {
+            Share::None => params.width_weight,
+            Share::A | Share::B => params.share_width_weight,
+        };
+        let cost = 1.0 - coverage - params.anchor_bonus * anchors as f32
+            + width_weight * width_mismatch(view_a, view_b, r.a_range, r.b_range);
+        let ok = r.matched >= params.min_match_points
+            && (share != Share::None || r.cov_a.max(r.cov_b) >= params.min_coverage);
+        Self {
+            cache,
+            scored: ok.then_some(Scored {
+                cost,
+                cov_a: r.cov_a,
+                cov_b: r.cov_b,
+                matched: r.matched as u16,
+            }),
+        }
+    }
+}
+
+/// The per-pair arrays a round's evaluation writes (of one scratch).
+struct Slots<'a> {
+    cache: &'a mut [[PairCache; MAX_PATHS]; MAX_PATHS],
+    valid: &'a mut [[Flag; MAX_PATHS]; MAX_PATHS],
+    deferred: &'a mut [[Flag; MAX_PATHS]; MAX_PATHS],
+    cost: &'a mut [[f32; MAX_PATHS]; MAX_PATHS],
+    cov_a: &'a mut [[f32; MAX_PATHS]; MAX_PATHS],
+    cov_b: &'a mut [[f32; MAX_PATHS]; MAX_PATHS],
+    matched: &'a mut [[u16; MAX_PATHS]; MAX_PATHS],
+}
+
+impl<'a> Slots<'a> {
+    fn of(s: &'a mut MatchScratch) -> Self {
+        Self {
+            cache: &mut s.pair_cache,
+            valid: &mut s.pair_valid,
+            deferred: &mut s.pair_deferred,
+            cost: &mut s.pair_cost,
+            cov_a: &mut s.pair_cov_a,
+            cov_b: &mut s.pair_cov_b,
+            matched: &mut s.pair_matched,
+        }
+    }
+
+    /// The arrays of `s` and its alignment scratch.
+    fn with_align(s: &'a mut MatchScratch) -> (Self, &'a mut align::AlignScratch) {
+        let MatchScratch {
+            align,
+            pair_cache,
+            pair_valid,
+            pair_deferred,
+            pair_cost,
+            pair_cov_a,
+            pair_cov_b,
+            pair_matched,
+            ..
+        } = s;
+        let slots = Self {
+            cache: pair_cache,
+            valid: pair_valid,
+            deferred: pair_deferred,
+            cost: pair_cost,
+            cov_a: pair_cov_a,
+            cov_b: pair_cov_b,
+            matched: pair_matched,
+        };
+        (slots, align)
+    }
+
+    fn store(&mut self, i: usize, j: usize, e: &PairEval) {
+        self.cache[i][j] = e.cache;
+        self.valid[i][j] = Flag::from(e.scored.is_some());
+        self.deferred[i][j] = Flag::NO;
+        if let Some(v) = &e.scored {
+            self.cost[i][j] = v.cost;
+            self.cov_a[i][j] = v.cov_a;
+            self.cov_b[i][j] = v.cov_b;
+            self.matched[i][j] = v.matched;
+        }
+    }
+
+    /// Pair `(i, j)` as `from` evaluated it.
+    fn copy_from(&mut self, from: &Slots<'_>, i: usize, j: usize) {
+        self.cache[i][j] = from.cache[i][j];
+        self.valid[i][j] = from.valid[i][j];
+        self.deferred[i][j] = Flag::NO;
+        if from.valid[i][j].get() {
+            self.cost[i][j] = from.cost[i][j];
+            self.cov_a[i][j] = from.cov_a[i][j];
+            self.cov_b[i][j] = from.cov_b[i][j];
+            self.matched[i][j] = from.matched[i][j];
+        }
+    }
+}
+
 /// `|ln(w_A / w_B)|` (at most 1) of the two paths' mean vessel widths over the aligned points
 /// (`a`: points of A, `b`: vertices of B, absolute indices), 0 where a width is unknown.
-fn width_mismatch(ws: &Ws<'_>, a: [u32; 2], b: [u32; 2]) -> f32 {
+fn width_mismatch(
+    view_a: &prepare::ViewData,
+    view_b: &prepare::ViewData,
+    a: [u32; 2],
+    b: [u32; 2],
+) -> f32 {
     let mean = |w: &[f32]| {
         let (mut s, mut n) = (0.0f32, 0usize);
         for &x in w {
@@ -119,8 +383,8 @@ fn width_mismatch(ws: &Ws<'_>, a: [u32; 2], b: [u32; 2]) -> f32 {
     };
     let (a0, a1) = (a[0].min(a[1]) as usize, a[0].max(a[1]) as usize);
     let (b0, b1) = (b[0].min(b[1]) as usize, b[0].max(b[1]) as usize);
-    let wa = mean(&ws.s.view_a.width[a0..=a1]);
-    let wb = mean(&ws.s.view_b.width[b0..=b1]);
+    let wa = mean(&view_a.width[a0..=a1]);
+    let wb = mean(&view_b.width[b0..=b1]);
     if wa > 0.0 && wb > 0.0 {
         libm::fabsf(libm::logf(wa / wb)).min(1.0)
     } else {
@@ -176,10 +440,14 @@ impl PairCache {
 }
 
 /// Number of ends of A path `i` whose anchor partner is the matching end of B path `j`.
-fn consistent_anchors(ws: &Ws<'_>, i: usize, j: usize, reversed: bool) -> u32 {
+fn consistent_anchors(
+    anchor_of_a: &[[u16; 2]; MAX_PATHS],
+    i: usize,
+    j: usize,
+    reversed: bool,
+) -> u32 {
     let mut n = 0;
-    for end in 0..2 {
-        let code = ws.s.anchor_of_a[i][end];
+    for (end, &code) in anchor_of_a[i].iter().enumerate() {
         if code == 0 {
             continue;
         }
@@ -222,7 +490,12 @@ fn is_seed(ctx: &Ctx<'_>, ws: &Ws<'_>, i: usize, j: usize) -> bool {
         // An orphan (`MatchParams::orphans`) need not cover both paths: anchored at a tip and
         // cheap, it explains the part of a vessel beyond a stretch superposed in one view.
         c <= p.orphan_max_cost
-            && consistent_anchors(ws, i, j, ws.s.pair_cache[i][j].reversed.get()) > 0
+            && consistent_anchors(
+                &ws.s.anchor_of_a,
+                i,
+                j,
+                ws.s.pair_cache[i][j].reversed.get(),
+            ) > 0
     } else {
         c <= p.seed_max_cost
             && ws.s.pair_cov_a[i][j].min(ws.s.pair_cov_b[i][j]) >= p.seed_min_coverage

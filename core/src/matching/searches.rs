@@ -17,8 +17,8 @@
 //! starts are wanted depends only on the trees kept before them.
 
 use super::{
-    align, finish_stats, prepare, search, Correspondence, FirstRound, MatchBuffers, MatchError,
-    MatchParams, MatchScratch, MatchStats, Matches, PairCache, PairCaches, Ws, NO_PATH,
+    align, finish_stats, prepare, search, Correspondence, FirstRound, Fork, MatchBuffers,
+    MatchError, MatchParams, MatchScratch, MatchStats, Matches, PairCache, PairCaches, Ws, NO_PATH,
 };
 use crate::config::{MAX_PATHS, MAX_PATH_POINTS, MAX_SEED_HYPOTHESES};
 use crate::geometry::BiplaneGeometry;
@@ -184,6 +184,7 @@ fn prepare_in(
         s: scratch,
         tmp,
         first_round: FirstRound::Ignore,
+        fork: None,
     };
     stats.anchors = prepare::anchors(a, b, epi, params, ws);
     stats
@@ -238,10 +239,21 @@ pub fn first_search_in(
     buffers: &mut MatchBuffers,
     plan: &mut SearchPlan,
     out: &mut Matches,
+    fork: Option<Fork<'_>>,
 ) -> Result<(), MatchError> {
     out.clear();
     let epi = epipolar(a, b, geom, params)?;
-    first_search(a, b, &epi, params, scratch, &mut buffers.tmp, plan, out)
+    first_search(
+        a,
+        b,
+        &epi,
+        params,
+        scratch,
+        &mut buffers.tmp,
+        plan,
+        out,
+        fork,
+    )
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -254,6 +266,7 @@ pub(super) fn first_search(
     tmp: &mut Tmp,
     plan: &mut SearchPlan,
     out: &mut Matches,
+    fork: Option<Fork<'_>>,
 ) -> Result<(), MatchError> {
     plan.n = 0;
     let base = prepare_in(a, b, epi, params, scratch, tmp);
@@ -261,6 +274,7 @@ pub(super) fn first_search(
         s: scratch,
         tmp,
         first_round: FirstRound::Record(&mut plan.first_round),
+        fork,
     };
     // The first search grows from the confident seeds (or one first pair); it also lists the
     // cheapest long pairs, each of which then seeds a search of its own.
@@ -298,9 +312,21 @@ pub fn start_search_in(
     scratch: &mut MatchScratch,
     buffers: &mut MatchBuffers,
     out: &mut Matches,
+    fork: Option<Fork<'_>>,
 ) -> Result<MatchStats, MatchError> {
     let epi = epipolar(a, b, geom, params)?;
-    start_search(a, b, &epi, params, plan, k, scratch, &mut buffers.tmp, out)
+    start_search(
+        a,
+        b,
+        &epi,
+        params,
+        plan,
+        k,
+        scratch,
+        &mut buffers.tmp,
+        out,
+        fork,
+    )
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -314,11 +340,13 @@ pub(super) fn start_search(
     scratch: &mut MatchScratch,
     tmp: &mut Tmp,
     out: &mut Matches,
+    fork: Option<Fork<'_>>,
 ) -> Result<MatchStats, MatchError> {
     let ws = &mut Ws {
         s: scratch,
         tmp,
         first_round: FirstRound::Reuse(&plan.first_round),
+        fork,
     };
     let [si, sj] = plan.starts[k];
     let mut stats = plan.base;
@@ -346,6 +374,7 @@ pub fn finish_searches_in(
     scratch: &mut MatchScratch,
     buffers: &mut MatchBuffers,
     out: &mut Matches,
+    fork: Option<Fork<'_>>,
 ) -> Result<MatchStats, MatchError> {
     let epi = epipolar(a, b, geom, params)?;
     finish_searches(
@@ -359,6 +388,7 @@ pub fn finish_searches_in(
         scratch,
         &mut buffers.tmp,
         out,
+        fork,
     )
 }
 
@@ -374,11 +404,13 @@ pub(super) fn finish_searches(
     scratch: &mut MatchScratch,
     tmp: &mut Tmp,
     out: &mut Matches,
+    fork: Option<Fork<'_>>,
 ) -> Result<MatchStats, MatchError> {
     let ws = &mut Ws {
         s: scratch,
         tmp,
         first_round: FirstRound::Reuse(&plan.first_round),
+        fork,
     };
     let mut stats = choice.stats;
     stats.pair_evaluations = choice.evaluations;
