@@ -70,8 +70,9 @@ mod search;
 mod searches;
 
 pub use searches::{
-    finish_searches_in, first_search_in, prepare_pair_in, start_search_in, SearchChoice,
-    SearchPlan, MAX_FURTHER_STARTS,
+    finish_searches_in, first_round_in, first_search_in, prepare_pair_in, rest_of_first_search_in,
+    start_search_in, start_search_until_in, FirstRoundDone, SearchChoice, SearchPlan,
+    MAX_FURTHER_STARTS,
 };
 
 use rounds::{Ctx, PairCache};
@@ -86,6 +87,7 @@ use crate::paths::{NodeKind, PathSet};
 use crate::shape_context::{ShapeContextParams, ShapeContexts};
 use crate::triangulate::TriangulateParams;
 use core::fmt;
+use core::sync::atomic::AtomicBool;
 
 /// Parameters of [`match_views`]. Pixel values are in each view's pixels.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -332,6 +334,9 @@ pub enum MatchError {
     CapacityExceeded,
     /// The assignment solver failed.
     Assignment(AssignmentError),
+    /// The caller stopped the search ([`start_search_until_in`]: a search run before it was
+    /// known to be wanted, and then not wanted).
+    Stopped,
 }
 
 impl fmt::Display for MatchError {
@@ -344,6 +349,7 @@ impl fmt::Display for MatchError {
                 f.write_str("too many matched path pairs or correspondences for the capacity")
             }
             Self::Assignment(e) => write!(f, "path assignment failed: {e}"),
+            Self::Stopped => f.write_str("the search was stopped by its caller"),
         }
     }
 }
@@ -757,6 +763,8 @@ pub(crate) struct Ws<'a> {
     pub(crate) first_round: FirstRound<'a>,
     /// A second core for the rounds' alignments, if any.
     pub(crate) fork: Option<Fork<'a>>,
+    /// Set by the caller to stop the search at its next round ([`MatchError::Stopped`]).
+    pub(crate) stop: Option<&'a AtomicBool>,
 }
 
 /// Runs two closures, at once where it can: the host's thread pool on its two cores

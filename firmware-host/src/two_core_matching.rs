@@ -1,32 +1,40 @@
 //! The matching on the two cores, with exactly the result of
 //! [`vesselnav_core::matching::match_views_in`] on one core: a pair's further searches (the
-//! seed hypotheses, the other first pair) run side by side on the views' two threads, and a
-//! search that runs alone shares each of its rounds' alignments with the other thread
-//! ([`vesselnav_core::matching::Fork`]).
+//! seed hypotheses, the other first pair) run on the other thread while the first search
+//! finishes and side by side after it, and a search that runs alone shares each of its rounds'
+//! alignments with the other thread ([`vesselnav_core::matching::Fork`]).
 //!
-//! With the core's steps ([`vesselnav_core::matching::first_search_in`], `start_search_in`,
-//! `SearchChoice`, `finish_searches_in`), everything runs on the pool (`install`), where
-//! handing half of a round to the other thread costs little: the first search on one thread,
-//! its rounds' alignments shared; then the starts that the choice wants with the first tree
-//! kept, shared between the two threads, each search into a tree of its own (the helper
-//! prepares its own matching scratch for the pair with its first batch; a batch of one start
-//! shares its rounds instead). The choice is replayed in the plan's order with those trees; a
-//! start that it wants only because a later tree was kept (rare) is searched then, with the
-//! later starts it may want too, in another batch. The kept tree goes to the pipeline's matches
-//! and the orphan round runs on it, its rounds shared. Every search starts from a fresh state,
-//! and each alignment depends only on what its round starts from, so where they run does not
-//! change what they find (`tests/tests/searches.rs` compares the two-thread reconstructor with
-//! the one-thread one, and the split rounds with `match_views`).
+//! With the core's steps ([`vesselnav_core::matching::first_round_in`],
+//! `rest_of_first_search_in`, `start_search_in`, `start_search_until_in`, `SearchChoice`,
+//! `finish_searches_in`), everything runs on the pool (`install`), where handing work to the
+//! other thread costs little:
+//! 1. the first round of the first search on one thread, its alignments shared; it lists the
+//!    further starts (all the seed hypotheses);
+//! 2. the rest of the first search on that thread while the helper (with its own matching
+//!    scratch, prepared for the pair) searches those starts, each into a tree of its own; once
+//!    the first tree is known, a start it holds is not wanted (the helper's search of it stops
+//!    at its next round) and both threads take the starts left;
+//! 3. the choice replayed in the plan's order with those trees; a start that it wants only
+//!    because a later tree was kept (rare), or that came after the first round (the other
+//!    first pair), is searched then, with the later starts it may want too, in a batch shared
+//!    by the two threads (a batch of one start shares its rounds instead);
+//! 4. the kept tree to the pipeline's matches and the orphan round on it, its rounds shared.
+//!
+//! Every search starts from a fresh state, and each alignment depends only on what its round
+//! starts from, so where they run does not change what they find (`tests/tests/searches.rs`
+//! compares the two-thread reconstructor with the one-thread one, and the split rounds and the
+//! stopped searches with `match_views`).
 //!
 //! Memory: a second matching workspace (1.6 MB; its scratch also holds the split rounds' second
-//! half) and search plan (0.23 MB), and a tree for each
-//! start a thread may search (9 + 4 of 84 KB), allocated once: 2.9 MB.
+//! half), a search plan (0.23 MB), and for each thread a tree for each search it may run (twice
+//! the most starts, [`MAX_FURTHER_STARTS`]: 18 of 84 KB), allocated once: 4.9 MB.
 
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use vesselnav_core::geometry::BiplaneGeometry;
 use vesselnav_core::matching::{
-    finish_searches_in, first_search_in, prepare_pair_in, start_search_in, Fork, Join,
-    MatchBuffers, MatchError, MatchParams, MatchScratch, MatchStats, MatchWorkspace, Matches,
-    SearchChoice, SearchPlan, MAX_FURTHER_STARTS,
+    finish_searches_in, first_round_in, prepare_pair_in, rest_of_first_search_in, start_search_in,
+    start_search_until_in, Fork, Join, MatchBuffers, MatchError, MatchParams, MatchScratch,
+    MatchStats, MatchWorkspace, Matches, SearchChoice, SearchPlan, MAX_FURTHER_STARTS,
 };
 use vesselnav_core::paths::PathSet;
 use vesselnav_drivers::heap::boxed_zeroed_resident;
@@ -35,8 +43,13 @@ use vesselnav_drivers::heap::boxed_zeroed_resident;
 /// side 1: the helper).
 const SIDES: usize = 2;
 
+/// Most searches one side runs for a pair: each start once while the first search finishes,
+/// and once more in the batches after it where the plan changed (a start after the first round
+/// moves the others).
+const TREES: usize = 2 * MAX_FURTHER_STARTS;
+
 /// What one side's searches found: the statistics (or the error) of each, in its order.
-type Results = [Option<Result<MatchStats, MatchError>>; MAX_FURTHER_STARTS];
+type Results = [Option<Result<MatchStats, MatchError>>; TREES];
 
 /// The memory of the matching on two cores, allocated once (see the module documentation).
 pub struct TwoCoreMatching {
@@ -59,9 +72,7 @@ impl TwoCoreMatching {
         Self {
             helper: boxed_zeroed_resident(),
             plan: boxed_zeroed_resident(),
-            // Each batch gives its first start to side 0, so side 1 runs at most half of
-            // them (side 0 may run all, one per batch).
-            trees: [trees(MAX_FURTHER_STARTS), trees(MAX_FURTHER_STARTS / 2)],
+            trees: [trees(TREES), trees(TREES)],
         }
     }
 
@@ -101,9 +112,9 @@ impl TwoCoreMatching {
         let helper = &mut *self.helper;
         let plan = &mut *self.plan;
         let join = PoolJoin(pool);
-        // The first search on this thread, its rounds' alignments shared with the other one
-        // (the helper's scratch holds their half).
-        first_search_in(
+        // The first round of the first search on this thread, its alignments shared with the
+        // other one (the helper's scratch holds their half).
+        let begun = first_round_in(
             a,
             b,
             geom,
@@ -114,15 +125,129 @@ impl TwoCoreMatching {
             out,
             fork(&join, &mut helper.scratch),
         )?;
-        let plan = &*plan;
-        // The helper's scratch is prepared with its first batch.
+        // The helper's scratch is prepared with its first search.
         let mut helper_prepared = false;
         // Whether a further search ran in the first search's scratch (its 3D points are then
         // another tree's).
         let mut first_scratch_reused = false;
         let mut slot: [Option<(usize, usize)>; MAX_FURTHER_STARTS] = [None; MAX_FURTHER_STARTS];
         let mut used = [0usize; SIDES];
-        let mut results: [Results; SIDES] = [const { [const { None }; MAX_FURTHER_STARTS] }; 2];
+        let mut results: [Results; SIDES] = [const { [const { None }; TREES] }; 2];
+        let first = if plan.is_empty() {
+            rest_of_first_search_in(
+                a,
+                b,
+                geom,
+                params,
+                plan,
+                begun,
+                scratch,
+                buffers,
+                out,
+                fork(&join, &mut helper.scratch),
+            )?
+        } else {
+            // The starts listed by the first round, searched on the helper while this thread
+            // finishes the first search; then by both threads, those the first tree does not
+            // hold. A search of a start the first tree holds stops at its next round.
+            let early = plan.len();
+            let early_starts: [[u16; 2]; MAX_FURTHER_STARTS] =
+                core::array::from_fn(|k| if k < early { plan.start(k) } else { [0; 2] });
+            let plan_now = &*plan;
+            let next = AtomicUsize::new(0);
+            let unwanted: [AtomicBool; MAX_FURTHER_STARTS] =
+                [const { AtomicBool::new(false) }; MAX_FURTHER_STARTS];
+            let [t0, t1] = &mut self.trees;
+            let [r0, r1] = &mut results;
+            let mut searched = [[0usize; TREES]; SIDES];
+            let mut count = [0usize; SIDES];
+            let [s0, s1] = &mut searched;
+            let [c0, c1] = &mut count;
+            let (first, helper_ok) = pool.join(
+                || {
+                    let first = rest_of_first_search_in(
+                        a, b, geom, params, plan_now, begun, scratch, buffers, out, None,
+                    );
+                    let choice = SearchChoice::new(plan_now, out);
+                    for (k, u) in unwanted.iter().enumerate().take(early) {
+                        u.store(
+                            first.is_err() || !choice.wants(plan_now, k, out),
+                            Ordering::Relaxed,
+                        );
+                    }
+                    if first.is_ok() {
+                        while let Some(k) = take(&next, early, &unwanted, true) {
+                            r0[*c0] = Some(start_search_in(
+                                a,
+                                b,
+                                geom,
+                                params,
+                                plan_now,
+                                k,
+                                scratch,
+                                buffers,
+                                &mut t0[*c0],
+                                None,
+                            ));
+                            s0[*c0] = k;
+                            *c0 += 1;
+                        }
+                    }
+                    first
+                },
+                || {
+                    let ok = prepare_pair_in(
+                        a,
+                        b,
+                        geom,
+                        params,
+                        &mut helper.scratch,
+                        &mut helper.buffers,
+                    )
+                    .is_ok();
+                    while let Some(k) = take(&next, early, &unwanted, ok) {
+                        let r = start_search_until_in(
+                            a,
+                            b,
+                            geom,
+                            params,
+                            plan_now,
+                            k,
+                            &mut helper.scratch,
+                            &mut helper.buffers,
+                            &mut t1[*c1],
+                            &unwanted[k],
+                        );
+                        if !matches!(r, Err(MatchError::Stopped)) {
+                            r1[*c1] = Some(r);
+                            s1[*c1] = k;
+                            *c1 += 1;
+                        }
+                    }
+                    ok
+                },
+            );
+            let first = first?;
+            helper_prepared = helper_ok;
+            first_scratch_reused = count[0] > 0;
+            used = count;
+            // The trees found belong to the final plan's starts of the same pairs (the other
+            // first pair may have come after the first round, before the seed hypotheses).
+            for (side, list) in searched.iter().enumerate() {
+                for (i, &k) in list[..count[side]].iter().enumerate() {
+                    let pair = early_starts[k];
+                    let finals = first.starts();
+                    if let Some(f) =
+                        (0..finals.len()).find(|&f| finals[f] == pair && slot[f].is_none())
+                    {
+                        slot[f] = Some((side, i));
+                    }
+                }
+            }
+            first
+        };
+        plan.conclude(first);
+        let plan = &*plan;
         // Replays the choice with the trees found so far; where it wants a start not searched
         // yet, searches that start and every later one the tree kept then does not hold (which
         // are wanted unless an earlier of them is kept), shared by the two threads, and replays
@@ -253,6 +378,23 @@ impl TwoCoreMatching {
             out,
             fork(&join, &mut helper.scratch),
         )
+    }
+}
+
+/// The next start of the first `n` for a thread (none where `go` is false): the shared
+/// counter's next one not known to be unwanted.
+fn take(next: &AtomicUsize, n: usize, unwanted: &[AtomicBool], go: bool) -> Option<usize> {
+    if !go {
+        return None;
+    }
+    loop {
+        let k = next.fetch_add(1, Ordering::Relaxed);
+        if k >= n {
+            return None;
+        }
+        if !unwanted[k].load(Ordering::Relaxed) {
+            return Some(k);
+        }
     }
 }
 

@@ -3,14 +3,15 @@
 //! on two threads give exactly what `match_views` gives on one: on simulated scenes where
 //! several searches run, with their true masks and with the segmentation.
 
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use vesselnav_core::config::{PIPELINE_HEIGHT as H, PIPELINE_WIDTH as W};
 use vesselnav_core::geometry::BiplaneGeometry;
 use vesselnav_core::image::{Image, Mask};
 use vesselnav_core::matching::{
-    finish_searches_in, first_search_in, match_views, start_search_in, Fork, Join, MatchParams,
-    MatchScratch, MatchStats, MatchWorkspace, Matches, SearchChoice, SearchPlan,
+    finish_searches_in, first_search_in, match_views, start_search_in, start_search_until_in, Fork,
+    Join, MatchError, MatchParams, MatchScratch, MatchStats, MatchWorkspace, Matches, SearchChoice,
+    SearchPlan,
 };
 use vesselnav_core::paths::PathSet;
 use vesselnav_drivers::heap::boxed_zeroed;
@@ -184,6 +185,30 @@ fn stepwise(
             fork(threads, &mut helper.scratch),
         )
         .expect("search");
+    }
+    // A search whose caller stops it stops; one not stopped finds what the others found.
+    if n > 0 {
+        let mut tree = boxed_zeroed::<Matches>();
+        for stop in [true, false] {
+            let r = start_search_until_in(
+                a,
+                b,
+                g,
+                params,
+                &plan,
+                0,
+                &mut ws.scratch,
+                &mut ws.buffers,
+                &mut tree,
+                &AtomicBool::new(stop),
+            );
+            if stop {
+                assert!(matches!(r, Err(MatchError::Stopped)), "{r:?}");
+            } else {
+                assert_eq!(r.expect("search"), stats[0]);
+                assert!(matches_bytes(&tree) == matches_bytes(&trees[0]));
+            }
+        }
     }
     let mut choice = SearchChoice::new(&plan, &out);
     for k in 0..n {

@@ -18,6 +18,7 @@ use super::{align, prepare, FirstRound, MatchError, MatchParams, MatchStats, Mat
 use crate::config::MAX_SEED_HYPOTHESES;
 use crate::flag::Flag;
 use crate::paths::PathSet;
+use core::sync::atomic::Ordering;
 
 /// No path, in [`MatchScratch::unique_a`].
 pub(super) const NO_PATH: u16 = u16::MAX;
@@ -196,6 +197,34 @@ impl Search<'_> {
             }
         }
         self.rounds(seed, Pass::Grow, ws, out, stats)?;
+        self.overlaps(ws, out, stats)
+    }
+
+    /// The first round of [`Self::run`] without a start (the first search); returns whether
+    /// the growing rounds ended with it. [`Self::run_on`] does the rest.
+    pub fn run_first_round(
+        &self,
+        ws: &mut Ws<'_>,
+        out: &mut Matches,
+        stats: &mut MatchStats,
+    ) -> Result<bool, MatchError> {
+        out.clear();
+        self.reset(ws, stats);
+        self.rounds_in(None, Pass::Grow, 0..1, ws, out, stats)
+    }
+
+    /// The rest of [`Self::run`] after [`Self::run_first_round`] (`ended`: what it returned),
+    /// on the same scratch, tree and statistics.
+    pub fn run_on(
+        &self,
+        ended: bool,
+        ws: &mut Ws<'_>,
+        out: &mut Matches,
+        stats: &mut MatchStats,
+    ) -> Result<(), MatchError> {
+        if !ended {
+            self.rounds_in(None, Pass::Grow, 1..self.params.max_rounds, ws, out, stats)?;
+        }
         self.overlaps(ws, out, stats)
     }
 
@@ -488,10 +517,29 @@ impl Search<'_> {
         out: &mut Matches,
         stats: &mut MatchStats,
     ) -> Result<(), MatchError> {
+        self.rounds_in(seed, pass, 0..self.params.max_rounds, ws, out, stats)
+            .map(|_| ())
+    }
+
+    /// Rounds `range` of [`Self::rounds`] (which is all of them): the same state carries from
+    /// one round to the next. Returns whether they ended before the range did (nothing more
+    /// to accept). [`MatchError::Stopped`] where `ws.stop` is set when a round starts.
+    fn rounds_in(
+        &self,
+        seed: Option<(u16, u16)>,
+        pass: Pass,
+        range: core::ops::Range<usize>,
+        ws: &mut Ws<'_>,
+        out: &mut Matches,
+        stats: &mut MatchStats,
+    ) -> Result<bool, MatchError> {
         let (a, params) = (self.a, self.params);
         let (na, nb) = (a.num_paths(), self.b.num_paths());
         let overlap = matches!(pass, Pass::ShareA | Pass::ShareB);
-        for round in 0..params.max_rounds {
+        for round in range {
+            if ws.stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+                return Err(MatchError::Stopped);
+            }
             stats.rounds += 1;
             // Every point of the shared view stays on offer: superposed vessels share it. The
             // claims freed here are those of the last round's pairs, whose paths are marked
@@ -543,7 +591,7 @@ impl Search<'_> {
                     if !ws.s.pair_valid[i][j].get()
                         || !align::commit_pair(&ctx, i, j, cost, false, ws, out, stats)?
                     {
-                        return Ok(());
+                        return Ok(true);
                     }
                     ws.s.dirty_a[i] = Flag::YES;
                     ws.s.dirty_b[j] = Flag::YES;
@@ -611,10 +659,10 @@ impl Search<'_> {
                     }
                 }
             } else if rejected == 0 {
-                break;
+                return Ok(true);
             }
         }
-        Ok(())
+        Ok(false)
     }
 }
 

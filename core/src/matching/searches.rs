@@ -15,6 +15,12 @@
 //! A caller that runs the starts speculatively (before knowing whether the choice wants them)
 //! replays step 2 in the plan's order with the trees it has, and gets the same kept tree: which
 //! starts are wanted depends only on the trees kept before them.
+//!
+//! Step 1 is itself two steps, [`first_round_in`] and [`rest_of_first_search_in`] (then
+//! [`SearchPlan::conclude`]): after the first round the plan holds the first round's
+//! alignments and the starts listed so far, so their searches can run on another core while
+//! the first search finishes, each stopped ([`start_search_until_in`]) once the first tree
+//! turns out to hold its start.
 
 use super::{
     align, finish_stats, prepare, search, Correspondence, FirstRound, Fork, MatchBuffers,
@@ -23,6 +29,7 @@ use super::{
 use crate::config::{MAX_PATHS, MAX_PATH_POINTS, MAX_SEED_HYPOTHESES};
 use crate::geometry::BiplaneGeometry;
 use crate::paths::PathSet;
+use core::sync::atomic::AtomicBool;
 
 /// Most starts a plan holds after the first search: the other first pair and the seed
 /// hypotheses.
@@ -185,6 +192,7 @@ fn prepare_in(
         tmp,
         first_round: FirstRound::Ignore,
         fork: None,
+        stop: None,
     };
     stats.anchors = prepare::anchors(a, b, epi, params, ws);
     stats
@@ -266,33 +274,214 @@ pub(super) fn first_search(
     tmp: &mut Tmp,
     plan: &mut SearchPlan,
     out: &mut Matches,
-    fork: Option<Fork<'_>>,
+    mut fork: Option<Fork<'_>>,
 ) -> Result<(), MatchError> {
+    let begun = first_round(a, b, epi, params, scratch, tmp, plan, out, fork.as_mut())?;
+    let first = rest_of_first_search(a, b, epi, params, plan, begun, scratch, tmp, out, fork)?;
+    plan.conclude(first);
+    Ok(())
+}
+
+/// Where the first search stands after its first round ([`first_round_in`]), for
+/// [`rest_of_first_search_in`].
+#[derive(Debug, Clone, Copy)]
+pub struct FirstRoundDone {
+    stats: MatchStats,
+    ended: bool,
+    /// The further starts listed so far (all of them after the rest of the search).
+    starts: [[u16; 2]; MAX_FURTHER_STARTS],
+    n: usize,
+}
+
+impl FirstRoundDone {
+    /// The further starts listed so far (of A, of B): after [`first_round_in`] those its round
+    /// listed, after [`rest_of_first_search_in`] all of them, in the plan's order.
+    pub fn starts(&self) -> &[[u16; 2]] {
+        &self.starts[..self.n]
+    }
+}
+
+/// The further starts as `scratch` lists them: the other first pair when no pair was a
+/// confident seed, then the seed hypotheses.
+fn listed_starts(
+    scratch: &MatchScratch,
+    params: &MatchParams,
+) -> ([[u16; 2]; MAX_FURTHER_STARTS], usize) {
+    let mut starts = [[0u16; 2]; MAX_FURTHER_STARTS];
+    let mut n = 0;
+    if scratch.alt_start != [NO_PATH; 2] {
+        starts[0] = scratch.alt_start;
+        n = 1;
+    }
+    for h in 0..(scratch.seed_count as usize).min(params.seed_hypotheses) {
+        starts[n] = scratch.seed_pairs[h];
+        n += 1;
+    }
+    (starts, n)
+}
+
+/// The checks, the preparation and the first round of the first search of the pair (into
+/// `out`, cleared first); writes into `plan` the first round's alignments and the further
+/// starts known after it ([`SearchPlan::len`]; the seed hypotheses are all known then, the
+/// other first pair only where the first round chose the first pair). Further searches of
+/// these starts may run ([`start_search_in`], [`start_search_until_in`]) while
+/// [`rest_of_first_search_in`] finishes the first search, and give what they give after it.
+/// `buffers` is scratch.
+///
+/// # Errors
+/// As [`super::match_views`].
+#[allow(clippy::too_many_arguments)]
+pub fn first_round_in(
+    a: &PathSet,
+    b: &PathSet,
+    geom: &BiplaneGeometry,
+    params: &MatchParams,
+    scratch: &mut MatchScratch,
+    buffers: &mut MatchBuffers,
+    plan: &mut SearchPlan,
+    out: &mut Matches,
+    mut fork: Option<Fork<'_>>,
+) -> Result<FirstRoundDone, MatchError> {
+    out.clear();
+    let epi = epipolar(a, b, geom, params)?;
+    first_round(
+        a,
+        b,
+        &epi,
+        params,
+        scratch,
+        &mut buffers.tmp,
+        plan,
+        out,
+        fork.as_mut(),
+    )
+}
+
+/// The rest of the first search after [`first_round_in`] (`begun`: what it returned), on the
+/// same scratch and tree; then [`SearchPlan::conclude`] with what it returns. `buffers` is
+/// scratch.
+///
+/// # Errors
+/// As [`super::match_views`].
+#[allow(clippy::too_many_arguments)]
+pub fn rest_of_first_search_in(
+    a: &PathSet,
+    b: &PathSet,
+    geom: &BiplaneGeometry,
+    params: &MatchParams,
+    plan: &SearchPlan,
+    begun: FirstRoundDone,
+    scratch: &mut MatchScratch,
+    buffers: &mut MatchBuffers,
+    out: &mut Matches,
+    fork: Option<Fork<'_>>,
+) -> Result<FirstRoundDone, MatchError> {
+    let epi = epipolar(a, b, geom, params)?;
+    rest_of_first_search(
+        a,
+        b,
+        &epi,
+        params,
+        plan,
+        begun,
+        scratch,
+        &mut buffers.tmp,
+        out,
+        fork,
+    )
+}
+
+/// A fork borrowed again for one step.
+fn again<'s>(fork: Option<&'s mut Fork<'_>>) -> Option<Fork<'s>> {
+    fork.map(|f| Fork {
+        join: f.join,
+        scratch: &mut *f.scratch,
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn first_round(
+    a: &PathSet,
+    b: &PathSet,
+    epi: &prepare::Epipolar,
+    params: &MatchParams,
+    scratch: &mut MatchScratch,
+    tmp: &mut Tmp,
+    plan: &mut SearchPlan,
+    out: &mut Matches,
+    fork: Option<&mut Fork<'_>>,
+) -> Result<FirstRoundDone, MatchError> {
     plan.n = 0;
     let base = prepare_in(a, b, epi, params, scratch, tmp);
     let ws = &mut Ws {
         s: scratch,
         tmp,
         first_round: FirstRound::Record(&mut plan.first_round),
-        fork,
+        fork: again(fork),
+        stop: None,
     };
-    // The first search grows from the confident seeds (or one first pair); it also lists the
-    // cheapest long pairs, each of which then seeds a search of its own.
-    let mut first = base;
-    searcher(a, b, epi, params).run(None, ws, out, &mut first)?;
+    // The first search grows from the confident seeds (or one first pair); its first round
+    // also lists the cheapest long pairs, each of which then seeds a search of its own.
+    let mut stats = base;
+    let ended = searcher(a, b, epi, params).run_first_round(ws, out, &mut stats)?;
     plan.base = base;
-    plan.first = first;
-    // Further starts: the other first pair when no pair was a confident seed, then the seed
-    // hypotheses.
-    if scratch.alt_start != [NO_PATH; 2] {
-        plan.starts[0] = scratch.alt_start;
-        plan.n = 1;
+    let (starts, n) = listed_starts(scratch, params);
+    (plan.starts, plan.n) = (starts, n);
+    Ok(FirstRoundDone {
+        stats,
+        ended,
+        starts,
+        n,
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn rest_of_first_search(
+    a: &PathSet,
+    b: &PathSet,
+    epi: &prepare::Epipolar,
+    params: &MatchParams,
+    plan: &SearchPlan,
+    begun: FirstRoundDone,
+    scratch: &mut MatchScratch,
+    tmp: &mut Tmp,
+    out: &mut Matches,
+    fork: Option<Fork<'_>>,
+) -> Result<FirstRoundDone, MatchError> {
+    // The later rounds read the first round's alignments where the tree's claims leave them
+    // (the overlap passes), as the recording search does.
+    let ws = &mut Ws {
+        s: scratch,
+        tmp,
+        first_round: FirstRound::Reuse(&plan.first_round),
+        fork,
+        stop: None,
+    };
+    let mut stats = begun.stats;
+    searcher(a, b, epi, params).run_on(begun.ended, ws, out, &mut stats)?;
+    let (starts, n) = listed_starts(scratch, params);
+    Ok(FirstRoundDone {
+        stats,
+        ended: true,
+        starts,
+        n,
+    })
+}
+
+impl SearchPlan {
+    /// Completes the plan with what [`rest_of_first_search_in`] returned: the first search's
+    /// statistics and every further start (the other first pair may have come after the
+    /// first round).
+    pub fn conclude(&mut self, first: FirstRoundDone) {
+        self.first = first.stats;
+        self.starts = first.starts;
+        self.n = first.n;
     }
-    for h in 0..(scratch.seed_count as usize).min(params.seed_hypotheses) {
-        plan.starts[plan.n] = scratch.seed_pairs[h];
-        plan.n += 1;
+
+    /// The pair of paths (of A, of B) that start `k` grows from.
+    pub fn start(&self, k: usize) -> [u16; 2] {
+        self.starts[k]
     }
-    Ok(())
 }
 
 /// The search from start `k` of `plan` into `out` (cleared first), in a `scratch` prepared for
@@ -329,6 +518,37 @@ pub fn start_search_in(
     )
 }
 
+/// [`start_search_in`] that stops at the start of a round where `stop` is set
+/// ([`MatchError::Stopped`]; `out` then holds nothing useful): for a search run before the
+/// caller knows whether it is wanted. Where it does not stop, the same as
+/// [`start_search_in`].
+///
+/// # Errors
+/// As [`super::match_views`], and [`MatchError::Stopped`].
+#[allow(clippy::too_many_arguments)]
+pub fn start_search_until_in(
+    a: &PathSet,
+    b: &PathSet,
+    geom: &BiplaneGeometry,
+    params: &MatchParams,
+    plan: &SearchPlan,
+    k: usize,
+    scratch: &mut MatchScratch,
+    buffers: &mut MatchBuffers,
+    out: &mut Matches,
+    stop: &AtomicBool,
+) -> Result<MatchStats, MatchError> {
+    let epi = epipolar(a, b, geom, params)?;
+    let ws = &mut Ws {
+        s: scratch,
+        tmp: &mut buffers.tmp,
+        first_round: FirstRound::Reuse(&plan.first_round),
+        fork: None,
+        stop: Some(stop),
+    };
+    start_search_ws(a, b, &epi, params, plan, k, ws, out)
+}
+
 #[allow(clippy::too_many_arguments)]
 pub(super) fn start_search(
     a: &PathSet,
@@ -347,7 +567,22 @@ pub(super) fn start_search(
         tmp,
         first_round: FirstRound::Reuse(&plan.first_round),
         fork,
+        stop: None,
     };
+    start_search_ws(a, b, epi, params, plan, k, ws, out)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn start_search_ws(
+    a: &PathSet,
+    b: &PathSet,
+    epi: &prepare::Epipolar,
+    params: &MatchParams,
+    plan: &SearchPlan,
+    k: usize,
+    ws: &mut Ws<'_>,
+    out: &mut Matches,
+) -> Result<MatchStats, MatchError> {
     let [si, sj] = plan.starts[k];
     let mut stats = plan.base;
     searcher(a, b, epi, params).run(Some((si, sj)), ws, out, &mut stats)?;
@@ -411,6 +646,7 @@ pub(super) fn finish_searches(
         tmp,
         first_round: FirstRound::Reuse(&plan.first_round),
         fork,
+        stop: None,
     };
     let mut stats = choice.stats;
     stats.pair_evaluations = choice.evaluations;
