@@ -85,41 +85,10 @@ fn align_marked(
     n: usize,
     ws: &mut Ws<'_>,
 ) {
-    let MatchScratch {
-        view_a,
-        view_b,
-        align,
-        anchor_of_a,
-        pair_align,
-        pair_cache,
-        pair_valid,
-        pair_deferred,
-        pair_cost,
-        pair_cov_a,
-        pair_cov_b,
-        pair_matched,
-        ..
-    } = &mut *ws.s;
-    let views = Views {
-        view_a,
-        view_b,
-        anchor_of_a,
-        marks: pair_align,
-        na,
-        nb,
-    };
-    let mut mine = Slots {
-        cache: pair_cache,
-        valid: pair_valid,
-        deferred: pair_deferred,
-        cost: pair_cost,
-        cov_a: pair_cov_a,
-        cov_b: pair_cov_b,
-        matched: pair_matched,
-    };
+    let (views, mut mine, align) = split(ws.s, na, nb);
     match ws.fork.as_mut() {
         Some(fork) if n >= super::MIN_FORK_ALIGNMENTS => {
-            let (mut theirs, helper_align) = Slots::with_align(&mut *fork.scratch);
+            let (_, mut theirs, helper_align) = split(fork.scratch, na, nb);
             fork.join.join(
                 &mut || views.align_side(Some(0), params, margin, share, align, &mut mine),
                 &mut || views.align_side(Some(1), params, margin, share, helper_align, &mut theirs),
@@ -138,9 +107,51 @@ fn align_marked(
         }
         _ => views.align_side(None, params, margin, share, align, &mut mine),
     }
-    for row in pair_align[..na].iter_mut() {
+    for row in ws.s.pair_align[..na].iter_mut() {
         row[..nb].fill(Flag::NO);
     }
+}
+
+/// A scratch seen as what a round's alignments read (`na` × `nb` pairs), the arrays they
+/// write and the alignment scratch they work in.
+fn split<'a>(
+    s: &'a mut MatchScratch,
+    na: usize,
+    nb: usize,
+) -> (Views<'a>, Slots<'a>, &'a mut align::AlignScratch) {
+    let MatchScratch {
+        view_a,
+        view_b,
+        align,
+        anchor_of_a,
+        pair_align,
+        pair_cache,
+        pair_valid,
+        pair_deferred,
+        pair_cost,
+        pair_cov_a,
+        pair_cov_b,
+        pair_matched,
+        ..
+    } = s;
+    let views = Views {
+        view_a,
+        view_b,
+        anchor_of_a,
+        marks: pair_align,
+        na,
+        nb,
+    };
+    let slots = Slots {
+        cache: pair_cache,
+        valid: pair_valid,
+        deferred: pair_deferred,
+        cost: pair_cost,
+        cov_a: pair_cov_a,
+        cov_b: pair_cov_b,
+        matched: pair_matched,
+    };
+    (views, slots, align)
 }
 
 /// What the alignments of a round read: the prepared views, the anchors and the marked pairs.
@@ -306,31 +317,6 @@ impl<'a> Slots<'a> {
             cov_b: &mut s.pair_cov_b,
             matched: &mut s.pair_matched,
         }
-    }
-
-    /// The arrays of `s` and its alignment scratch.
-    fn with_align(s: &'a mut MatchScratch) -> (Self, &'a mut align::AlignScratch) {
-        let MatchScratch {
-            align,
-            pair_cache,
-            pair_valid,
-            pair_deferred,
-            pair_cost,
-            pair_cov_a,
-            pair_cov_b,
-            pair_matched,
-            ..
-        } = s;
-        let slots = Self {
-            cache: pair_cache,
-            valid: pair_valid,
-            deferred: pair_deferred,
-            cost: pair_cost,
-            cov_a: pair_cov_a,
-            cov_b: pair_cov_b,
-            matched: pair_matched,
-        };
-        (slots, align)
     }
 
     fn store(&mut self, i: usize, j: usize, e: &PairEval) {
