@@ -22,14 +22,19 @@ use vesselnav_tests::cases::{case, frames, geometry, masks};
 
 /// Scenes in which the first search lists further starts (2-4 searches each), and in most of
 /// them (with the true masks or the segmentation) a later search's tree is kept; in coronary 33
-/// (segmentation) the choice wants a start only after a later tree is kept.
-const SCENES: [(Kind, u64); 8] = [
+/// (segmentation) the choice wants a start only after a later tree is kept. In coronary 23
+/// (true masks) and thin 21 (segmentation) the orphan round adds pairs to a kept tree that is
+/// not the last one searched, and gives another tree where it compares them with the last
+/// search's 3D points instead of the kept tree's (`finish_searches_in`'s `points_current`).
+const SCENES: [(Kind, u64); 10] = [
     (Kind::Coronary, 2),
     (Kind::Coronary, 4),
     (Kind::Coronary, 16),
+    (Kind::Coronary, 23),
     (Kind::Coronary, 28),
     (Kind::Coronary, 33),
     (Kind::Thin, 2),
+    (Kind::Thin, 21),
     (Kind::Thin, 42),
     (Kind::Phantom, 23),
 ];
