@@ -787,8 +787,9 @@ pub struct Fork<'a> {
     pub scratch: &'a mut MatchScratch,
 }
 
-/// Fewest alignments a round splits between two cores ([`Fork`]); below it the hand-over
-/// costs more than half of them.
+/// Fewest alignments a round splits between two cores ([`Fork`]); a round with fewer aligns
+/// them all on its own core. (Not tuned: at 4 each core gets at least two; an alignment takes
+/// 5-9 µs on the host.)
 pub const MIN_FORK_ALIGNMENTS: usize = 4;
 
 /// Every pair's alignment, as the first round of a search leaves it in
