@@ -15,7 +15,7 @@ use crate::net::NetSegmenter;
 use crate::two_core_matching::TwoCoreMatching;
 use nalgebra::Matrix3;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::Instant;
 use vesselnav_core::clock::Clock;
 use vesselnav_core::config::{PIPELINE_HEIGHT, PIPELINE_WIDTH};
@@ -232,22 +232,11 @@ impl HostReconstructor {
         };
         let (ra, rb) = match self.pool.as_ref().filter(|_| self.parallel) {
             Some(pool) => {
-                // Thread i takes view i; the locks are never contended (one taker each).
-                let slots = [
-                    Mutex::new((View::A, va, na, None)),
-                    Mutex::new((View::B, vb, nb, None)),
-                ];
-                pool.pool.broadcast(|ctx| {
-                    let mut slot = slots[ctx.index()].lock().unwrap_or_else(|e| e.into_inner());
-                    let (view, ws, net, out) = &mut *slot;
-                    *out = Some(one(*view, ws, net.as_deref_mut()));
-                });
-                let [a, b] = slots.map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner()).3);
-                // broadcast runs on every thread of the pool before it returns.
-                (
-                    a.expect("view A ran on its thread"),
-                    b.expect("view B ran on its thread"),
-                )
+                // One view on each of the pool's two threads: `join` inside the pool runs A on
+                // the thread that takes the call and hands B to the other, which takes it at
+                // once (it idles), without touching the heap (a `broadcast` allocates its jobs).
+                pool.pool
+                    .install(|| rayon::join(|| one(View::A, va, na), || one(View::B, vb, nb)))
             }
             None => {
                 let ra = one(View::A, va, na);

@@ -23,6 +23,7 @@
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 thread_local! {
     // `const` initialisers without destructors: reading them never allocates, which matters
@@ -44,7 +45,16 @@ pub struct Allocations {
 /// The system allocator, counting the operations of threads inside [`count_allocations`].
 pub struct CountingAllocator;
 
+// Counting of every thread's operations ([`count_allocations_all_threads`]).
+static ALL_ACTIVE: AtomicBool = AtomicBool::new(false);
+static ALL_OPS: AtomicU64 = AtomicU64::new(0);
+static ALL_BYTES: AtomicU64 = AtomicU64::new(0);
+
 fn note(bytes: usize) {
+    if ALL_ACTIVE.load(Ordering::Relaxed) {
+        ALL_OPS.fetch_add(1, Ordering::Relaxed);
+        ALL_BYTES.fetch_add(bytes as u64, Ordering::Relaxed);
+    }
     // `try_with`: thread-locals may already be gone while a thread shuts down.
     let _ = ACTIVE.try_with(|active| {
         if active.get() {
@@ -110,4 +120,21 @@ pub fn assert_no_alloc<R>(what: &str, f: impl FnOnce() -> R) -> R {
         seen.bytes
     );
     r
+}
+
+/// Runs `f` and returns its result with the heap operations that every thread of the process
+/// made meanwhile: for calls that hand work to other threads (a thread pool). Only meaningful
+/// in a test binary whose other threads are idle meanwhile (one test in the binary, nothing
+/// printed inside `f`).
+pub fn count_allocations_all_threads<R>(f: impl FnOnce() -> R) -> (R, Allocations) {
+    ALL_OPS.store(0, Ordering::SeqCst);
+    ALL_BYTES.store(0, Ordering::SeqCst);
+    ALL_ACTIVE.store(true, Ordering::SeqCst);
+    let r = std::hint::black_box(f());
+    ALL_ACTIVE.store(false, Ordering::SeqCst);
+    let seen = Allocations {
+        ops: ALL_OPS.load(Ordering::SeqCst),
+        bytes: ALL_BYTES.load(Ordering::SeqCst),
+    };
+    (r, seen)
 }
