@@ -62,8 +62,9 @@ pub(super) fn evaluate_dirty(
                     a_range: [u32::from(c.a[0]), u32::from(c.a[1])],
                     b_range: [u32::from(c.b[0]), u32::from(c.b[1])],
                 });
-            let e = PairEval::of(best, i, j, params, share, ws.s);
-            Slots::of(ws.s).store(i, j, &e);
+            let (views, mut slots, _) = split(ws.s, na, nb);
+            let e = views.score(best, i, j, params, share);
+            slots.store(i, j, &e);
         }
     }
     stats.pair_evaluations += n_align as u32;
@@ -189,18 +190,61 @@ impl Views<'_> {
                 }
                 let best =
                     align::best_alignment_in(i, j, params, margin, self.view_a, self.view_b, align);
-                let e = PairEval::scored(
-                    best,
-                    i,
-                    j,
-                    params,
-                    share,
-                    self.view_a,
-                    self.view_b,
-                    self.anchor_of_a,
-                );
+                let e = self.score(best, i, j, params, share);
                 slots.store(i, j, &e);
             }
+        }
+    }
+
+    /// The evaluation of pair `(i, j)` from its alignment `best` (`None`: nothing aligns).
+    fn score(
+        &self,
+        best: Option<align::Alignment>,
+        i: usize,
+        j: usize,
+        params: &MatchParams,
+        share: Share,
+    ) -> PairEval {
+        let Some(r) = best else {
+            return PairEval {
+                cache: PairCache::EMPTY,
+                scored: None,
+            };
+        };
+        let cache = PairCache {
+            a: [r.a_range[0] as u16, r.a_range[1] as u16],
+            b: [r.b_range[0] as u16, r.b_range[1] as u16],
+            matched: r.matched as u16,
+            span: r.span as u16,
+            reversed: Flag::from(r.reversed),
+            present: Flag::YES,
+        };
+        let anchors = consistent_anchors(self.anchor_of_a, i, j, r.reversed);
+        // A partial share of A's points (less than `seed_min_coverage` of its B path) is
+        // provisional: its A path is explained already and the rest of its B path must be by a
+        // continuation (`Search::drop_unfinished_shares`), so it is scored by its B coverage
+        // alone.
+        let coverage = match share {
+            Share::A if r.cov_b < params.seed_min_coverage => r.cov_b,
+            Share::B => r.cov_a,
+            _ => 0.5 * (r.cov_a + r.cov_b),
+        };
+        let width_weight = match share {
+            Share::None => params.width_weight,
+            Share::A | Share::B => params.share_width_weight,
+        };
+        let cost = 1.0 - coverage - params.anchor_bonus * anchors as f32
+            + width_weight * width_mismatch(self.view_a, self.view_b, r.a_range, r.b_range);
+        let ok = r.matched >= params.min_match_points
+            && (share != Share::None || r.cov_a.max(r.cov_b) >= params.min_coverage);
+        PairEval {
+            cache,
+            scored: ok.then_some(Scored {
+                cost,
+                cov_a: r.cov_a,
+                cov_b: r.cov_b,
+                matched: r.matched as u16,
+            }),
         }
     }
 }
@@ -219,82 +263,6 @@ struct Scored {
     matched: u16,
 }
 
-impl PairEval {
-    fn of(
-        best: Option<align::Alignment>,
-        i: usize,
-        j: usize,
-        params: &MatchParams,
-        share: Share,
-        s: &MatchScratch,
-    ) -> Self {
-        Self::scored(
-            best,
-            i,
-            j,
-            params,
-            share,
-            &s.view_a,
-            &s.view_b,
-            &s.anchor_of_a,
-        )
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn scored(
-        best: Option<align::Alignment>,
-        i: usize,
-        j: usize,
-        params: &MatchParams,
-        share: Share,
-        view_a: &prepare::ViewData,
-        view_b: &prepare::ViewData,
-        anchor_of_a: &[[u16; 2]; MAX_PATHS],
-    ) -> Self {
-        let Some(r) = best else {
-            return Self {
-                cache: PairCache::EMPTY,
-                scored: None,
-            };
-        };
-        let cache = PairCache {
-            a: [r.a_range[0] as u16, r.a_range[1] as u16],
-            b: [r.b_range[0] as u16, r.b_range[1] as u16],
-            matched: r.matched as u16,
-            span: r.span as u16,
-            reversed: Flag::from(r.reversed),
-            present: Flag::YES,
-        };
-        let anchors = consistent_anchors(anchor_of_a, i, j, r.reversed);
-        // A partial share of A's points (less than `seed_min_coverage` of its B path) is
-        // provisional: its A path is explained already and the rest of its B path must be by a
-        // continuation (`Search::drop_unfinished_shares`), so it is scored by its B coverage
-        // alone.
-        let coverage = match share {
-            Share::A if r.cov_b < params.seed_min_coverage => r.cov_b,
-            Share::B => r.cov_a,
-            _ => 0.5 * (r.cov_a + r.cov_b),
-        };
-        let width_weight = match share {
-            Share::None => params.width_weight,
-            Share::A | Share::B => params.share_width_weight,
-        };
-        let cost = 1.0 - coverage - params.anchor_bonus * anchors as f32
-            + width_weight * width_mismatch(view_a, view_b, r.a_range, r.b_range);
-        let ok = r.matched >= params.min_match_points
-            && (share != Share::None || r.cov_a.max(r.cov_b) >= params.min_coverage);
-        Self {
-            cache,
-            scored: ok.then_some(Scored {
-                cost,
-                cov_a: r.cov_a,
-                cov_b: r.cov_b,
-                matched: r.matched as u16,
-            }),
-        }
-    }
-}
-
 /// The per-pair arrays a round's evaluation writes (of one scratch).
 struct Slots<'a> {
     cache: &'a mut [[PairCache; MAX_PATHS]; MAX_PATHS],
@@ -306,19 +274,7 @@ struct Slots<'a> {
     matched: &'a mut [[u16; MAX_PATHS]; MAX_PATHS],
 }
 
-impl<'a> Slots<'a> {
-    fn of(s: &'a mut MatchScratch) -> Self {
-        Self {
-            cache: &mut s.pair_cache,
-            valid: &mut s.pair_valid,
-            deferred: &mut s.pair_deferred,
-            cost: &mut s.pair_cost,
-            cov_a: &mut s.pair_cov_a,
-            cov_b: &mut s.pair_cov_b,
-            matched: &mut s.pair_matched,
-        }
-    }
-
+impl Slots<'_> {
     fn store(&mut self, i: usize, j: usize, e: &PairEval) {
         self.cache[i][j] = e.cache;
         self.valid[i][j] = Flag::from(e.scored.is_some());
