@@ -151,8 +151,6 @@ impl TwoCoreMatching {
             // finishes the first search; then by both threads, those the first tree does not
             // hold. A search of a start the first tree holds stops at its next round.
             let early = plan.len();
-            let early_starts: [[u16; 2]; MAX_FURTHER_STARTS] =
-                core::array::from_fn(|k| if k < early { plan.start(k) } else { [0; 2] });
             let plan_now = &*plan;
             let next = AtomicUsize::new(0);
             let unwanted: [AtomicBool; MAX_FURTHER_STARTS] =
@@ -233,10 +231,10 @@ impl TwoCoreMatching {
             used = count;
             // The trees found belong to the final plan's starts of the same pairs (the other
             // first pair may have come after the first round, before the seed hypotheses).
+            let finals = first.starts();
             for (side, list) in searched.iter().enumerate() {
                 for (i, &k) in list[..count[side]].iter().enumerate() {
-                    let pair = early_starts[k];
-                    let finals = first.starts();
+                    let pair = begun.starts()[k];
                     if let Some(f) =
                         (0..finals.len()).find(|&f| finals[f] == pair && slot[f].is_none())
                     {

@@ -86,6 +86,15 @@ impl SearchPlan {
             row.fill(PairCache::EMPTY);
         }
     }
+
+    /// Completes the plan with what [`rest_of_first_search_in`] returned: the first search's
+    /// statistics and every further start (the other first pair may have come after the
+    /// first round).
+    pub fn conclude(&mut self, first: FirstRoundDone) {
+        self.first = first.stats;
+        self.starts = first.starts;
+        self.n = first.n;
+    }
 }
 
 /// The choice among a pair's searches: the first one is kept until a later one beats the kept
@@ -466,22 +475,6 @@ fn rest_of_first_search(
         starts,
         n,
     })
-}
-
-impl SearchPlan {
-    /// Completes the plan with what [`rest_of_first_search_in`] returned: the first search's
-    /// statistics and every further start (the other first pair may have come after the
-    /// first round).
-    pub fn conclude(&mut self, first: FirstRoundDone) {
-        self.first = first.stats;
-        self.starts = first.starts;
-        self.n = first.n;
-    }
-
-    /// The pair of paths (of A, of B) that start `k` grows from.
-    pub fn start(&self, k: usize) -> [u16; 2] {
-        self.starts[k]
-    }
 }
 
 /// The search from start `k` of `plan` into `out` (cleared first), in a `scratch` prepared for
