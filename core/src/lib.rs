@@ -14,6 +14,7 @@
 //! - [`guided`]: box means, local minima and the guided filter.
 //! - [`enhance`]: inversion and de-hazing (dark channel, guided transmission).
 //! - [`vesselness`]: multiscale Hessian (Frangi) vesselness.
+//! - [`isa`]: the instruction set the vesselness filter runs with (AVX2 where the CPU has it).
 //! - [`segment`]: the [`segment::Segmenter`] trait and the vesselness segmenter.
 //! - [`segment_edges`]: widening of a vesselness mask to the vessels' edges at half maximum.
 //! - [`geometry`]: the calibration contract's camera model (K, R, t), projection and rays.
@@ -59,6 +60,7 @@ pub mod geometry;
 pub mod graph;
 pub mod guided;
 pub mod image;
+pub mod isa;
 pub mod matching;
 pub mod noise_map;
 pub mod paths;

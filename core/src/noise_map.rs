@@ -41,6 +41,7 @@ pub struct GainScratch<'a, const W: usize, const H: usize> {
 /// from a `(2·radius+1)²` window and at most `max_gain`; pixels `excluded` neither count in the
 /// medians nor in the local means (they take the median level). A view without noise (all `|d|`
 /// zero), a `radius` of 0 or a `max_gain` of 1 give 1 everywhere.
+#[inline(always)]
 pub fn inverse_gain_squared<const W: usize, const H: usize>(
     input: &ImageF32<W, H>,
     excluded: Option<&Mask<W, H>>,

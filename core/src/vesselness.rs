@@ -15,9 +15,15 @@
 //! Scales come from the expected vessel widths: a bar of width `w` answers most strongly at
 //! `σ = w / (2√3)`; [`FrangiParams`] spaces the scales geometrically between the narrowest
 //! and widest expected vessel.
+//!
+//! On x86-64 CPUs with AVX2 the filter runs compiled for them, with the same bits
+//! ([`crate::isa`]).
 
 use crate::config::{MAX_C_SAMPLES, MAX_GAUSSIAN_RADIUS, MAX_VESSELNESS_SCALES};
 use crate::image::{ImageF32, Mask};
+#[cfg(target_arch = "x86_64")]
+use crate::isa::Avx2;
+use crate::isa::Isa;
 use crate::noise_map::{inverse_gain_squared, GainScratch};
 use core::fmt;
 
@@ -264,6 +270,7 @@ fn reflect(i: isize, n: usize) -> usize {
 
 /// Separable Gaussian smoothing of `src` into `out` (reflected borders), `radius ≤
 /// MAX_GAUSSIAN_RADIUS` and `< min(W, H)` (checked by the caller).
+#[inline(always)]
 pub(crate) fn gaussian<const W: usize, const H: usize>(
     src: &ImageF32<W, H>,
     sigma: f32,
@@ -352,6 +359,7 @@ pub(crate) fn gaussian<const W: usize, const H: usize>(
 /// from the rows two and one above (`rmm`, `rm`) and below (`rp`, `rpp`), border columns
 /// replicated. `wide`: 5-point second differences. Interior columns run as slice arithmetic.
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn second_derivatives<const W: usize>(
     rmm: &[f32; W],
     rm: &[f32; W],
@@ -421,6 +429,21 @@ fn second_derivatives<const W: usize>(
     }
 }
 
+/// The larger of two responses (finite, at least +0), written for each target: `f32::max` on
+/// x86-64, where the select below becomes a masked store into the maximum (slow on some CPUs,
+/// microcoded on AMD's), the select elsewhere (the Cortex-M4F has no `max` instruction). The
+/// same value either way.
+#[inline(always)]
+fn larger_response(a: f32, b: f32) -> f32 {
+    if cfg!(target_arch = "x86_64") {
+        a.max(b)
+    } else if b > a {
+        b
+    } else {
+        a
+    }
+}
+
 /// Eigenvalues `(λ1, λ2)`, `|λ1| ≤ |λ2|`, of the symmetric matrix `[[a, b], [b, c]]`.
 #[inline]
 fn eigen_sorted(a: f32, b: f32, c: f32) -> (f32, f32) {
@@ -448,7 +471,54 @@ pub fn frangi<const W: usize, const H: usize>(
 
 /// [`frangi`], with the pixels of `excluded` (when given) left out of the relative `c`'s
 /// samples and of [`FrangiStats::peak_plain`] (their response is still written).
+/// Runs with AVX2 where the CPU has it, with the same bits ([`crate::isa`]).
 pub fn frangi_masked<const W: usize, const H: usize>(
+    input: &ImageF32<W, H>,
+    params: &FrangiParams,
+    excluded: Option<&Mask<W, H>>,
+    ws: &mut HessianWorkspace<W, H>,
+    out: &mut ImageF32<W, H>,
+) -> Result<FrangiStats, VesselnessError> {
+    frangi_on(Isa::detect(), input, params, excluded, ws, out)
+}
+
+/// [`frangi_masked`] on the instruction set `isa`.
+// The module's one exception to the crate's `deny(unsafe_code)`: the call of the AVX2 build.
+#[allow(unsafe_code)]
+pub(crate) fn frangi_on<const W: usize, const H: usize>(
+    isa: Isa,
+    input: &ImageF32<W, H>,
+    params: &FrangiParams,
+    excluded: Option<&Mask<W, H>>,
+    ws: &mut HessianWorkspace<W, H>,
+    out: &mut ImageF32<W, H>,
+) -> Result<FrangiStats, VesselnessError> {
+    match isa {
+        Isa::Baseline => frangi_body(input, params, excluded, ws, out),
+        // SAFETY: an `Avx2` token exists only where the CPU and the OS run AVX2 code.
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2(token) => unsafe { frangi_avx2(token, input, params, excluded, ws, out) },
+    }
+}
+
+/// [`frangi_body`] compiled for AVX2 (its callees are inlined into it, so they are too).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn frangi_avx2<const W: usize, const H: usize>(
+    _: Avx2,
+    input: &ImageF32<W, H>,
+    params: &FrangiParams,
+    excluded: Option<&Mask<W, H>>,
+    ws: &mut HessianWorkspace<W, H>,
+    out: &mut ImageF32<W, H>,
+) -> Result<FrangiStats, VesselnessError> {
+    frangi_body(input, params, excluded, ws, out)
+}
+
+/// The filter itself, inlined into each instruction set's build together with the loops it
+/// calls (the smoothing, the second derivatives, the noise gain).
+#[inline(always)]
+fn frangi_body<const W: usize, const H: usize>(
     input: &ImageF32<W, H>,
     params: &FrangiParams,
     excluded: Option<&Mask<W, H>>,
@@ -551,7 +621,7 @@ pub fn frangi_masked<const W: usize, const H: usize>(
                     let sh = exp_neg(-rb * rb * inv_two_beta2);
                     let sh = if l2 < 0.0 { sh } else { 0.0 };
                     let v = sh * (1.0 - exp_neg(-s2 * inv_two_c2 * ig));
-                    *o = if v > *o { v } else { *o };
+                    *o = larger_response(*o, v);
                     *pl = if relative {
                         sh * (1.0 - exp_neg(-s2 * inv_two_c2_fixed))
                     } else {
@@ -636,6 +706,7 @@ pub fn frangi_masked<const W: usize, const H: usize>(
 
 /// The largest of `peak` and the values of `row` whose `excluded` flag (when given) is false;
 /// by lanes, so that it vectorises.
+#[inline(always)]
 fn masked_row_max<const W: usize>(row: &[f32; W], excluded: Option<&[bool; W]>, peak: f32) -> f32 {
     const LANES: usize = 8;
     let mut lanes = [peak; LANES];

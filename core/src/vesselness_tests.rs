@@ -212,3 +212,89 @@ fn gaussian_matches_direct_sum() {
         }
     }
 }
+
+/// The AVX2 build of the filter gives the baseline's bits (responses and statistics), on a
+/// 256² view of curved bars of several widths over noise and a smooth background, for the
+/// segmenter's parameters (relative `c`, local noise gain, an excluded field of view), plain
+/// Frangi, scikit-image's `c` (half the largest `S`) and the off-centre penalty.
+#[test]
+fn avx2_build_gives_the_baselines_bits() {
+    #[cfg(target_arch = "x86_64")]
+    crate::test_support::big_stack(|| {
+        let Isa::Avx2(token) = Isa::detect() else {
+            std::println!("skipped: this CPU has no AVX2, the baseline is the only build");
+            return;
+        };
+        const N: usize = 256;
+        let mut rng = crate::test_support::xorshift(0x9e37_79b9);
+        let mut img: Box<ImageF32<N, N>> = Box::new(ImageF32::filled(0.0));
+        for y in 0..N {
+            for x in 0..N {
+                let (xf, yf) = (x as f32, y as f32);
+                let mut v = 0.2 + 0.1 * libm::sinf(xf * 0.03) * libm::cosf(yf * 0.02);
+                for (k, w) in [1.5f32, 3.0, 6.0, 11.0].iter().enumerate() {
+                    let cx = 40.0 + 55.0 * k as f32 + 12.0 * libm::sinf(yf * 0.05 + k as f32);
+                    if (xf - cx).abs() <= w / 2.0 {
+                        v += 0.5;
+                    }
+                }
+                let noise = (rng() % 1000) as f32 / 1000.0 - 0.5;
+                img.set(x, y, v + 0.08 * noise);
+            }
+        }
+        let mut excluded: Box<Mask<N, N>> = Box::new(Mask::filled(false));
+        for y in 0..N {
+            for x in 0..N {
+                let (dx, dy) = (x as f32 - 128.0, y as f32 - 128.0);
+                excluded.set(x, y, dx * dx + dy * dy > 120.0 * 120.0);
+            }
+        }
+        let segmenter = crate::segment::VesselnessParams::new().frangi;
+        let variants = [
+            (segmenter, Some(&*excluded)),
+            (FrangiParams::new(), None),
+            (
+                FrangiParams {
+                    c: 0.0,
+                    ..FrangiParams::new()
+                },
+                None,
+            ),
+            (
+                FrangiParams {
+                    kappa: 0.5,
+                    ..FrangiParams::new()
+                },
+                Some(&*excluded),
+            ),
+        ];
+        let mut ws: Box<HessianWorkspace<N, N>> = Box::default();
+        let (mut base, mut wide): (Box<ImageF32<N, N>>, Box<ImageF32<N, N>>) = (
+            Box::new(ImageF32::filled(0.0)),
+            Box::new(ImageF32::filled(0.0)),
+        );
+        for (i, (params, ex)) in variants.iter().enumerate() {
+            let sb = frangi_on(Isa::Baseline, &img, params, *ex, &mut ws, &mut base).unwrap();
+            let sw = frangi_on(Isa::Avx2(token), &img, params, *ex, &mut ws, &mut wide).unwrap();
+            assert_eq!(
+                sb.peak_plain.to_bits(),
+                sw.peak_plain.to_bits(),
+                "variant {i}"
+            );
+            for (a, b) in sb.c.iter().zip(sw.c.iter()) {
+                assert_eq!(a.to_bits(), b.to_bits(), "variant {i}: c");
+            }
+            let differ = base
+                .as_slice()
+                .iter()
+                .zip(wide.as_slice())
+                .filter(|(a, b)| a.to_bits() != b.to_bits())
+                .count();
+            assert_eq!(differ, 0, "variant {i}: pixels that differ");
+            assert!(
+                base.as_slice().iter().any(|&v| v > 0.5),
+                "variant {i}: bars found"
+            );
+        }
+    });
+}

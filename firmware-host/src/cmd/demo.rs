@@ -208,9 +208,10 @@ fn summarise(
         );
     }
     println!(
-        "  timing (median over {} pairs, {} thread(s)): latency {latency:.2} ms, stages summed {seq:.2} ms",
+        "  timing (median over {} pairs, {} thread(s), {} vesselness): latency {latency:.2} ms, stages summed {seq:.2} ms",
         r.len(),
-        args.threads
+        args.threads,
+        vesselnav_core::isa::vector_path().name()
     );
     if let Some(last) = r.last() {
         println!(

@@ -123,7 +123,7 @@ pub fn run(args: &Args) -> CliResult {
     let r = replay::<_, W, H>(&rec, &args.out, &opts, &mut recon)?;
     println!(
         "{} frames: {} ok, {} dropped, {} desync, {} corrupt, {} late, {} duplicated, {} errors; \
-         latency p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms -> {}",
+         latency p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms ({} vesselness) -> {}",
         r.frames,
         r.ok,
         r.dropped,
@@ -135,6 +135,7 @@ pub fn run(args: &Args) -> CliResult {
         r.latency_ms.p50,
         r.latency_ms.p99,
         r.latency_ms.max,
+        vesselnav_core::isa::vector_path().name(),
         args.out.join("report.json").display()
     );
     Ok(())
