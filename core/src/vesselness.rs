@@ -773,11 +773,21 @@ fn sampled_median_strength<const W: usize, const H: usize>(
             &mut hyy,
             &mut hxy,
         );
-        let ex_row = excluded.map(|e| e.row(y));
+        // The sampled columns first, packed to the front of the rows (each source at or after
+        // its destination), so that their eigenvalues run over whole vectors.
+        let mut cols = 0usize;
         for x in (step / 2..W).step_by(step) {
+            (hxx[cols], hyy[cols], hxy[cols]) = (hxx[x], hyy[x], hxy[x]);
+            cols += 1;
+        }
+        for ((a, &b), &c) in hxx[..cols].iter_mut().zip(&hxy[..cols]).zip(&hyy[..cols]) {
+            let (l1, l2) = eigen_sorted(*a * norm, b * norm, c * norm);
+            *a = l1 * l1 + l2 * l2;
+        }
+        let ex_row = excluded.map(|e| e.row(y));
+        for (j, x) in (step / 2..W).step_by(step).enumerate() {
             if !ex_row.is_some_and(|e| e[x]) && n < MAX_C_SAMPLES {
-                let (l1, l2) = eigen_sorted(hxx[x] * norm, hxy[x] * norm, hyy[x] * norm);
-                samples[n] = l1 * l1 + l2 * l2;
+                samples[n] = hxx[j];
                 n += 1;
             }
         }
