@@ -180,3 +180,39 @@ fn replays_seed_hypotheses_option_reaches_the_matching() {
         .count();
     assert!(changed >= 1, "no centerline changed without the hypotheses");
 }
+
+#[test]
+fn replays_orphans_option_reaches_the_matching() {
+    // On this recording one of the five centerlines changes without the orphan round (measured
+    // with the release binary); a flag that did not reach the matching would change none.
+    let d = tmp("replay_orphans");
+    let rec = d.join("rec");
+    let seq = SequenceParams {
+        frames: 5,
+        ..SequenceParams::default()
+    };
+    write_recording(&CaseParams::new(Kind::Coronary, 5, 256), &seq, &rec).unwrap();
+    let centerlines = |name: &str, extra: &[&str]| {
+        let out = d.join(name);
+        let (rec, out_s) = (rec.display().to_string(), out.display().to_string());
+        let mut args = vec!["replay", rec.as_str(), "--out", out_s.as_str()];
+        args.extend_from_slice(extra);
+        vesselnav(&args);
+        let mut f = files(&out);
+        f.retain(|k, _| k.starts_with("centerline_"));
+        f
+    };
+    let default = centerlines("default", &[]);
+    let on = centerlines("on", &["--orphans", "true"]);
+    let off = centerlines("off", &["--orphans", "false"]);
+    assert!(default.len() >= 4, "{} centerlines", default.len());
+    assert_eq!(default, on, "the orphan round is on by default");
+    let changed = default
+        .iter()
+        .filter(|(k, v)| off.get(*k) != Some(v))
+        .count();
+    assert!(
+        changed >= 1,
+        "no centerline changed without the orphan round"
+    );
+}

@@ -27,6 +27,7 @@ fn args(rec: &Path, out: &Path, seed: u64) -> Args {
         segmenter: SegmenterChoice::Vesselness,
         model: None,
         seed_hypotheses: None,
+        orphans: None,
     }
 }
 

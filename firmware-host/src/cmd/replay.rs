@@ -43,6 +43,22 @@ impl HostRecon {
     pub fn set_seed_hypotheses(&mut self, n: usize) {
         self.rec.reconstructor.params.matching.seed_hypotheses = n.min(MAX_SEED_HYPOTHESES);
     }
+
+    /// Sets whether the matching runs its orphan round after the searches
+    /// (`MatchParams::orphans`, on by default).
+    pub fn set_orphans(&mut self, on: bool) {
+        self.rec.reconstructor.params.matching.orphans = on;
+    }
+
+    /// Applies the matching options `replay` and `serve` share.
+    pub fn apply(&mut self, seed_hypotheses: Option<u8>, orphans: Option<bool>) {
+        if let Some(n) = seed_hypotheses {
+            self.set_seed_hypotheses(usize::from(n));
+        }
+        if let Some(o) = orphans {
+            self.set_orphans(o);
+        }
+    }
 }
 
 impl Reconstruct<W, H> for HostRecon {
@@ -97,6 +113,10 @@ pub struct Args {
     /// little less coverage, and a matching p99 about 3 ms shorter (docs/timing.md).
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(0..=8))]
     pub seed_hypotheses: Option<u8>,
+    /// Whether the matching runs its orphan round after the searches (`true` or `false`;
+    /// default: the core's default, `MatchParams::orphans`, on), as `eval-recon --orphans`.
+    #[arg(long, value_name = "BOOL")]
+    pub orphans: Option<bool>,
 }
 
 /// Runs `replay`.
@@ -116,9 +136,7 @@ pub fn run(args: &Args) -> CliResult {
     };
     let geometry = rec.calibration().to_geometry().map_err(cli_err)?;
     let mut recon = HostRecon::with_threads(geometry, args.threads);
-    if let Some(n) = args.seed_hypotheses {
-        recon.set_seed_hypotheses(usize::from(n));
-    }
+    recon.apply(args.seed_hypotheses, args.orphans);
     recon.rec.nets = nets_for(Some(args.segmenter), args.model.as_deref())?;
     let r = replay::<_, W, H>(&rec, &args.out, &opts, &mut recon)?;
     println!(

@@ -51,6 +51,9 @@ pub struct Args {
     /// `MatchParams::seed_hypotheses`, 3; 0: the tighter timing tail, see `replay`).
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(0..=8))]
     pub seed_hypotheses: Option<u8>,
+    /// Whether the matching runs its orphan round (`true` or `false`; default on, see `replay`).
+    #[arg(long, value_name = "BOOL")]
+    pub orphans: Option<bool>,
 }
 
 /// Polling period of the port while idle: how soon a hang-up is noticed.
@@ -87,9 +90,7 @@ pub fn run(args: &Args) -> CliResult {
     };
     let geometry = rec.calibration().to_geometry().map_err(cli_err)?;
     let mut recon = HostRecon::new(geometry);
-    if let Some(n) = args.seed_hypotheses {
-        recon.set_seed_hypotheses(usize::from(n));
-    }
+    recon.apply(args.seed_hypotheses, args.orphans);
     let io = open_serial(&args.port, args.baud, READ_TIMEOUT)
         .map_err(|e| cli_err(format!("cannot open {}: {e}", args.port)))?;
     let mut link = Link::new(io);
