@@ -11,6 +11,7 @@
 
 /// The instruction set the vesselness filter runs with in this process.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
 #[non_exhaustive]
 pub enum VectorPath {
     /// The target's baseline (SSE2 on x86-64).
