@@ -444,6 +444,64 @@ fn larger_response(a: f32, b: f32) -> f32 {
     }
 }
 
+/// Frangi's shape term `exp(−R_b² / 2β²)` (0 where `λ2 ≥ 0`) and `S²` of the Hessian
+/// `[[a, b], [b, c]]` (already times `σ²`), `inv_two_beta2 = 1 / 2β²`.
+#[inline(always)]
+fn shape_and_strength(a: f32, b: f32, c: f32, inv_two_beta2: f32) -> (f32, f32) {
+    let (l1, l2) = eigen_sorted(a, b, c);
+    let s2 = l1 * l1 + l2 * l2;
+    let rb = l1 / if l2 < 0.0 { l2 } else { -1.0 };
+    // A reciprocal instead of a division per pixel.
+    let sh = exp_neg(-rb * rb * inv_two_beta2);
+    (if l2 < 0.0 { sh } else { 0.0 }, s2)
+}
+
+/// The larger of `peak` and the plain answers `sh · (1 − exp(−s2 · inv_two_c2))` of a row's
+/// pixels not `excluded`, from their shape terms `sh` and strengths `s2`. The same value as
+/// computing every answer, with fewer exponentials: a block of pixels is skipped where a bound
+/// on its answers (`1 − e^−x ≤ min(x, 1)`, with margins for `exp_neg`'s error and the
+/// rounding) stays below the peak so far, and so could not raise it. `plain` is scratch.
+#[inline(always)]
+fn peak_plain_row<const W: usize>(
+    sh: &[f32; W],
+    s2: &[f32; W],
+    inv_two_c2: f32,
+    excluded: Option<&[bool; W]>,
+    peak: f32,
+    plain: &mut [f32; W],
+) -> f32 {
+    const BLOCK: usize = 16;
+    let mut peak = peak;
+    let mut start = 0usize;
+    while start < W {
+        let end = (start + BLOCK).min(W);
+        let (shb, s2b) = (&sh[start..end], &s2[start..end]);
+        let bound = shb.iter().zip(s2b).fold(0.0f32, |m, (&h, &s)| {
+            larger_response(m, h * (s * inv_two_c2).min(1.0))
+        });
+        if bound * (1.0 + 1e-4) + 1e-5 >= peak {
+            let pb = &mut plain[start..end];
+            for ((p, &h), &s) in pb.iter_mut().zip(shb).zip(s2b) {
+                *p = h * (1.0 - exp_neg(-s * inv_two_c2));
+            }
+            match excluded {
+                Some(ex) => {
+                    for (&p, &e) in pb.iter().zip(&ex[start..end]) {
+                        peak = if !e && p > peak { p } else { peak };
+                    }
+                }
+                None => {
+                    for &p in pb.iter() {
+                        peak = if p > peak { p } else { peak };
+                    }
+                }
+            }
+        }
+        start = end;
+    }
+    peak
+}
+
 /// Eigenvalues `(λ1, λ2)`, `|λ1| ≤ |λ2|`, of the symmetric matrix `[[a, b], [b, c]]`.
 #[inline]
 fn eigen_sorted(a: f32, b: f32, c: f32) -> (f32, f32) {
@@ -606,30 +664,48 @@ fn frangi_body<const W: usize, const H: usize>(
             if fused {
                 let orow = out.row_mut(y);
                 let grow = inv_gain2.row(y);
-                for (((((o, pl), &a), &c), &b), &ig) in orow
+                let ex_row = excluded.map(|e| e.row(y));
+                if !relative {
+                    for (((((o, pl), &a), &c), &b), &ig) in orow
+                        .iter_mut()
+                        .zip(plain.iter_mut())
+                        .zip(hxx.iter())
+                        .zip(hyy.iter())
+                        .zip(hxy.iter())
+                        .zip(grow.iter())
+                    {
+                        let (sh, s2) =
+                            shape_and_strength(a * norm, b * norm, c * norm, inv_two_beta2);
+                        let v = sh * (1.0 - exp_neg(-s2 * inv_two_c2 * ig));
+                        *o = larger_response(*o, v);
+                        *pl = v;
+                    }
+                    stats.peak_plain = masked_row_max(&plain, ex_row, stats.peak_plain);
+                    continue;
+                }
+                // Relative `c`: the answer, with the pixel's shape and strength kept in place of
+                // its second derivatives for the plain answer.
+                for ((((o, a), c), b), &ig) in orow
                     .iter_mut()
-                    .zip(plain.iter_mut())
-                    .zip(hxx.iter())
-                    .zip(hyy.iter())
+                    .zip(hxx.iter_mut())
+                    .zip(hyy.iter_mut())
                     .zip(hxy.iter())
                     .zip(grow.iter())
                 {
-                    let (l1, l2) = eigen_sorted(a * norm, b * norm, c * norm);
-                    let s2 = l1 * l1 + l2 * l2;
-                    let rb = l1 / if l2 < 0.0 { l2 } else { -1.0 };
-                    // Reciprocals instead of two divisions per pixel.
-                    let sh = exp_neg(-rb * rb * inv_two_beta2);
-                    let sh = if l2 < 0.0 { sh } else { 0.0 };
+                    let (sh, s2) =
+                        shape_and_strength(*a * norm, *b * norm, *c * norm, inv_two_beta2);
                     let v = sh * (1.0 - exp_neg(-s2 * inv_two_c2 * ig));
                     *o = larger_response(*o, v);
-                    *pl = if relative {
-                        sh * (1.0 - exp_neg(-s2 * inv_two_c2_fixed))
-                    } else {
-                        v
-                    };
+                    (*a, *c) = (sh, s2);
                 }
-                let ex_row = excluded.map(|e| e.row(y));
-                stats.peak_plain = masked_row_max(&plain, ex_row, stats.peak_plain);
+                stats.peak_plain = peak_plain_row(
+                    &hxx,
+                    &hyy,
+                    inv_two_c2_fixed,
+                    ex_row,
+                    stats.peak_plain,
+                    &mut plain,
+                );
                 continue;
             }
             let shape = shape.row_mut(y);
