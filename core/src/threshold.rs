@@ -67,26 +67,60 @@ impl Histogram {
     }
 
     /// Fills the histogram with the finite values of `img` where `select` is true (every pixel
-    /// when `select` is `None`), over their own `[min, max]`. Runs in two passes over the image.
+    /// when `select` is `None`), over their own `[min, max]`. Runs in two passes over the image,
+    /// each in blocks of 16 pixels without a branch per pixel (so that they run as
+    /// vectors where the target has them): the range, then the bins, of which only those past
+    /// the first (where most pixels of a response fall) are counted one by one.
     pub fn from_image<const W: usize, const H: usize>(
         &mut self,
         img: &ImageF32<W, H>,
         select: Option<&Mask<W, H>>,
     ) -> Result<(), ThresholdError> {
-        let chosen = |i: usize| select.is_none_or(|m| m.as_slice()[i]);
-        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-        // Branch-free over whole rows: a pixel not chosen (or not finite) counts as +∞ for the
-        // minimum and −∞ for the maximum.
-        for (i, &v) in img.as_slice().iter().enumerate() {
-            let ok = v.is_finite() && chosen(i);
-            let (a, b) = if ok {
-                (v, v)
-            } else {
-                (f32::INFINITY, f32::NEG_INFINITY)
-            };
-            lo = if a < lo { a } else { lo };
-            hi = if b > hi { b } else { hi };
+        let values = img.as_slice();
+        let blocks = values.len().div_ceil(BLOCK);
+        match select {
+            Some(m) => {
+                let m = m.as_slice();
+                self.fill(blocks, |b| {
+                    (block_of(values, b, f32::NAN), block_of(m, b, false))
+                })
+            }
+            None => self.fill(blocks, |b| (block_of(values, b, f32::NAN), [true; BLOCK])),
         }
+    }
+
+    /// [`Histogram::from_image`] of `blocks` blocks of pixels and their choice.
+    #[inline(always)]
+    fn fill(
+        &mut self,
+        blocks: usize,
+        block: impl Fn(usize) -> ([f32; BLOCK], [bool; BLOCK]),
+    ) -> Result<(), ThresholdError> {
+        // A pixel not chosen (or not finite) counts as +∞ for the minimum and −∞ for the
+        // maximum; each lane keeps its own, and the minimum and maximum do not depend on the
+        // order (the values are not NaN).
+        let mut lo = [f32::INFINITY; BLOCK];
+        let mut hi = [f32::NEG_INFINITY; BLOCK];
+        for b in 0..blocks {
+            let (vs, chosen) = block(b);
+            for l in 0..BLOCK {
+                let v = vs[l];
+                let ok = v.is_finite() & chosen[l];
+                let (a, b) = if ok {
+                    (v, v)
+                } else {
+                    (f32::INFINITY, f32::NEG_INFINITY)
+                };
+                lo[l] = if a < lo[l] { a } else { lo[l] };
+                hi[l] = if b > hi[l] { b } else { hi[l] };
+            }
+        }
+        let lo = lo
+            .iter()
+            .fold(f32::INFINITY, |m, &a| if a < m { a } else { m });
+        let hi = hi
+            .iter()
+            .fold(f32::NEG_INFINITY, |m, &b| if b > m { b } else { m });
         if lo > hi {
             return Err(ThresholdError::Empty);
         }
@@ -96,15 +130,30 @@ impl Histogram {
         self.counts = [0; HISTOGRAM_BINS];
         self.lo = lo;
         self.hi = hi;
-        // Most pixels of a response fall in the first bin; counting those in a register keeps
-        // their increments from waiting on each other through memory.
+        // The first bin's pixels counted in a register (as a sum over each block), the others'
+        // one by one from the block's bit set of them.
         let mut first = 0u32;
-        for (i, &v) in img.as_slice().iter().enumerate() {
-            if v.is_finite() && chosen(i) {
-                match self.bin_of(v) {
-                    0 => first += 1,
-                    b => self.counts[b] += 1,
-                }
+        for b in 0..blocks {
+            let (vs, chosen) = block(b);
+            let mut bins = [0u8; BLOCK];
+            let mut others = 0u32;
+            for l in 0..BLOCK {
+                let v = vs[l];
+                let ok = v.is_finite() & chosen[l];
+                // x86-64's vectors truncate without saturating; Arm's convert saturates.
+                let bin = if cfg!(target_arch = "x86_64") {
+                    bin_as_vector(lo, hi, v)
+                } else {
+                    bin_in(lo, hi, v)
+                };
+                bins[l] = bin as u8;
+                first += u32::from(ok & (bin == 0));
+                others |= u32::from(ok & (bin != 0)) << l;
+            }
+            while others != 0 {
+                let l = others.trailing_zeros() as usize;
+                self.counts[usize::from(bins[l & (BLOCK - 1)])] += 1;
+                others &= others - 1;
             }
         }
         self.counts[0] += first;
@@ -114,9 +163,7 @@ impl Histogram {
     /// The bin index of value `v` (clamped into the range).
     #[inline]
     pub fn bin_of(&self, v: f32) -> usize {
-        let t = (v - self.lo) / (self.hi - self.lo) * HISTOGRAM_BINS as f32;
-        // `as i32` saturates NaN and negatives to 0 (with fewer instructions than `as usize`).
-        (t as i32).clamp(0, HISTOGRAM_BINS as i32 - 1) as usize
+        bin_in(self.lo, self.hi, v)
     }
 
     /// The centre value of bin `i`.
@@ -129,6 +176,46 @@ impl Histogram {
     pub fn total(&self) -> u64 {
         self.counts.iter().map(|&c| c as u64).sum()
     }
+}
+
+/// Pixels a block of [`Histogram::from_image`]'s passes takes (a power of two, at most 32: a
+/// bit set of them).
+const BLOCK: usize = 16;
+
+/// Block `b` of `xs` ([`BLOCK`] items), `pad` past its end.
+#[inline(always)]
+fn block_of<T: Copy>(xs: &[T], b: usize, pad: T) -> [T; BLOCK] {
+    let start = b * BLOCK;
+    match xs.get(start..start + BLOCK) {
+        Some(whole) => whole.try_into().unwrap_or([pad; BLOCK]),
+        None => {
+            let mut out = [pad; BLOCK];
+            let rest = xs.get(start..).unwrap_or(&[]);
+            out[..rest.len().min(BLOCK)].copy_from_slice(&rest[..rest.len().min(BLOCK)]);
+            out
+        }
+    }
+}
+
+/// The bin of `v` in [`HISTOGRAM_BINS`] equal bins over `[lo, hi]`, clamped into the range.
+#[inline(always)]
+fn bin_in(lo: f32, hi: f32, v: f32) -> usize {
+    let t = (v - lo) / (hi - lo) * HISTOGRAM_BINS as f32;
+    // `as i32` saturates NaN and negatives to 0 (with fewer instructions than `as usize`).
+    (t as i32).clamp(0, HISTOGRAM_BINS as i32 - 1) as usize
+}
+
+/// [`bin_in`] for a `v` in `[lo, hi]` (any bin else), in operations that run as vectors: the
+/// truncation of a `t` in `[0, 256]` is its floor, found as the nearest integer (by adding and
+/// subtracting 2²³) less one where that is above `t`, and read from the bits of `floor + 2²³`.
+#[inline(always)]
+fn bin_as_vector(lo: f32, hi: f32, v: f32) -> usize {
+    const SHIFT: f32 = 8_388_608.0; // 2^23: the spacing of f32 at it is 1
+    let t = (v - lo) / (hi - lo) * HISTOGRAM_BINS as f32;
+    let nearest = (t + SHIFT) - SHIFT;
+    let floor = if nearest > t { nearest - 1.0 } else { nearest };
+    let int = (floor + SHIFT).to_bits().wrapping_sub(SHIFT.to_bits()) as i32;
+    int.clamp(0, HISTOGRAM_BINS as i32 - 1) as usize
 }
 
 impl Default for Histogram {
@@ -349,6 +436,7 @@ pub fn hysteresis_in<const W: usize, const H: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
 
     /// Three classes by plain enumeration of every pair of thresholds (the generic loop's order
     /// and sums): what the three-class path of [`multi_otsu`] must give.
@@ -477,6 +565,97 @@ mod tests {
         assert_eq!(h.from_image(&img, None), Err(ThresholdError::Constant));
         let nan = ImageF32::<4, 4>::filled(f32::NAN);
         assert_eq!(h.from_image(&nan, None), Err(ThresholdError::Empty));
+    }
+
+    /// The histogram pixel by pixel, in the image's order: what [`Histogram::from_image`]'s
+    /// blocks must give.
+    fn histogram_pixel_by_pixel<const W: usize, const H: usize>(
+        img: &ImageF32<W, H>,
+        select: Option<&Mask<W, H>>,
+    ) -> Result<Histogram, ThresholdError> {
+        let chosen = |i: usize| select.is_none_or(|m| m.as_slice()[i]);
+        let picked = || {
+            img.as_slice()
+                .iter()
+                .enumerate()
+                .filter(|&(i, v)| v.is_finite() && chosen(i))
+                .map(|(_, &v)| v)
+        };
+        let lo = picked().fold(f32::INFINITY, f32::min);
+        let hi = picked().fold(f32::NEG_INFINITY, f32::max);
+        if lo > hi {
+            return Err(ThresholdError::Empty);
+        }
+        if lo == hi {
+            return Err(ThresholdError::Constant);
+        }
+        let mut h = Histogram {
+            counts: [0; HISTOGRAM_BINS],
+            lo,
+            hi,
+        };
+        for v in picked() {
+            let t = (v - lo) / (hi - lo) * HISTOGRAM_BINS as f32;
+            h.counts[(t.floor() as usize).min(HISTOGRAM_BINS - 1)] += 1;
+        }
+        Ok(h)
+    }
+
+    /// A pixel value: mostly 0 (a response's background), else anything a filter could give.
+    fn pixel() -> impl Strategy<Value = f32> {
+        prop_oneof![
+            6 => Just(0.0f32),
+            1 => Just(-0.0f32),
+            1 => Just(f32::NAN),
+            1 => Just(f32::INFINITY),
+            1 => Just(f32::NEG_INFINITY),
+            6 => 0.0f32..1.0,
+            2 => -3.0f32..3.0,
+            1 => (0u32..4).prop_map(|k| k as f32 * 0.25),
+        ]
+    }
+
+    #[test]
+    fn vector_bins_are_the_truncations_at_every_bin_edge() {
+        // Each edge k/256 of [0, 1] and its neighbours a few ulps either side.
+        for k in 0..=HISTOGRAM_BINS as u32 {
+            let edge = k as f32 / HISTOGRAM_BINS as f32;
+            for d in -3i32..=3 {
+                let v = f32::from_bits(edge.to_bits().wrapping_add_signed(d)).clamp(0.0, 1.0);
+                assert_eq!(bin_as_vector(0.0, 1.0, v), bin_in(0.0, 1.0, v), "v = {v}");
+            }
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn histogram_blocks_count_as_pixel_by_pixel(
+            values in proptest::collection::vec(pixel(), 13 * 7),
+            select in proptest::collection::vec(proptest::bool::weighted(0.8), 13 * 7),
+            use_select in proptest::bool::ANY,
+        ) {
+            // 91 pixels: five blocks and a part of one.
+            let mut img = ImageF32::<13, 7>::filled(0.0);
+            img.as_mut_slice().copy_from_slice(&values);
+            let mut mask = Mask::<13, 7>::filled(false);
+            mask.as_mut_slice().copy_from_slice(&select);
+            let select = use_select.then_some(&mask);
+            let mut h = Histogram::new();
+            let got = h.from_image(&img, select).map(|()| h);
+            prop_assert_eq!(got, histogram_pixel_by_pixel(&img, select));
+        }
+
+        #[test]
+        fn vector_bins_are_the_truncations(
+            lo in -1.0e4f32..1.0e4,
+            width in 1.0e-6f32..1.0e4,
+            at in 0.0f32..=1.0,
+        ) {
+            let hi = lo + width;
+            prop_assume!(hi > lo);
+            let v = (lo + at * (hi - lo)).clamp(lo, hi);
+            prop_assert_eq!(bin_as_vector(lo, hi, v), bin_in(lo, hi, v));
+        }
     }
 
     #[test]
