@@ -101,7 +101,13 @@ pub fn box_mean<const W: usize, const H: usize>(
 }
 
 /// Minimum of `src` over the `(2r+1) × (2r+1)` window around each pixel (reflected borders),
-/// into `out`, using `tmp`. At most `2·(2r+1)·W·H` comparisons, over whole rows (vectorised).
+/// into `out`, using `tmp`; `src` finite (the order of the comparisons is not the window's).
+///
+/// Along each axis, the minima over `2, 4, …, h` pixels (`h` the largest power of two not above
+/// `2r + 1`) come from the previous ones by one comparison each, and a window's minimum is that
+/// of its first and last `h` pixels: `⌊log₂(2r+1)⌋ + 1` comparisons a pixel and axis instead of
+/// `2r`, over whole rows (vectorised). The pixels within `r` of a border, whose windows reflect,
+/// take their `2r + 1` pixels one by one.
 pub fn min_filter<const W: usize, const H: usize>(
     src: &ImageF32<W, H>,
     r: usize,
@@ -109,28 +115,55 @@ pub fn min_filter<const W: usize, const H: usize>(
     out: &mut ImageF32<W, H>,
 ) {
     let ri = r as isize;
-    for (srow, trow) in src.rows().iter().zip(tmp.rows_mut().iter_mut()) {
-        // Borders through reflection, the interior tap by tap over whole slices (vectorises).
-        for (x, t) in trow.iter_mut().enumerate() {
-            if x < r || x + r >= W {
-                let mut m = f32::INFINITY;
-                for k in -ri..=ri {
-                    m = min2(m, srow[reflect(x as isize + k, W)]);
+    let len = 2 * r + 1;
+    let half = 1usize << (usize::BITS - 1 - len.leading_zeros());
+    let doublings = half.trailing_zeros();
+    // Along x, into `tmp`, with `out`'s row as the other buffer of the doublings.
+    for y in 0..H {
+        let srow = src.row(y);
+        let (trow, orow) = (tmp.row_mut(y), out.row_mut(y));
+        if 2 * r < W {
+            // The doublings end in `orow` (`trow` takes the windows), so they start in the
+            // buffer that parity gives (none: `src` is read as it is).
+            let (mut dst, mut spare): (&mut [f32], &mut [f32]) =
+                if doublings % 2 == 1 || doublings == 0 {
+                    (&mut orow[..], &mut trow[..])
+                } else {
+                    (&mut trow[..], &mut orow[..])
+                };
+            let (mut width, mut from_src) = (1usize, true);
+            for _ in 0..doublings {
+                if from_src {
+                    min_pairs(dst, srow, width);
+                    from_src = false;
+                } else {
+                    min_pairs(spare, dst, width);
+                    core::mem::swap(&mut dst, &mut spare);
                 }
-                *t = m;
+                width *= 2;
+            }
+            // `dst` holds the minima over `half` pixels (or is `src` itself), `spare` is `trow`.
+            let mins: &[f32] = if from_src { srow } else { dst };
+            let inner = &mut spare[r..W - r];
+            for ((t, &a), &b) in inner
+                .iter_mut()
+                .zip(&mins[..W - 2 * r])
+                .zip(&mins[len - half..])
+            {
+                *t = min2(a, b);
             }
         }
-        if 2 * r < W {
-            let inner = &mut trow[r..W - r];
-            inner.copy_from_slice(&srow[..W - 2 * r]);
-            for k in 1..=2 * r {
-                for (t, &v) in inner.iter_mut().zip(&srow[k..W - 2 * r + k]) {
-                    *t = min2(*t, v);
-                }
+        for x in (0..W).filter(|&x| x < r || x + r >= W) {
+            let mut m = f32::INFINITY;
+            for k in -ri..=ri {
+                m = min2(m, srow[reflect(x as isize + k, W)]);
             }
+            tmp.row_mut(y)[x] = m;
         }
     }
-    for y in 0..H {
+    // Along y: the border rows from `tmp` as it is, then the doublings in `tmp` in place (a row
+    // takes the row `width` below it, which is still the previous doubling's), then the rest.
+    for y in (0..H).filter(|&y| y < r || y + r >= H) {
         let orow = out.row_mut(y);
         orow.copy_from_slice(tmp.row(reflect(y as isize - ri, H)));
         for k in -ri + 1..=ri {
@@ -139,6 +172,41 @@ pub fn min_filter<const W: usize, const H: usize>(
                 *o = min2(*o, v);
             }
         }
+    }
+    if 2 * r >= H {
+        return;
+    }
+    let mut width = 1usize;
+    for _ in 0..doublings {
+        let rows = tmp.rows_mut();
+        for y in 0..H - width {
+            let (upper, lower) = rows.split_at_mut(y + width);
+            min_pairs_rows(&mut upper[y], &lower[0]);
+        }
+        width *= 2;
+    }
+    for y in r..H - r {
+        let (a, b) = (tmp.row(y - r), tmp.row(y - r + len - half));
+        for ((o, &p), &q) in out.row_mut(y).iter_mut().zip(a).zip(b) {
+            *o = min2(p, q);
+        }
+    }
+}
+
+/// `dst[x] = min(src[x], src[x + width])` for every `x` below `src.len() − width`.
+#[inline]
+fn min_pairs(dst: &mut [f32], src: &[f32], width: usize) {
+    let n = src.len() - width;
+    for ((d, &p), &q) in dst[..n].iter_mut().zip(&src[..n]).zip(&src[width..]) {
+        *d = min2(p, q);
+    }
+}
+
+/// `row[x] = min(row[x], below[x])`.
+#[inline]
+fn min_pairs_rows<const W: usize>(row: &mut [f32; W], below: &[f32; W]) {
+    for (d, &q) in row.iter_mut().zip(below) {
+        *d = min2(*d, q);
     }
 }
 
@@ -331,6 +399,43 @@ mod tests {
         assert!((o.get(4, 3).unwrap() - 1.0).abs() < 1e-6);
         assert!((o.get(6, 5).unwrap() - 1.0).abs() < 1e-6);
         assert!(o.get(7, 3).unwrap().abs() < 1e-6);
+    }
+
+    /// The minimum over each reflected window, pixel by pixel: what [`min_filter`] must give.
+    fn min_filter_pixel_by_pixel<const W: usize, const H: usize>(
+        src: &ImageF32<W, H>,
+        r: usize,
+    ) -> ImageF32<W, H> {
+        let mut out = ImageF32::filled(0.0);
+        let ri = r as isize;
+        for y in 0..H {
+            for x in 0..W {
+                let mut m = f32::INFINITY;
+                for dy in -ri..=ri {
+                    for dx in -ri..=ri {
+                        let v = src.row(reflect(y as isize + dy, H))[reflect(x as isize + dx, W)];
+                        m = m.min(v);
+                    }
+                }
+                out.row_mut(y)[x] = m;
+            }
+        }
+        out
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn min_filter_is_the_windows_minimum(
+            values in proptest::collection::vec(-4.0f32..4.0, 21 * 13),
+            r in 0usize..12,
+        ) {
+            // 21 × 13: radii from none to past both sizes' halves.
+            let mut img = ImageF32::<21, 13>::filled(0.0);
+            img.as_mut_slice().copy_from_slice(&values);
+            let (mut t, mut o) = (ImageF32::filled(0.0), ImageF32::filled(0.0));
+            min_filter(&img, r, &mut t, &mut o);
+            proptest::prop_assert_eq!(o, min_filter_pixel_by_pixel(&img, r));
+        }
     }
 
     #[test]
