@@ -181,14 +181,33 @@ pub fn enhance_in<const W: usize, const H: usize>(
     if !params.valid::<W, H>() {
         return Err(EnhanceError::BadParams);
     }
-    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-    for &v in input.as_slice() {
-        if !v.is_finite() {
-            return Err(EnhanceError::NonFinite);
+    // Whether every value is finite, and whether they are not all the same, in lanes without a
+    // branch a pixel (the range itself is not needed: only whether it is empty).
+    const LANES: usize = 16;
+    let (mut finite, mut lo, mut hi) = (true, [f32::INFINITY; LANES], [f32::NEG_INFINITY; LANES]);
+    let values = input.as_slice();
+    let mut blocks = values.chunks_exact(LANES);
+    for block in &mut blocks {
+        for ((&v, lo), hi) in block.iter().zip(&mut lo).zip(&mut hi) {
+            finite &= v.is_finite();
+            *lo = if v < *lo { v } else { *lo };
+            *hi = if v > *hi { v } else { *hi };
         }
-        lo = lo.min(v);
-        hi = hi.max(v);
     }
+    for &v in blocks.remainder() {
+        finite &= v.is_finite();
+        lo[0] = if v < lo[0] { v } else { lo[0] };
+        hi[0] = if v > hi[0] { v } else { hi[0] };
+    }
+    if !finite {
+        return Err(EnhanceError::NonFinite);
+    }
+    let lo = lo
+        .iter()
+        .fold(f32::INFINITY, |m, &v| if v < m { v } else { m });
+    let hi = hi
+        .iter()
+        .fold(f32::NEG_INFINITY, |m, &v| if v > m { v } else { m });
     if hi <= lo {
         return Err(EnhanceError::Constant);
     }
@@ -213,9 +232,16 @@ pub fn enhance_in<const W: usize, const H: usize>(
             break;
         }
     }
+    // `bin(d) >= cut` as a comparison of floats: the truncation of `t` reaches an integer
+    // `cut >= 1` exactly where `t` does (and every bin reaches 0).
+    let cut_t = if cut == 0 {
+        f32::NEG_INFINITY
+    } else {
+        cut as f32
+    };
     let (mut sum, mut n) = (0.0f32, 0u32);
     for (&d, &v) in dark.as_slice().iter().zip(inverted.as_slice()) {
-        if bin(d) >= cut {
+        if d * LIGHT_BINS as f32 >= cut_t {
             sum += v;
             n += 1;
         }
@@ -302,6 +328,35 @@ mod tests {
         }
         // The haze is really removed somewhere (the bound is not trivially met).
         assert!(amplified > 0);
+    }
+
+    #[test]
+    fn the_checks_reach_the_pixels_past_the_last_whole_lane_block() {
+        // 13 × 7 = 91 pixels: five blocks of 16 and 11 past them.
+        let p = EnhanceParams {
+            patch_radius: 2,
+            guided_radius: 2,
+            ..EnhanceParams::new()
+        };
+        let mut ws = Box::new(EnhanceWorkspace::<13, 7>::new());
+        let mut out = ImageF32::filled(0.0);
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            let mut img = ImageF32::<13, 7>::filled(0.4);
+            img.set(12, 6, bad);
+            assert_eq!(
+                enhance(&img, &mut out, &p, &mut ws),
+                Err(EnhanceError::NonFinite)
+            );
+        }
+        let mut img = ImageF32::<13, 7>::filled(0.4);
+        assert_eq!(
+            enhance(&img, &mut out, &p, &mut ws),
+            Err(EnhanceError::Constant)
+        );
+        img.set(12, 6, 0.1);
+        assert!(enhance(&img, &mut out, &p, &mut ws).is_ok());
+        img.set(12, 6, 0.9);
+        assert!(enhance(&img, &mut out, &p, &mut ws).is_ok());
     }
 
     #[test]
