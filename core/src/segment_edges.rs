@@ -114,31 +114,50 @@ fn box_sums<const W: usize, const H: usize>(
     count: &mut ImageF32<W, H>,
 ) {
     let r = r.min(W.max(H));
-    // Horizontal: the selected values of each row, then a running sum over its window.
-    for y in 0..H {
-        let (irow, mrow) = (image.row(y), sel.row(y));
-        let mut v = [0.0f32; W];
-        let mut c = [0.0f32; W];
-        for (((v, c), &i), &m) in v.iter_mut().zip(c.iter_mut()).zip(irow).zip(mrow) {
-            *c = m as u8 as f32;
-            *v = i * *c;
-        }
-        let (mut a, mut n) = (0.0f32, 0.0f32);
-        for x in 0..r.min(W - 1) + 1 {
-            a += v[x];
-            n += c[x];
-        }
-        let (trow, tcrow) = (tmp.row_mut(y), tmp_count.row_mut(y));
-        for x in 0..W {
-            trow[x] = a;
-            tcrow[x] = n;
-            if x + r + 1 < W {
-                a += v[x + r + 1];
-                n += c[x + r + 1];
+    // The selected values and their counts, staged in `sum` and `count` (which the vertical
+    // pass writes last).
+    for (((v, c), &i), &m) in sum
+        .as_mut_slice()
+        .iter_mut()
+        .zip(count.as_mut_slice().iter_mut())
+        .zip(image.as_slice())
+        .zip(sel.as_slice())
+    {
+        *c = m as u8 as f32;
+        *v = i * *c;
+    }
+    // Horizontal: a running sum over each row's window, `ROWS` rows side by side so that their
+    // sums (each a chain of dependent additions) advance together; each row's additions are
+    // the same, in the same order, as one row alone.
+    const ROWS: usize = 8;
+    let head = r.min(W - 1) + 1;
+    for (((vb, cb), tb), tcb) in sum
+        .rows()
+        .chunks(ROWS)
+        .zip(count.rows().chunks(ROWS))
+        .zip(tmp.rows_mut().chunks_mut(ROWS))
+        .zip(tmp_count.rows_mut().chunks_mut(ROWS))
+    {
+        let (mut a, mut n) = ([0.0f32; ROWS], [0.0f32; ROWS]);
+        for (((a, n), v), c) in a.iter_mut().zip(n.iter_mut()).zip(vb).zip(cb) {
+            for x in 0..head {
+                *a += v[x];
+                *n += c[x];
             }
-            if x >= r {
-                a -= v[x - r];
-                n -= c[x - r];
+        }
+        for x in 0..W {
+            let rows = a.iter_mut().zip(n.iter_mut()).zip(vb.iter().zip(cb));
+            for (((a, n), (v, c)), (trow, tcrow)) in rows.zip(tb.iter_mut().zip(tcb.iter_mut())) {
+                trow[x] = *a;
+                tcrow[x] = *n;
+                if x + r + 1 < W {
+                    *a += v[x + r + 1];
+                    *n += c[x + r + 1];
+                }
+                if x >= r {
+                    *a -= v[x - r];
+                    *n -= c[x - r];
+                }
             }
         }
     }
@@ -230,6 +249,84 @@ pub(crate) fn grow_to_half_maximum<const W: usize, const H: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// [`box_sums`] one row at a time, its running sums in the same order: what the rows side
+    /// by side must give, bit for bit.
+    fn box_sums_row_by_row<const W: usize, const H: usize>(
+        image: &ImageF32<W, H>,
+        sel: &Mask<W, H>,
+        r: usize,
+    ) -> (ImageF32<W, H>, ImageF32<W, H>) {
+        let r = r.min(W.max(H));
+        let (mut tmp, mut tmp_count) =
+            (ImageF32::<W, H>::filled(0.0), ImageF32::<W, H>::filled(0.0));
+        for y in 0..H {
+            let (irow, mrow) = (image.row(y), sel.row(y));
+            let c: [f32; W] = core::array::from_fn(|x| mrow[x] as u8 as f32);
+            let v: [f32; W] = core::array::from_fn(|x| irow[x] * c[x]);
+            let (mut a, mut n) = (0.0f32, 0.0f32);
+            for x in 0..r.min(W - 1) + 1 {
+                a += v[x];
+                n += c[x];
+            }
+            for x in 0..W {
+                tmp.row_mut(y)[x] = a;
+                tmp_count.row_mut(y)[x] = n;
+                if x + r + 1 < W {
+                    a += v[x + r + 1];
+                    n += c[x + r + 1];
+                }
+                if x >= r {
+                    a -= v[x - r];
+                    n -= c[x - r];
+                }
+            }
+        }
+        let (mut sum, mut count) = (ImageF32::<W, H>::filled(0.0), ImageF32::<W, H>::filled(0.0));
+        for (src, dst) in [(&tmp, &mut sum), (&tmp_count, &mut count)] {
+            let mut acc = [0.0f32; W];
+            for row in src.rows().iter().take(r.min(H - 1) + 1) {
+                for (a, &v) in acc.iter_mut().zip(row.iter()) {
+                    *a += v;
+                }
+            }
+            for y in 0..H {
+                dst.row_mut(y).copy_from_slice(&acc);
+                if y + r + 1 < H {
+                    for (a, &v) in acc.iter_mut().zip(src.row(y + r + 1).iter()) {
+                        *a += v;
+                    }
+                }
+                if y >= r {
+                    for (a, &v) in acc.iter_mut().zip(src.row(y - r).iter()) {
+                        *a -= v;
+                    }
+                }
+            }
+        }
+        (sum, count)
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn box_sums_rows_side_by_side_are_the_rows_alone(
+            values in proptest::collection::vec(-2.0f32..2.0, 19 * 13),
+            sel in proptest::collection::vec(proptest::bool::ANY, 19 * 13),
+            r in 0usize..22,
+        ) {
+            // 13 rows: one block of 8 and a part of one; radii past both sizes.
+            let mut img = ImageF32::<19, 13>::filled(0.0);
+            img.as_mut_slice().copy_from_slice(&values);
+            let mut mask = Mask::<19, 13>::filled(false);
+            mask.as_mut_slice().copy_from_slice(&sel);
+            let [mut t, mut tc, mut sum, mut count] = [(); 4].map(|()| ImageF32::filled(0.0));
+            box_sums(&img, &mask, r, &mut t, &mut tc, &mut sum, &mut count);
+            let (want_sum, want_count) = box_sums_row_by_row(&img, &mask, r);
+            let bits = |i: &ImageF32<19, 13>| i.as_slice().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            proptest::prop_assert_eq!(bits(&sum), bits(&want_sum));
+            proptest::prop_assert_eq!(bits(&count), bits(&want_count));
+        }
+    }
 
     fn scratch_run<const W: usize, const H: usize>(
         image: &ImageF32<W, H>,
