@@ -243,6 +243,7 @@ fn run_over(s: &mut AlignScratch, reversed: bool, margin: f64, gap: f32, cells: 
     s.h_cur[m0..=m1].fill(0.0);
     let mut best = 0.0f32;
     let mut end = (0usize, 0usize);
+    let (dlo, dhi, dok) = (&s.dlo[m0..=m1], &s.dhi[m0..=m1], &s.dok[m0..=m1]);
     for k in k0..=k1 {
         let row = &mut s.trace[k * N + m0..k * N + m1 + 1];
         let h = &mut s.h_cur[m0..=m1];
@@ -253,41 +254,49 @@ fn run_over(s: &mut AlignScratch, reversed: bool, margin: f64, gap: f32, cells: 
             continue;
         }
         let phi = s.a_phi[k];
+        // Each cell from the one above, without a branch (vectorises): a match where B's
+        // segment is within the margin, else the cell above less the gap, else 0. A match
+        // always beats the cell above (its score is at least 1/2 above it, the gap is not
+        // negative), so a match cell holds its match score. The values are not NaN, so the
+        // comparisons pick what `f32::max` would.
+        for ((((hv, code), &lo), &hi), &ok) in
+            h.iter_mut().zip(row.iter_mut()).zip(dlo).zip(dhi).zip(dok)
+        {
+            let up = *hv;
+            let (below, above) = (lo - phi, phi - hi);
+            let d = if below > above { below } else { above };
+            let d = if d > 0.0 { d } else { 0.0 };
+            let matched = d <= margin;
+            let sv = 1.0 - d * half_inv_margin + if up > 0.0 { up } else { 0.0 };
+            let v = if matched { sv } else { 0.0 };
+            let skip_a = up - gap > v;
+            let v = if skip_a { up - gap } else { v };
+            let c = if skip_a {
+                CODE_SKIP_A
+            } else {
+                u8::from(matched)
+            } | (u8::from(matched & (up > 0.0)) << 2);
+            // A claimed segment is a barrier too.
+            *hv = if ok.get() { v } else { 0.0 };
+            *code = if ok.get() { c } else { CODE_ZERO };
+        }
+        // Along the row, in order: the best match so far, and the cell to the left where it
+        // is higher (skipping B costs nothing).
         let mut left = 0.0f32;
-        for (i, m) in (m0..=m1).enumerate() {
-            let up = h[i];
-            if !s.dok[m].get() {
-                h[i] = 0.0;
-                row[i] = CODE_ZERO;
+        for (i, ((hv, code), &ok)) in h.iter_mut().zip(row.iter_mut()).zip(dok).enumerate() {
+            let v = *hv;
+            if *code & 3 == CODE_MATCH && v > best {
+                best = v;
+                end = (k, m0 + i);
+            }
+            if !ok.get() {
                 left = 0.0;
-                continue;
+            } else if left > v {
+                *hv = left;
+                *code = (*code & PRED_UP) | CODE_SKIP_B;
+            } else {
+                left = v;
             }
-            let d = (s.dlo[m] - phi).max(phi - s.dhi[m]).max(0.0);
-            let (mut hv, mut code) = (0.0f32, CODE_ZERO);
-            let mut pred = 0u8;
-            if d <= margin {
-                let sv = 1.0 - d * half_inv_margin + up.max(0.0);
-                if up > 0.0 {
-                    pred = PRED_UP;
-                }
-                if sv > best {
-                    best = sv;
-                    end = (k, m);
-                }
-                hv = sv;
-                code = CODE_MATCH;
-            }
-            if up - gap > hv {
-                hv = up - gap;
-                code = CODE_SKIP_A;
-            }
-            if left > hv {
-                hv = left;
-                code = CODE_SKIP_B;
-            }
-            row[i] = code | pred;
-            h[i] = hv;
-            left = hv;
         }
     }
     if best <= 0.0 {
@@ -798,9 +807,124 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
+    /// The program cell by cell, each cell's step to the left taken with it (the order before
+    /// the rows were split in two passes): what [`run_over`] must give, bit for bit.
+    fn run_cell_by_cell(
+        s: &mut AlignScratch,
+        reversed: bool,
+        margin: f64,
+        gap: f32,
+        cells: Cells,
+    ) -> f32 {
+        let (kc, sc) = (s.k_count as usize, s.s_count as usize);
+        s.n_path = 0;
+        if kc == 0 || sc == 0 {
+            return 0.0;
+        }
+        // Segment brackets in DP order, in f32 (φ is centred on the field of view, so f32 keeps far
+        // below a thousandth of a pixel).
+        for m in 0..sc {
+            let seg = if reversed { sc - 1 - m } else { m };
+            s.dlo[m] = s.seg_lo[seg] as f32;
+            s.dhi[m] = s.seg_hi[seg] as f32;
+            s.dok[m] = s.seg_ok[seg];
+        }
+        let margin = margin as f32;
+        let half_inv_margin = 0.5 / margin;
+        // Only the rows and columns between the first and the last that hold a candidate cell are
+        // run: before them every value stays 0, after them values only carry on and decay, and the
+        // trace back starts at a candidate cell and never moves down or right. Kept a little wide
+        // (`slack`), so the window never cuts a candidate; the result is the full program's.
+        let Some((k0, k1, m0, m1)) = cells(s, kc, sc, margin) else {
+            return 0.0;
+        };
+        s.h_cur[m0..=m1].fill(0.0);
+        let mut best = 0.0f32;
+        let mut end = (0usize, 0usize);
+        for k in k0..=k1 {
+            let row = &mut s.trace[k * N + m0..k * N + m1 + 1];
+            let h = &mut s.h_cur[m0..=m1];
+            if !s.a_ok[k].get() {
+                // A claimed point is a barrier: nothing continues across it.
+                h.fill(0.0);
+                row.fill(CODE_ZERO);
+                continue;
+            }
+            let phi = s.a_phi[k];
+            let mut left = 0.0f32;
+            for (i, m) in (m0..=m1).enumerate() {
+                let up = h[i];
+                if !s.dok[m].get() {
+                    h[i] = 0.0;
+                    row[i] = CODE_ZERO;
+                    left = 0.0;
+                    continue;
+                }
+                let d = (s.dlo[m] - phi).max(phi - s.dhi[m]).max(0.0);
+                let (mut hv, mut code) = (0.0f32, CODE_ZERO);
+                let mut pred = 0u8;
+                if d <= margin {
+                    let sv = 1.0 - d * half_inv_margin + up.max(0.0);
+                    if up > 0.0 {
+                        pred = PRED_UP;
+                    }
+                    if sv > best {
+                        best = sv;
+                        end = (k, m);
+                    }
+                    hv = sv;
+                    code = CODE_MATCH;
+                }
+                if up - gap > hv {
+                    hv = up - gap;
+                    code = CODE_SKIP_A;
+                }
+                if left > hv {
+                    hv = left;
+                    code = CODE_SKIP_B;
+                }
+                row[i] = code | pred;
+                h[i] = hv;
+                left = hv;
+            }
+        }
+        if best <= 0.0 {
+            return 0.0;
+        }
+        // Trace back from the best match. A step lowers k or m, except the step onto a match cell,
+        // which the next step leaves by lowering k; so 2·(k + m) + 2 steps suffice.
+        let (mut k, mut m) = end;
+        let mut at_match = true;
+        let mut n = 0usize;
+        for _ in 0..2 * (kc + sc) + 2 {
+            let t = s.trace[k * N + m];
+            if at_match {
+                s.path_k[n] = k as u16;
+                s.path_m[n] = m as u16;
+                n += 1;
+                if t & PRED_UP == 0 || k == 0 {
+                    break;
+                }
+                k -= 1;
+                at_match = false;
+                continue;
+            }
+            match t & 3 {
+                CODE_MATCH => at_match = true,
+                CODE_SKIP_A if k > 0 => k -= 1,
+                CODE_SKIP_B if m > 0 => m -= 1,
+                _ => break,
+            }
+        }
+        s.path_k[..n].reverse();
+        s.path_m[..n].reverse();
+        s.n_path = n as u32;
+        best
+    }
+
     proptest! {
         /// The windowed program gives the score and alignment of the program over every cell,
-        /// bit for bit.
+        /// bit for bit, and so does the program cell by cell (its trace and last row too).
         #[test]
         fn the_window_gives_the_full_programs_alignment(
             a0 in -60.0f32..60.0,
@@ -830,6 +954,7 @@ mod tests {
                 q += step;
             }
             let mut full = s.clone();
+            let mut cells = s.clone();
             let windowed = run(&mut s, reversed, margin, gap);
             let every_cell: Cells = |_, kc, sc, _| Some((0, kc - 1, 0, sc - 1));
             let reference = run_over(&mut full, reversed, margin, gap, every_cell);
@@ -838,6 +963,13 @@ mod tests {
             prop_assert_eq!(s.n_path as usize, n);
             prop_assert_eq!(&s.path_k[..n], &full.path_k[..n]);
             prop_assert_eq!(&s.path_m[..n], &full.path_m[..n]);
+            let by_cell = run_cell_by_cell(&mut cells, reversed, margin, gap, every_cell);
+            prop_assert_eq!(by_cell.to_bits(), reference.to_bits());
+            prop_assert_eq!(cells.n_path as usize, n);
+            prop_assert_eq!(&cells.path_k[..n], &full.path_k[..n]);
+            prop_assert_eq!(&cells.path_m[..n], &full.path_m[..n]);
+            prop_assert_eq!(&cells.trace[..], &full.trace[..]);
+            prop_assert_eq!(&cells.h_cur[..], &full.h_cur[..]);
         }
     }
 }
