@@ -142,47 +142,76 @@ fn setup(
         q = (q + sb).min(rb.end - 1);
     }
     s.s_count = m.saturating_sub(1) as u32;
-    let mut avail_a = 0;
-    let (mut a_lo, mut a_hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for k in 0..s.k_count as usize {
+    let kc = s.k_count as usize;
+    for k in 0..kc {
         let idx = s.a_idx[k] as usize;
-        let ok = !va.used[idx].get();
-        s.a_ok[k] = Flag::from(ok);
+        s.a_ok[k] = Flag::from(!va.used[idx].get());
         s.a_phi[k] = va.phi[idx] as f32;
-        avail_a += usize::from(ok);
-        if ok {
-            a_lo = a_lo.min(va.phi[idx]);
-            a_hi = a_hi.max(va.phi[idx]);
-        }
     }
-    let mut avail_b = 0;
-    let (mut b_lo, mut b_hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for m in 0..s.s_count as usize {
-        let (p0, p1) = (s.b_idx[m] as usize, s.b_idx[m + 1] as usize);
-        let mut lo = f64::INFINITY;
-        let mut hi = f64::NEG_INFINITY;
-        let mut ok = true;
-        for p in p0..=p1 {
-            lo = lo.min(vb.phi[p]);
-            hi = hi.max(vb.phi[p]);
-            if p < p1 && vb.used[p].get() {
-                ok = false;
+    let sc = s.s_count as usize;
+    if sb == 1 {
+        // Every point sampled: segment `m` is points `m, m + 1` of the path (vectorises).
+        let phi = &vb.phi[rb.start..rb.start + sc + 1];
+        let used = &vb.used[rb.start..rb.start + sc];
+        let segs = s.seg_lo[..sc]
+            .iter_mut()
+            .zip(s.seg_hi[..sc].iter_mut())
+            .zip(s.seg_ok[..sc].iter_mut());
+        for (((lo, hi), ok), ((&p, &q), &u)) in segs.zip(phi.iter().zip(&phi[1..]).zip(used)) {
+            *lo = f64::INFINITY.min(p).min(q);
+            *hi = f64::NEG_INFINITY.max(p).max(q);
+            *ok = Flag::from(!u.get());
+        }
+    } else {
+        for m in 0..sc {
+            let (p0, p1) = (s.b_idx[m] as usize, s.b_idx[m + 1] as usize);
+            let mut lo = f64::INFINITY;
+            let mut hi = f64::NEG_INFINITY;
+            let mut ok = true;
+            for p in p0..=p1 {
+                lo = lo.min(vb.phi[p]);
+                hi = hi.max(vb.phi[p]);
+                if p < p1 && vb.used[p].get() {
+                    ok = false;
+                }
             }
-        }
-        s.seg_lo[m] = lo;
-        s.seg_hi[m] = hi;
-        s.seg_ok[m] = Flag::from(ok);
-        avail_b += usize::from(ok);
-        if ok {
-            b_lo = b_lo.min(lo);
-            b_hi = b_hi.max(hi);
+            s.seg_lo[m] = lo;
+            s.seg_hi[m] = hi;
+            s.seg_ok[m] = Flag::from(ok);
         }
     }
+    let a_phi = |k: usize| va.phi[s.a_idx[k] as usize];
+    let (avail_a, a_lo, a_hi) = free_range(kc, a_phi, a_phi, |k| s.a_ok[k].get());
+    let (avail_b, b_lo, b_hi) =
+        free_range(sc, |m| s.seg_lo[m], |m| s.seg_hi[m], |m| s.seg_ok[m].get());
     // Free parts whose epipolar bands do not meet cannot align: skip the dynamic program.
     if a_lo > b_hi + margin || b_lo > a_hi + margin {
         return (0, 0);
     }
     (avail_a, avail_b)
+}
+
+/// How many of items `0..n` are `free`, and the smallest `lo` and largest `hi` of those, in
+/// interleaved lanes (the minimum and maximum do not depend on the order; `f64::min`/`max` as
+/// one chain would give them too).
+#[inline(always)]
+fn free_range(
+    n: usize,
+    lo: impl Fn(usize) -> f64,
+    hi: impl Fn(usize) -> f64,
+    free: impl Fn(usize) -> bool,
+) -> (usize, f64, f64) {
+    const LANES: usize = 4;
+    let (mut los, mut his, mut count) = ([f64::INFINITY; LANES], [f64::NEG_INFINITY; LANES], 0);
+    for i in 0..n {
+        let (l, ok) = (i % LANES, free(i));
+        los[l] = los[l].min(if ok { lo(i) } else { f64::INFINITY });
+        his[l] = his[l].max(if ok { hi(i) } else { f64::NEG_INFINITY });
+        count += usize::from(ok);
+    }
+    let lo = los.iter().fold(f64::INFINITY, |m, &v| m.min(v));
+    let hi = his.iter().fold(f64::NEG_INFINITY, |m, &v| m.max(v));
+    (count, lo, hi)
 }
 
 /// Score of matching sample `k` (epipolar coordinate `phi`) to segment `m`; `None` when it is no
@@ -920,6 +949,116 @@ mod tests {
         s.path_m[..n].reverse();
         s.n_path = n as u32;
         best
+    }
+
+    /// [`setup`] point by point, each range one chain (the form before the stride-1 segments
+    /// and the ranges in lanes): what it must give, bit for bit.
+    fn setup_point_by_point(
+        va: &ViewData,
+        vb: &ViewData,
+        i: usize,
+        j: usize,
+        margin: f64,
+        s: &mut AlignScratch,
+    ) -> (usize, usize) {
+        let ra = va.range(i);
+        let sa = stride(ra.len());
+        let mut k = 0;
+        let mut q = ra.start;
+        while q < ra.end && k < N {
+            s.a_idx[k] = q as u32;
+            k += 1;
+            if q == ra.end - 1 {
+                break;
+            }
+            q = (q + sa).min(ra.end - 1);
+        }
+        s.k_count = k as u32;
+        let rb = vb.range(j);
+        let sb = stride(rb.len());
+        let mut m = 0;
+        let mut q = rb.start;
+        while q < rb.end && m < N {
+            s.b_idx[m] = q as u32;
+            m += 1;
+            if q == rb.end - 1 {
+                break;
+            }
+            q = (q + sb).min(rb.end - 1);
+        }
+        s.s_count = m.saturating_sub(1) as u32;
+        let mut avail_a = 0;
+        let (mut a_lo, mut a_hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for k in 0..s.k_count as usize {
+            let idx = s.a_idx[k] as usize;
+            let ok = !va.used[idx].get();
+            s.a_ok[k] = Flag::from(ok);
+            s.a_phi[k] = va.phi[idx] as f32;
+            avail_a += usize::from(ok);
+            if ok {
+                a_lo = a_lo.min(va.phi[idx]);
+                a_hi = a_hi.max(va.phi[idx]);
+            }
+        }
+        let mut avail_b = 0;
+        let (mut b_lo, mut b_hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for m in 0..s.s_count as usize {
+            let (p0, p1) = (s.b_idx[m] as usize, s.b_idx[m + 1] as usize);
+            let mut lo = f64::INFINITY;
+            let mut hi = f64::NEG_INFINITY;
+            let mut ok = true;
+            for p in p0..=p1 {
+                lo = lo.min(vb.phi[p]);
+                hi = hi.max(vb.phi[p]);
+                if p < p1 && vb.used[p].get() {
+                    ok = false;
+                }
+            }
+            s.seg_lo[m] = lo;
+            s.seg_hi[m] = hi;
+            s.seg_ok[m] = Flag::from(ok);
+            avail_b += usize::from(ok);
+            if ok {
+                b_lo = b_lo.min(lo);
+                b_hi = b_hi.max(hi);
+            }
+        }
+        // Free parts whose epipolar bands do not meet cannot align: skip the dynamic program.
+        if a_lo > b_hi + margin || b_lo > a_hi + margin {
+            return (0, 0);
+        }
+        (avail_a, avail_b)
+    }
+
+    /// A view holding one path of `phi` (claimed where `used`) starting at `start`.
+    fn one_path_view(start: usize, phi: &[(f64, bool)]) -> Box<ViewData> {
+        let mut v = Box::new(ViewData::new());
+        v.start[0] = start as u32;
+        v.len[0] = phi.len() as u32;
+        for (k, &(f, u)) in phi.iter().enumerate() {
+            v.phi[start + k] = f;
+            v.used[start + k] = Flag::from(u);
+        }
+        v
+    }
+
+    proptest! {
+        /// The sampling and the free ranges are those of the point-by-point form, bit for bit,
+        /// with every point sampled (paths up to 255 points) and with a stride.
+        #[test]
+        fn setup_gives_the_point_by_point_samples(
+            a in proptest::collection::vec((-3.0f64..3.0, proptest::bool::weighted(0.2)), 1..600),
+            b in proptest::collection::vec((-3.0f64..3.0, proptest::bool::weighted(0.2)), 1..600),
+            (start_a, start_b) in (0usize..40, 0usize..40),
+            margin in 0.01f64..2.0,
+        ) {
+            let (va, vb) = (one_path_view(start_a, &a), one_path_view(start_b, &b));
+            let mut got = Box::new(AlignScratch::new());
+            let mut want = Box::new(AlignScratch::new());
+            let counts = setup(&va, &vb, 0, 0, margin, &mut got);
+            prop_assert_eq!(counts, setup_point_by_point(&va, &vb, 0, 0, margin, &mut want));
+            prop_assert_eq!(bytemuck::bytes_of(&*got), bytemuck::bytes_of(&*want));
+        }
     }
 
     proptest! {
