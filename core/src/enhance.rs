@@ -181,33 +181,9 @@ pub fn enhance_in<const W: usize, const H: usize>(
     if !params.valid::<W, H>() {
         return Err(EnhanceError::BadParams);
     }
-    // Whether every value is finite, and whether they are not all the same, in lanes without a
-    // branch a pixel (the range itself is not needed: only whether it is empty).
-    const LANES: usize = 16;
-    let (mut finite, mut lo, mut hi) = (true, [f32::INFINITY; LANES], [f32::NEG_INFINITY; LANES]);
-    let values = input.as_slice();
-    let mut blocks = values.chunks_exact(LANES);
-    for block in &mut blocks {
-        for ((&v, lo), hi) in block.iter().zip(&mut lo).zip(&mut hi) {
-            finite &= v.is_finite();
-            *lo = if v < *lo { v } else { *lo };
-            *hi = if v > *hi { v } else { *hi };
-        }
-    }
-    for &v in blocks.remainder() {
-        finite &= v.is_finite();
-        lo[0] = if v < lo[0] { v } else { lo[0] };
-        hi[0] = if v > hi[0] { v } else { hi[0] };
-    }
-    if !finite {
+    let Some((lo, hi)) = input.finite_range() else {
         return Err(EnhanceError::NonFinite);
-    }
-    let lo = lo
-        .iter()
-        .fold(f32::INFINITY, |m, &v| if v < m { v } else { m });
-    let hi = hi
-        .iter()
-        .fold(f32::NEG_INFINITY, |m, &v| if v > m { v } else { m });
+    };
     if hi <= lo {
         return Err(EnhanceError::Constant);
     }

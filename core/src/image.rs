@@ -152,6 +152,36 @@ impl<T, const W: usize, const H: usize> fmt::Debug for Image<T, W, H> {
 }
 
 impl<const W: usize, const H: usize> ImageF32<W, H> {
+    /// The smallest and largest value, `None` when a value is not finite. In lanes, without a
+    /// branch a pixel (vectorises); the minimum and maximum of finite values do not depend on
+    /// the order, so they are those of one pass in order.
+    pub fn finite_range(&self) -> Option<(f32, f32)> {
+        const LANES: usize = 16;
+        let mut finite = true;
+        let (mut lo, mut hi) = ([f32::INFINITY; LANES], [f32::NEG_INFINITY; LANES]);
+        let mut take = |l: usize, v: f32| {
+            finite &= v.is_finite();
+            lo[l] = if v < lo[l] { v } else { lo[l] };
+            hi[l] = if v > hi[l] { v } else { hi[l] };
+        };
+        let mut blocks = self.as_slice().chunks_exact(LANES);
+        for block in &mut blocks {
+            for (l, &v) in block.iter().enumerate() {
+                take(l, v);
+            }
+        }
+        for &v in blocks.remainder() {
+            take(0, v);
+        }
+        let lo = lo
+            .iter()
+            .fold(f32::INFINITY, |m, &v| if v < m { v } else { m });
+        let hi = hi
+            .iter()
+            .fold(f32::NEG_INFINITY, |m, &v| if v > m { v } else { m });
+        finite.then_some((lo, hi))
+    }
+
     /// The same memory seen as `u32` words, for a stage that borrows the image as scratch of
     /// pixel indices while its float content is dead (every bit pattern is valid for both).
     pub fn as_u32_mut(&mut self) -> &mut Image<u32, W, H> {
@@ -193,6 +223,32 @@ impl core::error::Error for SizeMismatch {}
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    proptest::proptest! {
+        /// The range in lanes is that of one pass in order, and `None` exactly when a value is
+        /// not finite, wherever it is (91 pixels: five lane blocks and a part of one).
+        #[test]
+        fn finite_range_is_the_ordered_passes(
+            finite in proptest::collection::vec(-5.0f32..5.0, 13 * 7),
+            bad in proptest::collection::vec(
+                (0usize..13 * 7, proptest::sample::select(vec![f32::NAN, f32::INFINITY, f32::NEG_INFINITY])),
+                0..3,
+            ),
+        ) {
+            let mut values = finite;
+            for &(i, v) in &bad {
+                values[i] = v;
+            }
+            let mut img = ImageF32::<13, 7>::filled(0.0);
+            img.as_mut_slice().copy_from_slice(&values);
+            let want = values.iter().all(|v| v.is_finite()).then(|| {
+                let lo = values.iter().fold(f32::INFINITY, |m, &v| m.min(v));
+                let hi = values.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
+                (lo, hi)
+            });
+            proptest::prop_assert_eq!(img.finite_range(), want);
+        }
+    }
 
     static STATIC_IMAGE: ImageU16<8, 4> = Image::filled(7);
 

@@ -492,14 +492,9 @@ pub fn field_of_view_outside<const W: usize, const H: usize>(
     outside: &mut Mask<W, H>,
 ) -> usize {
     outside.fill(false);
-    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-    for &v in view.as_slice() {
-        if !v.is_finite() {
-            return 0;
-        }
-        lo = lo.min(v);
-        hi = hi.max(v);
-    }
+    let Some((lo, hi)) = view.finite_range() else {
+        return 0;
+    };
     if !(hi > lo) {
         return 0;
     }
