@@ -106,6 +106,40 @@ fn stride(n: usize) -> usize {
     (n.saturating_sub(1)).div_ceil(N - 2).max(1)
 }
 
+/// Samples path `i` of A into `a_idx`/`k_count` and path `j` of B into `b_idx`/`s_count`
+/// (segments between consecutive samples), at most `N` points each, first and last included.
+/// Returns B's range and stride.
+fn sample_pair(
+    va: &ViewData,
+    vb: &ViewData,
+    i: usize,
+    j: usize,
+    s: &mut AlignScratch,
+) -> (core::ops::Range<usize>, usize) {
+    s.k_count = sample_path(va.range(i), &mut s.a_idx).0 as u32;
+    let rb = vb.range(j);
+    let (m, sb) = sample_path(rb.clone(), &mut s.b_idx);
+    s.s_count = m.saturating_sub(1) as u32;
+    (rb, sb)
+}
+
+/// Writes the indices of the samples of the points `r` (every [`stride`]-th, the last
+/// included) into `idx`; returns how many, and the stride.
+fn sample_path(r: core::ops::Range<usize>, idx: &mut [u32; N]) -> (usize, usize) {
+    let step = stride(r.len());
+    let mut n = 0;
+    let mut q = r.start;
+    while q < r.end && n < N {
+        idx[n] = q as u32;
+        n += 1;
+        if q == r.end - 1 {
+            break;
+        }
+        q = (q + step).min(r.end - 1);
+    }
+    (n, step)
+}
+
 /// Samples path `i` of A and path `j` of B into the scratch; returns (available samples of A,
 /// available segments of B).
 fn setup(
@@ -116,32 +150,7 @@ fn setup(
     margin: f64,
     s: &mut AlignScratch,
 ) -> (usize, usize) {
-    let ra = va.range(i);
-    let sa = stride(ra.len());
-    let mut k = 0;
-    let mut q = ra.start;
-    while q < ra.end && k < N {
-        s.a_idx[k] = q as u32;
-        k += 1;
-        if q == ra.end - 1 {
-            break;
-        }
-        q = (q + sa).min(ra.end - 1);
-    }
-    s.k_count = k as u32;
-    let rb = vb.range(j);
-    let sb = stride(rb.len());
-    let mut m = 0;
-    let mut q = rb.start;
-    while q < rb.end && m < N {
-        s.b_idx[m] = q as u32;
-        m += 1;
-        if q == rb.end - 1 {
-            break;
-        }
-        q = (q + sb).min(rb.end - 1);
-    }
-    s.s_count = m.saturating_sub(1) as u32;
+    let (rb, sb) = sample_pair(va, vb, i, j, s);
     let kc = s.k_count as usize;
     for k in 0..kc {
         let idx = s.a_idx[k] as usize;
@@ -238,15 +247,28 @@ fn weight(s: &AlignScratch, phi: f64, k: usize, m: usize, margin: f64) -> Option
 /// Runs the dynamic program in one direction and traces the best alignment back into
 /// `path_k`/`path_m` (increasing `k`; `m` in DP order). Returns the best score.
 fn run(s: &mut AlignScratch, reversed: bool, margin: f64, gap: f32) -> f32 {
-    run_over(s, reversed, margin, gap, window)
+    run_over(s, reversed, margin, gap, window, fill_rows)
 }
 
 /// The rows `k0..=k1` and columns `m0..=m1` of the program that [`run_over`] runs, given the
 /// scratch, the sample and segment counts and the margin; `None`: no cell can match.
 type Cells = fn(&AlignScratch, usize, usize, f32) -> Option<(usize, usize, usize, usize)>;
 
-/// [`run`] over the cells that `cells` picks ([`window`]; the tests also run every cell).
-fn run_over(s: &mut AlignScratch, reversed: bool, margin: f64, gap: f32, cells: Cells) -> f32 {
+/// The program's rows `k0..=k1` over columns `m0..=m1` into the trace and `h_cur`, given the
+/// margin, `0.5 / margin` and the gap: the best match score and its cell ([`fill_rows`]; the
+/// tests also fill them cell by cell).
+type Rows = fn(&mut AlignScratch, [usize; 4], f32, f32, f32) -> (f32, (usize, usize));
+
+/// [`run`] over the cells that `cells` picks ([`window`]; the tests also run every cell), its
+/// rows filled by `rows`.
+fn run_over(
+    s: &mut AlignScratch,
+    reversed: bool,
+    margin: f64,
+    gap: f32,
+    cells: Cells,
+    rows: Rows,
+) -> f32 {
     let (kc, sc) = (s.k_count as usize, s.s_count as usize);
     s.n_path = 0;
     if kc == 0 || sc == 0 {
@@ -269,6 +291,49 @@ fn run_over(s: &mut AlignScratch, reversed: bool, margin: f64, gap: f32, cells: 
     let Some((k0, k1, m0, m1)) = cells(s, kc, sc, margin) else {
         return 0.0;
     };
+    let (best, end) = rows(s, [k0, k1, m0, m1], margin, half_inv_margin, gap);
+    if best <= 0.0 {
+        return 0.0;
+    }
+    // Trace back from the best match. A step lowers k or m, except the step onto a match cell,
+    // which the next step leaves by lowering k; so 2·(k + m) + 2 steps suffice.
+    let (mut k, mut m) = end;
+    let mut at_match = true;
+    let mut n = 0usize;
+    for _ in 0..2 * (kc + sc) + 2 {
+        let t = s.trace[k * N + m];
+        if at_match {
+            s.path_k[n] = k as u16;
+            s.path_m[n] = m as u16;
+            n += 1;
+            if t & PRED_UP == 0 || k == 0 {
+                break;
+            }
+            k -= 1;
+            at_match = false;
+            continue;
+        }
+        match t & 3 {
+            CODE_MATCH => at_match = true,
+            CODE_SKIP_A if k > 0 => k -= 1,
+            CODE_SKIP_B if m > 0 => m -= 1,
+            _ => break,
+        }
+    }
+    s.path_k[..n].reverse();
+    s.path_m[..n].reverse();
+    s.n_path = n as u32;
+    best
+}
+
+/// The program's rows `k0..=k1` over columns `m0..=m1` (see [`Rows`]), each in two passes.
+fn fill_rows(
+    s: &mut AlignScratch,
+    [k0, k1, m0, m1]: [usize; 4],
+    margin: f32,
+    half_inv_margin: f32,
+    gap: f32,
+) -> (f32, (usize, usize)) {
     s.h_cur[m0..=m1].fill(0.0);
     let mut best = 0.0f32;
     let mut end = (0usize, 0usize);
@@ -328,38 +393,7 @@ fn run_over(s: &mut AlignScratch, reversed: bool, margin: f64, gap: f32, cells: 
             }
         }
     }
-    if best <= 0.0 {
-        return 0.0;
-    }
-    // Trace back from the best match. A step lowers k or m, except the step onto a match cell,
-    // which the next step leaves by lowering k; so 2·(k + m) + 2 steps suffice.
-    let (mut k, mut m) = end;
-    let mut at_match = true;
-    let mut n = 0usize;
-    for _ in 0..2 * (kc + sc) + 2 {
-        let t = s.trace[k * N + m];
-        if at_match {
-            s.path_k[n] = k as u16;
-            s.path_m[n] = m as u16;
-            n += 1;
-            if t & PRED_UP == 0 || k == 0 {
-                break;
-            }
-            k -= 1;
-            at_match = false;
-            continue;
-        }
-        match t & 3 {
-            CODE_MATCH => at_match = true,
-            CODE_SKIP_A if k > 0 => k -= 1,
-            CODE_SKIP_B if m > 0 => m -= 1,
-            _ => break,
-        }
-    }
-    s.path_k[..n].reverse();
-    s.path_m[..n].reverse();
-    s.n_path = n as u32;
-    best
+    (best, end)
 }
 
 /// The rows `k0..=k1` and columns `m0..=m1` (DP order) of [`run`] that can hold candidate cells:
@@ -836,37 +870,15 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    /// The program cell by cell, each cell's step to the left taken with it (the order before
-    /// the rows were split in two passes): what [`run_over`] must give, bit for bit.
-    fn run_cell_by_cell(
+    /// The program's rows cell by cell, each cell's step to the left taken with it (the order
+    /// before the rows were split in two passes): what [`fill_rows`] must give, bit for bit.
+    fn rows_cell_by_cell(
         s: &mut AlignScratch,
-        reversed: bool,
-        margin: f64,
+        [k0, k1, m0, m1]: [usize; 4],
+        margin: f32,
+        half_inv_margin: f32,
         gap: f32,
-        cells: Cells,
-    ) -> f32 {
-        let (kc, sc) = (s.k_count as usize, s.s_count as usize);
-        s.n_path = 0;
-        if kc == 0 || sc == 0 {
-            return 0.0;
-        }
-        // Segment brackets in DP order, in f32 (φ is centred on the field of view, so f32 keeps far
-        // below a thousandth of a pixel).
-        for m in 0..sc {
-            let seg = if reversed { sc - 1 - m } else { m };
-            s.dlo[m] = s.seg_lo[seg] as f32;
-            s.dhi[m] = s.seg_hi[seg] as f32;
-            s.dok[m] = s.seg_ok[seg];
-        }
-        let margin = margin as f32;
-        let half_inv_margin = 0.5 / margin;
-        // Only the rows and columns between the first and the last that hold a candidate cell are
-        // run: before them every value stays 0, after them values only carry on and decay, and the
-        // trace back starts at a candidate cell and never moves down or right. Kept a little wide
-        // (`slack`), so the window never cuts a candidate; the result is the full program's.
-        let Some((k0, k1, m0, m1)) = cells(s, kc, sc, margin) else {
-            return 0.0;
-        };
+    ) -> (f32, (usize, usize)) {
         s.h_cur[m0..=m1].fill(0.0);
         let mut best = 0.0f32;
         let mut end = (0usize, 0usize);
@@ -874,7 +886,6 @@ mod tests {
             let row = &mut s.trace[k * N + m0..k * N + m1 + 1];
             let h = &mut s.h_cur[m0..=m1];
             if !s.a_ok[k].get() {
-                // A claimed point is a barrier: nothing continues across it.
                 h.fill(0.0);
                 row.fill(CODE_ZERO);
                 continue;
@@ -917,38 +928,7 @@ mod tests {
                 left = hv;
             }
         }
-        if best <= 0.0 {
-            return 0.0;
-        }
-        // Trace back from the best match. A step lowers k or m, except the step onto a match cell,
-        // which the next step leaves by lowering k; so 2·(k + m) + 2 steps suffice.
-        let (mut k, mut m) = end;
-        let mut at_match = true;
-        let mut n = 0usize;
-        for _ in 0..2 * (kc + sc) + 2 {
-            let t = s.trace[k * N + m];
-            if at_match {
-                s.path_k[n] = k as u16;
-                s.path_m[n] = m as u16;
-                n += 1;
-                if t & PRED_UP == 0 || k == 0 {
-                    break;
-                }
-                k -= 1;
-                at_match = false;
-                continue;
-            }
-            match t & 3 {
-                CODE_MATCH => at_match = true,
-                CODE_SKIP_A if k > 0 => k -= 1,
-                CODE_SKIP_B if m > 0 => m -= 1,
-                _ => break,
-            }
-        }
-        s.path_k[..n].reverse();
-        s.path_m[..n].reverse();
-        s.n_path = n as u32;
-        best
+        (best, end)
     }
 
     /// [`setup`] point by point, each range one chain (the form before the stride-1 segments
@@ -961,32 +941,7 @@ mod tests {
         margin: f64,
         s: &mut AlignScratch,
     ) -> (usize, usize) {
-        let ra = va.range(i);
-        let sa = stride(ra.len());
-        let mut k = 0;
-        let mut q = ra.start;
-        while q < ra.end && k < N {
-            s.a_idx[k] = q as u32;
-            k += 1;
-            if q == ra.end - 1 {
-                break;
-            }
-            q = (q + sa).min(ra.end - 1);
-        }
-        s.k_count = k as u32;
-        let rb = vb.range(j);
-        let sb = stride(rb.len());
-        let mut m = 0;
-        let mut q = rb.start;
-        while q < rb.end && m < N {
-            s.b_idx[m] = q as u32;
-            m += 1;
-            if q == rb.end - 1 {
-                break;
-            }
-            q = (q + sb).min(rb.end - 1);
-        }
-        s.s_count = m.saturating_sub(1) as u32;
+        sample_pair(va, vb, i, j, s);
         let mut avail_a = 0;
         let (mut a_lo, mut a_hi) = (f64::INFINITY, f64::NEG_INFINITY);
         for k in 0..s.k_count as usize {
@@ -1096,13 +1051,13 @@ mod tests {
             let mut cells = s.clone();
             let windowed = run(&mut s, reversed, margin, gap);
             let every_cell: Cells = |_, kc, sc, _| Some((0, kc - 1, 0, sc - 1));
-            let reference = run_over(&mut full, reversed, margin, gap, every_cell);
+            let reference = run_over(&mut full, reversed, margin, gap, every_cell, fill_rows);
             prop_assert_eq!(windowed.to_bits(), reference.to_bits());
             let n = full.n_path as usize;
             prop_assert_eq!(s.n_path as usize, n);
             prop_assert_eq!(&s.path_k[..n], &full.path_k[..n]);
             prop_assert_eq!(&s.path_m[..n], &full.path_m[..n]);
-            let by_cell = run_cell_by_cell(&mut cells, reversed, margin, gap, every_cell);
+            let by_cell = run_over(&mut cells, reversed, margin, gap, every_cell, rows_cell_by_cell);
             prop_assert_eq!(by_cell.to_bits(), reference.to_bits());
             prop_assert_eq!(cells.n_path as usize, n);
             prop_assert_eq!(&cells.path_k[..n], &full.path_k[..n]);
