@@ -161,25 +161,33 @@ fn box_sums<const W: usize, const H: usize>(
             }
         }
     }
-    // Vertical: running sums of whole rows (vectorises over x).
-    for (src, dst) in [(&*tmp, &mut *sum), (&*tmp_count, &mut *count)] {
-        let mut acc = [0.0f32; W];
-        for row in src.rows().iter().take(r.min(H - 1) + 1) {
-            for (a, &v) in acc.iter_mut().zip(row.iter()) {
+    vertical_sums(tmp, r, sum);
+    vertical_sums(tmp_count, r, count);
+}
+
+/// Sums of `src` over the `2r+1` rows around each row, truncated at the image border, into
+/// `dst`: a running sum of whole rows (vectorises over x).
+fn vertical_sums<const W: usize, const H: usize>(
+    src: &ImageF32<W, H>,
+    r: usize,
+    dst: &mut ImageF32<W, H>,
+) {
+    let mut acc = [0.0f32; W];
+    for row in src.rows().iter().take(r.min(H - 1) + 1) {
+        for (a, &v) in acc.iter_mut().zip(row.iter()) {
+            *a += v;
+        }
+    }
+    for y in 0..H {
+        dst.row_mut(y).copy_from_slice(&acc);
+        if y + r + 1 < H {
+            for (a, &v) in acc.iter_mut().zip(src.row(y + r + 1).iter()) {
                 *a += v;
             }
         }
-        for y in 0..H {
-            dst.row_mut(y).copy_from_slice(&acc);
-            if y + r + 1 < H {
-                for (a, &v) in acc.iter_mut().zip(src.row(y + r + 1).iter()) {
-                    *a += v;
-                }
-            }
-            if y >= r {
-                for (a, &v) in acc.iter_mut().zip(src.row(y - r).iter()) {
-                    *a -= v;
-                }
+        if y >= r {
+            for (a, &v) in acc.iter_mut().zip(src.row(y - r).iter()) {
+                *a -= v;
             }
         }
     }
@@ -250,8 +258,8 @@ pub(crate) fn grow_to_half_maximum<const W: usize, const H: usize>(
 mod tests {
     use super::*;
 
-    /// [`box_sums`] one row at a time, its running sums in the same order: what the rows side
-    /// by side must give, bit for bit.
+    /// [`box_sums`] one row at a time, its running sums in the same order (then the same
+    /// vertical pass): what the rows side by side must give, bit for bit.
     fn box_sums_row_by_row<const W: usize, const H: usize>(
         image: &ImageF32<W, H>,
         sel: &Mask<W, H>,
@@ -283,27 +291,8 @@ mod tests {
             }
         }
         let (mut sum, mut count) = (ImageF32::<W, H>::filled(0.0), ImageF32::<W, H>::filled(0.0));
-        for (src, dst) in [(&tmp, &mut sum), (&tmp_count, &mut count)] {
-            let mut acc = [0.0f32; W];
-            for row in src.rows().iter().take(r.min(H - 1) + 1) {
-                for (a, &v) in acc.iter_mut().zip(row.iter()) {
-                    *a += v;
-                }
-            }
-            for y in 0..H {
-                dst.row_mut(y).copy_from_slice(&acc);
-                if y + r + 1 < H {
-                    for (a, &v) in acc.iter_mut().zip(src.row(y + r + 1).iter()) {
-                        *a += v;
-                    }
-                }
-                if y >= r {
-                    for (a, &v) in acc.iter_mut().zip(src.row(y - r).iter()) {
-                        *a -= v;
-                    }
-                }
-            }
-        }
+        vertical_sums(&tmp, r, &mut sum);
+        vertical_sums(&tmp_count, r, &mut count);
         (sum, count)
     }
 
