@@ -148,17 +148,23 @@ fn replay_gives_the_same_bytes_across_runs_and_thread_counts() {
     assert_eq!(outputs[0], outputs[2], "one thread against two");
 }
 
-#[test]
-fn replays_seed_hypotheses_option_reaches_the_matching() {
-    // On this recording frame 3's centerline changes without the seed hypotheses (measured with
-    // the release binary); a flag that did not reach the matching would change none.
-    let d = tmp("replay_seed_hypotheses");
+/// Replays a five-frame coronary recording of `seed` three times: without `option`, with it at
+/// `default` and at `other`. A flag that reached the matching changes at least one centerline at
+/// `other` (measured with the release binary on these seeds); the default changes none.
+fn replay_option_reaches_the_matching(
+    name: &str,
+    seed: u64,
+    option: &str,
+    default: &str,
+    other: &str,
+) {
+    let d = tmp(name);
     let rec = d.join("rec");
     let seq = SequenceParams {
         frames: 5,
         ..SequenceParams::default()
     };
-    write_recording(&CaseParams::new(Kind::Coronary, 4, 256), &seq, &rec).unwrap();
+    write_recording(&CaseParams::new(Kind::Coronary, seed, 256), &seq, &rec).unwrap();
     let centerlines = |name: &str, extra: &[&str]| {
         let out = d.join(name);
         let (rec, out_s) = (rec.display().to_string(), out.display().to_string());
@@ -169,50 +175,26 @@ fn replays_seed_hypotheses_option_reaches_the_matching() {
         f.retain(|k, _| k.starts_with("centerline_"));
         f
     };
-    let default = centerlines("default", &[]);
-    let three = centerlines("three", &["--seed-hypotheses", "3"]);
-    let none = centerlines("none", &["--seed-hypotheses", "0"]);
-    assert!(default.len() >= 4, "{} centerlines", default.len());
-    assert_eq!(default, three, "the default is three hypotheses");
-    let changed = default
+    let unset = centerlines("unset", &[]);
+    let at_default = centerlines("default", &[option, default]);
+    let at_other = centerlines("other", &[option, other]);
+    assert!(unset.len() >= 4, "{} centerlines", unset.len());
+    assert_eq!(unset, at_default, "{option} {default} is the default");
+    let changed = unset
         .iter()
-        .filter(|(k, v)| none.get(*k) != Some(v))
+        .filter(|(k, v)| at_other.get(*k) != Some(v))
         .count();
-    assert!(changed >= 1, "no centerline changed without the hypotheses");
+    assert!(changed >= 1, "no centerline changed with {option} {other}");
+}
+
+#[test]
+fn replays_seed_hypotheses_option_reaches_the_matching() {
+    // Frame 3's centerline changes without the seed hypotheses.
+    replay_option_reaches_the_matching("replay_seed_hypotheses", 4, "--seed-hypotheses", "3", "0");
 }
 
 #[test]
 fn replays_orphans_option_reaches_the_matching() {
-    // On this recording one of the five centerlines changes without the orphan round (measured
-    // with the release binary); a flag that did not reach the matching would change none.
-    let d = tmp("replay_orphans");
-    let rec = d.join("rec");
-    let seq = SequenceParams {
-        frames: 5,
-        ..SequenceParams::default()
-    };
-    write_recording(&CaseParams::new(Kind::Coronary, 5, 256), &seq, &rec).unwrap();
-    let centerlines = |name: &str, extra: &[&str]| {
-        let out = d.join(name);
-        let (rec, out_s) = (rec.display().to_string(), out.display().to_string());
-        let mut args = vec!["replay", rec.as_str(), "--out", out_s.as_str()];
-        args.extend_from_slice(extra);
-        vesselnav(&args);
-        let mut f = files(&out);
-        f.retain(|k, _| k.starts_with("centerline_"));
-        f
-    };
-    let default = centerlines("default", &[]);
-    let on = centerlines("on", &["--orphans", "true"]);
-    let off = centerlines("off", &["--orphans", "false"]);
-    assert!(default.len() >= 4, "{} centerlines", default.len());
-    assert_eq!(default, on, "the orphan round is on by default");
-    let changed = default
-        .iter()
-        .filter(|(k, v)| off.get(*k) != Some(v))
-        .count();
-    assert!(
-        changed >= 1,
-        "no centerline changed without the orphan round"
-    );
+    // One of the five centerlines changes without the orphan round.
+    replay_option_reaches_the_matching("replay_orphans", 5, "--orphans", "true", "false");
 }
