@@ -151,35 +151,74 @@ impl<T, const W: usize, const H: usize> fmt::Debug for Image<T, W, H> {
     }
 }
 
+/// Lanes of [`LaneRange`]: a block of pixels side by side.
+pub(crate) const LANES: usize = 16;
+
+/// The smallest and largest of the values taken, each lane on its own so that a block of
+/// [`LANES`] pixels runs without a branch a pixel (vectorises). Of values that are not NaN, the
+/// minimum and maximum do not depend on the order: they are those of one pass in order.
+pub(crate) struct LaneRange {
+    lo: [f32; LANES],
+    hi: [f32; LANES],
+}
+
+impl LaneRange {
+    /// Nothing taken yet: `(+∞, −∞)`.
+    #[inline(always)]
+    pub(crate) fn new() -> Self {
+        Self {
+            lo: [f32::INFINITY; LANES],
+            hi: [f32::NEG_INFINITY; LANES],
+        }
+    }
+
+    /// Takes `v` into lane `l` where `ok` (a value not taken counts as +∞ for the minimum and
+    /// −∞ for the maximum).
+    #[inline(always)]
+    pub(crate) fn take(&mut self, l: usize, v: f32, ok: bool) {
+        let (a, b) = if ok {
+            (v, v)
+        } else {
+            (f32::INFINITY, f32::NEG_INFINITY)
+        };
+        self.lo[l] = if a < self.lo[l] { a } else { self.lo[l] };
+        self.hi[l] = if b > self.hi[l] { b } else { self.hi[l] };
+    }
+
+    /// The smallest and largest over all lanes.
+    #[inline(always)]
+    pub(crate) fn get(&self) -> (f32, f32) {
+        let lo = self
+            .lo
+            .iter()
+            .fold(f32::INFINITY, |m, &v| if v < m { v } else { m });
+        let hi = self
+            .hi
+            .iter()
+            .fold(f32::NEG_INFINITY, |m, &v| if v > m { v } else { m });
+        (lo, hi)
+    }
+}
+
 impl<const W: usize, const H: usize> ImageF32<W, H> {
     /// The smallest and largest value, `None` when a value is not finite. In lanes, without a
     /// branch a pixel (vectorises); the minimum and maximum of finite values do not depend on
     /// the order, so they are those of one pass in order.
     pub fn finite_range(&self) -> Option<(f32, f32)> {
-        const LANES: usize = 16;
         let mut finite = true;
-        let (mut lo, mut hi) = ([f32::INFINITY; LANES], [f32::NEG_INFINITY; LANES]);
-        let mut take = |l: usize, v: f32| {
-            finite &= v.is_finite();
-            lo[l] = if v < lo[l] { v } else { lo[l] };
-            hi[l] = if v > hi[l] { v } else { hi[l] };
-        };
+        let mut range = LaneRange::new();
         let mut blocks = self.as_slice().chunks_exact(LANES);
         for block in &mut blocks {
             for (l, &v) in block.iter().enumerate() {
-                take(l, v);
+                finite &= v.is_finite();
+                range.take(l, v, true);
             }
         }
         for &v in blocks.remainder() {
-            take(0, v);
+            finite &= v.is_finite();
+            range.take(0, v, true);
         }
-        let lo = lo
-            .iter()
-            .fold(f32::INFINITY, |m, &v| if v < m { v } else { m });
-        let hi = hi
-            .iter()
-            .fold(f32::NEG_INFINITY, |m, &v| if v > m { v } else { m });
-        finite.then_some((lo, hi))
+        finite.then(|| range.get())
     }
 
     /// The same memory seen as `u32` words, for a stage that borrows the image as scratch of

@@ -5,7 +5,7 @@
 //! scikit-image's `threshold_multiotsu` (same histogram in, same bin centres out). Hysteresis keeps
 //! pixels above a low threshold that are 8-connected to a pixel above the high threshold.
 
-use crate::image::{Image, ImageF32, Mask};
+use crate::image::{Image, ImageF32, LaneRange, Mask, LANES};
 use core::fmt;
 
 /// Number of bins of [`Histogram`] (scikit-image's default `nbins` for `threshold_multiotsu`).
@@ -96,31 +96,15 @@ impl Histogram {
         blocks: usize,
         block: impl Fn(usize) -> ([f32; BLOCK], [bool; BLOCK]),
     ) -> Result<(), ThresholdError> {
-        // A pixel not chosen (or not finite) counts as +∞ for the minimum and −∞ for the
-        // maximum; each lane keeps its own, and the minimum and maximum do not depend on the
-        // order (the values are not NaN).
-        let mut lo = [f32::INFINITY; BLOCK];
-        let mut hi = [f32::NEG_INFINITY; BLOCK];
+        // The range of the chosen finite pixels, lane by lane.
+        let mut range = LaneRange::new();
         for b in 0..blocks {
             let (vs, chosen) = block(b);
             for l in 0..BLOCK {
-                let v = vs[l];
-                let ok = v.is_finite() & chosen[l];
-                let (a, b) = if ok {
-                    (v, v)
-                } else {
-                    (f32::INFINITY, f32::NEG_INFINITY)
-                };
-                lo[l] = if a < lo[l] { a } else { lo[l] };
-                hi[l] = if b > hi[l] { b } else { hi[l] };
+                range.take(l, vs[l], vs[l].is_finite() & chosen[l]);
             }
         }
-        let lo = lo
-            .iter()
-            .fold(f32::INFINITY, |m, &a| if a < m { a } else { m });
-        let hi = hi
-            .iter()
-            .fold(f32::NEG_INFINITY, |m, &b| if b > m { b } else { m });
+        let (lo, hi) = range.get();
         if lo > hi {
             return Err(ThresholdError::Empty);
         }
@@ -179,8 +163,8 @@ impl Histogram {
 }
 
 /// Pixels a block of [`Histogram::from_image`]'s passes takes (a power of two, at most 32: a
-/// bit set of them).
-const BLOCK: usize = 16;
+/// bit set of them): the lanes of its range.
+const BLOCK: usize = LANES;
 
 /// Block `b` of `xs` ([`BLOCK`] items), `pad` past its end.
 #[inline(always)]
