@@ -455,6 +455,7 @@ impl BiplaneReconstructor {
         refine_paths(
             vw.raw_paths,
             vw.enhanced,
+            Some(&*vw.mask),
             &params.refine,
             vw.refine_ws,
             vw.paths,

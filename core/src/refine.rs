@@ -10,7 +10,7 @@
 
 use crate::config::MAX_PATH_POINTS;
 use crate::image::{ImageF32, Mask};
-use crate::paths::{PathError, PathSet};
+use crate::paths::{NodeKind, PathError, PathSet};
 
 /// Most samples of one cross profile.
 const MAX_PROFILE: usize = 65;
@@ -29,17 +29,32 @@ pub struct RefineParams {
     pub tangent_half_window: usize,
     /// Passes of the `[1, 2, 1] / 4` smoothing along the path after the moves (ends stay put).
     pub smooth_passes: usize,
+    /// Extension of a tip, as a fraction of the vessel's radius there (the distance from the
+    /// tip to the mask's edge); 0 turns it off. Thinning ends a vessel's skeleton about its
+    /// radius short of the vessel's end (where the largest disc inside the mask touches the
+    /// end), and the mask reaches a little beyond the end (blur, partial volume), so every
+    /// [`NodeKind::Endpoint`] end is continued in the path's direction by this share of the
+    /// radius, one point per pixel, while the points stay on the mask (see [`refine_paths`]).
+    pub tip_extension: f32,
+    /// Longest extension of a tip, pixels.
+    pub max_tip_extension_px: usize,
+    /// Points back from a tip over which its direction is taken (at least 1).
+    pub tip_direction_points: usize,
 }
 
 impl RefineParams {
     /// Defaults: a ±6 px profile in 0.5 px steps, moves up to 1.5 px, tangents over ±3 points,
-    /// two smoothing passes.
+    /// two smoothing passes; tips extended by 0.7 of their radius (at most 12 px) in their
+    /// direction over their last 6 points.
     pub const DEFAULT: Self = Self {
         search_px: 6.0,
         step_px: 0.5,
         max_shift_px: 1.5,
         tangent_half_window: 3,
         smooth_passes: 2,
+        tip_extension: 0.7,
+        max_tip_extension_px: 12,
+        tip_direction_points: 6,
     };
 }
 
@@ -59,6 +74,8 @@ pub struct RefineStats {
     pub kept: usize,
     /// Mean move of the moved points, in pixels.
     pub mean_shift_px: f32,
+    /// Points added by the tips' extensions.
+    pub tip_points: usize,
 }
 
 /// Scratch of [`refine_paths`]: two point buffers of one path (32 KiB with the default
@@ -149,14 +166,60 @@ fn ridge_offset<const W: usize, const H: usize>(
     }
 }
 
+/// Points that continue the end `path[n − 1]` of a path (`n ≥ 2` points) in its direction (from
+/// the point `back` points before it), one per pixel, while their pixels lie on `mask` and
+/// inside the image: `share` of the distance from the end to the mask's edge, rounded, and at
+/// most `max` points, into `ext`. Returns how many.
+fn tip_extension<const W: usize, const H: usize>(
+    path: &[[f32; 2]],
+    back: usize,
+    mask: &Mask<W, H>,
+    (share, max): (f32, usize),
+    ext: &mut [[f32; 2]],
+) -> usize {
+    let n = path.len();
+    let (end, from) = (path[n - 1], path[n - 1 - back.clamp(1, n - 1)]);
+    let (dx, dy) = (end[0] - from[0], end[1] - from[1]);
+    let len = libm::sqrtf(dx * dx + dy * dy);
+    if !(len > 0.0) {
+        return 0;
+    }
+    let (dx, dy) = (dx / len, dy / len);
+    // A thinned end lies about a radius (the mask's distance from it) from the vessel's end.
+    let radius = squared_distance_to_outside(mask, end).map_or(0.0, libm::sqrtf);
+    let max = max.min(libm::roundf(radius * share) as usize);
+    let mut k = 0;
+    while k < max.min(ext.len()) {
+        let t = (k + 1) as f32;
+        let q = [end[0] + t * dx, end[1] + t * dy];
+        let (x, y) = (libm::roundf(q[0]), libm::roundf(q[1]));
+        let inside = x >= 0.0 && y >= 0.0 && x < W as f32 && y < H as f32;
+        if !(inside && mask.row(y as usize)[x as usize]) {
+            break;
+        }
+        ext[k] = q;
+        k += 1;
+    }
+    k
+}
+
 /// Refines every path of `input` onto the ridge of `enhanced` (vessels bright) and writes the
 /// result, path for path with the same end kinds, into `out` (cleared first).
+///
+/// With a vessel `mask`, each [`NodeKind::Endpoint`] end of a path is first continued in the
+/// path's direction (over its last `tip_direction_points` points), a point per pixel, by
+/// `tip_extension` of the vessel's radius there (at most `max_tip_extension_px` points) and
+/// while the points lie on the mask: thinning stops a vessel's skeleton about a radius short of
+/// its end. The points added are refined with the others. Extensions use only the room the input
+/// leaves in `out`, so they never make it overflow. `mask` `None` or `tip_extension` 0 (or not
+/// finite): no extension.
 ///
 /// Points are never moved by more than `max_shift_px`; a point without a clear ridge across it
 /// stays where it is. Bad parameters (non-positive or non-finite) leave the points unmoved.
 pub fn refine_paths<const W: usize, const H: usize>(
     input: &PathSet,
     enhanced: &ImageF32<W, H>,
+    mask: Option<&Mask<W, H>>,
     params: &RefineParams,
     ws: &mut RefineWorkspace,
     out: &mut PathSet,
@@ -171,9 +234,37 @@ pub fn refine_paths<const W: usize, const H: usize>(
         && params.max_shift_px.is_finite();
     let mut stats = RefineStats::default();
     let mut shift_sum = 0.0f32;
+    // The points the extensions may add in all.
+    let mut room = MAX_PATH_POINTS.saturating_sub(input.num_points());
     for i in 0..input.num_paths() {
         let path = input.path(i);
-        let n = path.len().min(MAX_PATH_POINTS);
+        let [s, e] = input.ends(i);
+        // The path with its tips continued, into `tmp`: the start's extension reversed, the
+        // path, the end's extension.
+        let (mut pre, mut post) = (0usize, 0usize);
+        let mut n = path.len().min(MAX_PATH_POINTS);
+        let share = params.tip_extension;
+        if let (Some(mask), true) = (mask, n >= 2 && share > 0.0 && share.is_finite()) {
+            let max = params.max_tip_extension_px;
+            let back = params.tip_direction_points;
+            if s == NodeKind::Endpoint {
+                // The start's extension: the reversed path's end.
+                for (d, &p) in buf[..n].iter_mut().zip(path[..n].iter().rev()) {
+                    *d = p;
+                }
+                pre = tip_extension(&buf[..n], back, mask, (share, max.min(room)), &mut tmp[..]);
+                room -= pre;
+                tmp[..pre].reverse();
+            }
+            if e == NodeKind::Endpoint {
+                post = tip_extension(&path[..n], back, mask, (share, max.min(room)), &mut buf[..]);
+                room -= post;
+            }
+        }
+        tmp[pre..pre + n].copy_from_slice(&path[..n]);
+        tmp[pre + n..pre + n + post].copy_from_slice(&buf[..post]);
+        n += pre + post;
+        let path = &tmp[..n];
         for j in 0..n {
             let p = path[j];
             buf[j] = p;
@@ -209,8 +300,8 @@ pub fn refine_paths<const W: usize, const H: usize>(
                 }
             }
         }
-        let [s, e] = input.ends(i);
         out.push(&buf[..n], s, e)?;
+        stats.tip_points += pre + post;
     }
     if stats.moved > 0 {
         stats.mean_shift_px = shift_sum / stats.moved as f32;
@@ -231,43 +322,46 @@ pub const MAX_WIDTH_RADIUS_PX: usize = 16;
 /// Work: per point, the square rings around it out to one beyond the nearest outside pixel
 /// found (at most `(2·MAX_WIDTH_RADIUS_PX + 1)²` pixels).
 pub fn measure_widths<const W: usize, const H: usize>(paths: &mut PathSet, mask: &Mask<W, H>) {
-    let r_max = MAX_WIDTH_RADIUS_PX as isize;
     for i in 0..paths.num_paths() {
         let s = paths.path_start(i);
         let n = paths.path(i).len();
         for q in 0..n {
             let p = paths.all_points()[s + q];
-            let (cx, cy) = (libm::roundf(p[0]) as isize, libm::roundf(p[1]) as isize);
-            // Beyond the image is no edge: a vessel leaving the frame is as wide there.
-            let outside = |x: isize, y: isize| {
-                x >= 0
-                    && y >= 0
-                    && x < W as isize
-                    && y < H as isize
-                    && !mask.row(y as usize)[x as usize]
-            };
-            let mut best = f32::INFINITY;
-            for d in 0..=r_max {
-                // A pixel of ring `d` lies at least `d − ½` from the point.
-                let near = d as f32 - 0.5;
-                if near > 0.0 && near * near > best {
-                    break;
-                }
-                for (x, y) in Ring::new(cx, cy, d) {
-                    if outside(x, y) {
-                        let (dx, dy) = (x as f32 - p[0], y as f32 - p[1]);
-                        best = best.min(dx * dx + dy * dy);
-                    }
-                }
-            }
-            let w = if best.is_finite() {
-                (2.0 * libm::sqrtf(best) - 1.0).max(1.0)
-            } else {
-                2.0 * MAX_WIDTH_RADIUS_PX as f32
+            let w = match squared_distance_to_outside(mask, p) {
+                Some(best) => (2.0 * libm::sqrtf(best) - 1.0).max(1.0),
+                None => 2.0 * MAX_WIDTH_RADIUS_PX as f32,
             };
             paths.widths_mut(i)[q] = w;
         }
     }
+}
+
+/// The squared distance from `p` to the nearest pixel centre outside `mask` (pixels beyond the
+/// image are not outside: a vessel leaving the frame is as wide there), searched in square
+/// rings around `p`'s pixel out to [`MAX_WIDTH_RADIUS_PX`]; `None` when there is none.
+fn squared_distance_to_outside<const W: usize, const H: usize>(
+    mask: &Mask<W, H>,
+    p: [f32; 2],
+) -> Option<f32> {
+    let (cx, cy) = (libm::roundf(p[0]) as isize, libm::roundf(p[1]) as isize);
+    let outside = |x: isize, y: isize| {
+        x >= 0 && y >= 0 && x < W as isize && y < H as isize && !mask.row(y as usize)[x as usize]
+    };
+    let mut best = f32::INFINITY;
+    for d in 0..=MAX_WIDTH_RADIUS_PX as isize {
+        // A pixel of ring `d` lies at least `d − ½` from the point.
+        let near = d as f32 - 0.5;
+        if near > 0.0 && near * near > best {
+            break;
+        }
+        for (x, y) in Ring::new(cx, cy, d) {
+            if outside(x, y) {
+                let (dx, dy) = (x as f32 - p[0], y as f32 - p[1]);
+                best = best.min(dx * dx + dy * dy);
+            }
+        }
+    }
+    best.is_finite().then_some(best)
 }
 
 /// The pixels of the square ring at Chebyshev distance `d` around `(cx, cy)`.
@@ -360,8 +454,15 @@ mod tests {
             let img = ridge(v0, slope, sigma);
             let input = pixel_path(v0, slope);
             let mut out = PathSet::new();
-            let st =
-                refine_paths(&input, &img, &RefineParams::DEFAULT, &mut ws(), &mut out).unwrap();
+            let st = refine_paths(
+                &input,
+                &img,
+                None,
+                &RefineParams::DEFAULT,
+                &mut ws(),
+                &mut out,
+            )
+            .unwrap();
             let (before, after) = (mean_error(&input, v0, slope), mean_error(&out, v0, slope));
             assert!(after < 0.08, "{v0} {slope}: {before} -> {after}");
             assert!(after < before * 0.5 || before < 0.05, "{before} -> {after}");
@@ -376,14 +477,22 @@ mod tests {
         let img = Box::new(Image::<f32, N, N>::filled(0.5));
         let input = pixel_path(30.0, 0.2);
         let mut out = PathSet::new();
-        let st = refine_paths(&input, &img, &RefineParams::DEFAULT, &mut ws(), &mut out).unwrap();
+        let st = refine_paths(
+            &input,
+            &img,
+            None,
+            &RefineParams::DEFAULT,
+            &mut ws(),
+            &mut out,
+        )
+        .unwrap();
         assert_eq!(st.moved, 0);
         let bad = RefineParams {
             step_px: f32::NAN,
             ..RefineParams::DEFAULT
         };
         let img = ridge(30.3, 0.0, 1.0);
-        let st = refine_paths(&input, &img, &bad, &mut ws(), &mut out).unwrap();
+        let st = refine_paths(&input, &img, None, &bad, &mut ws(), &mut out).unwrap();
         assert_eq!(st.moved, 0);
         assert_eq!(out.path(0), input.path(0));
     }
@@ -394,8 +503,132 @@ mod tests {
         let img = ridge(34.0, 0.0, 1.0);
         let input = pixel_path(30.0, 0.0);
         let mut out = PathSet::new();
-        let st = refine_paths(&input, &img, &RefineParams::DEFAULT, &mut ws(), &mut out).unwrap();
+        let st = refine_paths(
+            &input,
+            &img,
+            None,
+            &RefineParams::DEFAULT,
+            &mut ws(),
+            &mut out,
+        )
+        .unwrap();
         assert_eq!(st.moved, 0);
+    }
+
+    /// A horizontal band of the mask, rows `y0..y0 + w`, columns `x0..x1`; its ridge image.
+    fn band(y0: usize, w: usize, x0: usize, x1: usize) -> (Box<Mask<N, N>>, Box<ImageF32<N, N>>) {
+        let mut mask: Box<Mask<N, N>> = Box::new(Mask::filled(false));
+        for y in y0..y0 + w {
+            for x in x0..x1 {
+                mask.set(x, y, true);
+            }
+        }
+        let img = ridge(y0 as f32 + (w as f32 - 1.0) / 2.0, 0.0, w as f32 / 4.0);
+        (mask, img)
+    }
+
+    /// The band's middle row from `u0` to `u1` (inclusive) as a path with the given ends.
+    fn middle(v: f32, u0: usize, u1: usize, ends: [NodeKind; 2]) -> PathSet {
+        let mut p = PathSet::new();
+        p.push_iter((u0..=u1).map(|u| [u as f32, v]), ends[0], ends[1])
+            .unwrap();
+        p
+    }
+
+    #[test]
+    fn tips_are_extended_by_their_share_of_the_radius_and_junctions_are_not() {
+        // A band 11 px across (radius: 6 px from the middle row to the first outside pixel),
+        // columns 10..54; a thinned skeleton stops about a radius short of each end.
+        let (mask, img) = band(20, 11, 10, 54);
+        let input = middle(25.0, 16, 47, [NodeKind::Endpoint, NodeKind::Junction]);
+        let mut out = PathSet::new();
+        let st = refine_paths(
+            &input,
+            &img,
+            Some(&*mask),
+            &RefineParams::DEFAULT,
+            &mut ws(),
+            &mut out,
+        )
+        .unwrap();
+        // 0.7 · 6 = 4.2 → 4 points before the start, none after the junction end.
+        let p = out.path(0);
+        assert_eq!(p.len(), input.path(0).len() + 4, "{p:?}");
+        assert_eq!(st.tip_points, 4);
+        assert!(
+            (p[0][0] - 12.0).abs() < 1e-4 && (p[0][1] - 25.0).abs() < 0.05,
+            "{:?}",
+            p[0]
+        );
+        assert!((p[p.len() - 1][0] - 47.0).abs() < 1e-4);
+        assert_eq!(out.ends(0), input.ends(0));
+        // Both ends tips: both extended. Without a mask, or with the share 0: none.
+        let input = middle(25.0, 16, 47, [NodeKind::Endpoint; 2]);
+        refine_paths(
+            &input,
+            &img,
+            Some(&*mask),
+            &RefineParams::DEFAULT,
+            &mut ws(),
+            &mut out,
+        )
+        .unwrap();
+        assert_eq!(out.path(0).len(), input.path(0).len() + 8);
+        let off = RefineParams {
+            tip_extension: 0.0,
+            ..RefineParams::DEFAULT
+        };
+        for (m, params) in [(None, RefineParams::DEFAULT), (Some(&*mask), off)] {
+            let st = refine_paths(&input, &img, m, &params, &mut ws(), &mut out).unwrap();
+            assert_eq!((out.path(0).len(), st.tip_points), (input.path(0).len(), 0));
+        }
+    }
+
+    #[test]
+    fn tip_extensions_stop_at_the_mask_edge_the_image_border_and_the_capacity() {
+        // The path's end 2 px from the band's end: a share of 3 radii would be 18 px, the mask
+        // allows 2 (columns 48 and 49).
+        let (mask, img) = band(20, 11, 10, 50);
+        let input = middle(25.0, 16, 47, [NodeKind::Junction, NodeKind::Endpoint]);
+        let far = RefineParams {
+            tip_extension: 3.0,
+            max_tip_extension_px: 40,
+            ..RefineParams::DEFAULT
+        };
+        let mut out = PathSet::new();
+        refine_paths(&input, &img, Some(&*mask), &far, &mut ws(), &mut out).unwrap();
+        let p = out.path(0);
+        assert_eq!(p.len(), input.path(0).len() + 2);
+        assert!((p[p.len() - 1][0] - 49.0).abs() < 1e-4);
+        // At most `max_tip_extension_px`.
+        let capped = RefineParams {
+            max_tip_extension_px: 1,
+            ..far
+        };
+        refine_paths(&input, &img, Some(&*mask), &capped, &mut ws(), &mut out).unwrap();
+        assert_eq!(out.path(0).len(), input.path(0).len() + 1);
+        // A band running off the image: the extension stops at the border.
+        let (mask, img) = band(20, 11, 0, N);
+        refine_paths(&input, &img, Some(&*mask), &far, &mut ws(), &mut out).unwrap();
+        let p = out.path(0);
+        assert!(
+            (p[p.len() - 1][0] - (N - 1) as f32).abs() < 1e-4,
+            "{:?}",
+            p[p.len() - 1]
+        );
+        // Paths that fill the set leave no room: no extension, no error.
+        let mut full = PathSet::new();
+        let per = MAX_PATH_POINTS / 4;
+        for _ in 0..4 {
+            full.push_iter(
+                (0..per).map(|i| [16.0 + (i % 30) as f32, 25.0 + (i / 30 % 2) as f32]),
+                NodeKind::Endpoint,
+                NodeKind::Endpoint,
+            )
+            .unwrap();
+        }
+        let st = refine_paths(&full, &img, Some(&*mask), &far, &mut ws(), &mut out).unwrap();
+        assert_eq!((out.num_points(), st.tip_points), (MAX_PATH_POINTS, 0));
     }
 
     #[test]

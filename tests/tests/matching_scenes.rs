@@ -41,22 +41,6 @@ fn seed_hypotheses_recover_from_a_wrong_first_seed() {
     assert!(many.coverage > one.coverage + 0.15, "{one:?} vs {many:?}");
 }
 
-/// Coronary seed 31 with true masks: a seed hypothesis grows a tree that scores a little higher
-/// than the one from the confident seeds (coverage 74 % against 73 %, `eval-recon`) but is
-/// partly wrong (mean 0.73 mm against 0.29 mm). A later search replaces the first only where it
-/// scores more than `1 + hypothesis_margin` times as much, so near ties keep the tree grown
-/// from the confident seeds.
-#[test]
-fn near_ties_keep_the_tree_of_the_confident_seeds() {
-    let c = case(Kind::Coronary, 31);
-    let mut no_margin = ReconstructorParams::default();
-    no_margin.matching.hypothesis_margin = 0.0;
-    let tie = with_true_masks(&c, no_margin);
-    let kept = with_true_masks(&c, ReconstructorParams::default());
-    assert!(kept.mean_mm < 0.45, "{kept:?}");
-    assert!(kept.mean_mm + 0.2 < tie.mean_mm, "{tie:?} vs {kept:?}");
-}
-
 /// The same case with the width cue (the default): the wrong first seed pairs a wide vessel
 /// with a narrow one, so it is no seed, and the confident seeds alone grow the right tree
 /// (measured: mean 0.39 mm, coverage 48%).

@@ -45,6 +45,58 @@ fn phantom_is_reconstructed_close_to_the_truth() {
     assert!(acc.coverage > 0.35, "{acc:?}");
 }
 
+/// Distance from each true tip that both views show well inside the image (the trunk's start
+/// and every branch's end) to the nearest point of `recon`, mm.
+fn tip_distances(c: &Case, recon: &[vesselnav_firmware_host::centerline::Branch]) -> Vec<f64> {
+    let g = geometry(c);
+    let inside = |p: &[f64; 3]| {
+        [&g.a, &g.b].iter().all(|cam| {
+            cam.project(&nalgebra::Point3::new(p[0], p[1], p[2]))
+                .is_ok_and(|q| {
+                    let m = 8.0;
+                    q.x > m && q.y > m && q.x < W as f64 - m && q.y < H as f64 - m
+                })
+        })
+    };
+    let truth = truth(c);
+    let mut tips = vec![truth[0].points[0]];
+    tips.extend(truth.iter().filter_map(|b| b.points.last().copied()));
+    tips.iter()
+        .filter(|t| inside(t))
+        .map(|t| {
+            recon
+                .iter()
+                .flat_map(|b| b.points.iter())
+                .map(|p| {
+                    ((p[0] - t[0]).powi(2) + (p[1] - t[1]).powi(2) + (p[2] - t[2]).powi(2)).sqrt()
+                })
+                .fold(f64::INFINITY, f64::min)
+        })
+        .collect()
+}
+
+/// Thinning stops a vessel's skeleton about its radius short of the vessel's end, and the
+/// centerline stopped as short: on seven phantom seeds (vessels 2-3 mm in radius) the 9 true
+/// tips well inside both views lay 1.9-3.4 mm from the reconstructed centerline, mean 2.6 mm.
+/// The paths' tips are now continued by 0.7 of the radius along the mask
+/// (`RefineParams::tip_extension`): 0.7-1.6 mm, mean 1.1 mm.
+#[test]
+fn phantom_tips_reach_the_vessel_ends() {
+    let mut all = Vec::new();
+    for seed in [2, 5, 12, 16, 21, 27, 29] {
+        let c = case(Kind::Phantom, seed);
+        let [a, b] = frames(&c);
+        let mut rec = HostReconstructor::new(ReconstructorParams::default(), false);
+        rec.run(&a, &b, &geometry(&c)).expect("reconstruction");
+        let d = tip_distances(&c, &to_centerline(&branches(&rec.output)));
+        assert!(d.iter().all(|&x| x < 1.8), "seed {seed}: {d:?}");
+        all.extend(d);
+    }
+    assert!(all.len() >= 8, "{all:?}");
+    let mean = all.iter().sum::<f64>() / all.len() as f64;
+    assert!(mean < 1.5, "{all:?}");
+}
+
 /// Thin seed 1: in view A a dozen short paths of the background's texture lie beside the
 /// vessel, view B shows the vessel alone. No pair is a confident seed, and the cheapest pair
 /// (one of A's texture paths with 14 points of B's vessel) used to start the tree; the pair of
@@ -84,6 +136,24 @@ fn seed_hypotheses_are_scored_by_how_well_their_pairs_align() {
     let (one, several) = (reconstructed(&c, alone), reconstructed(&c, params));
     assert!(several.mean_mm < 0.6, "{several:?}");
     assert!(several.coverage > one.coverage, "{one:?} vs {several:?}");
+}
+
+/// Thin seed 2 (vesselness masks): a seed hypothesis grows a tree that scores a little higher
+/// than the one from the confident seeds but is partly wrong (mean 2.25 mm, coverage 17 %,
+/// against 1.89 mm and 21 %). A later search replaces the first only where it scores more than
+/// `1 + hypothesis_margin` times as much, so near ties keep the tree grown from the confident
+/// seeds. (This was coronary seed 31 with true masks until the paths' tips were extended, which
+/// changed one of its anchors.)
+#[test]
+fn near_ties_keep_the_tree_of_the_confident_seeds() {
+    let c = case(Kind::Thin, 2);
+    let mut no_margin = ReconstructorParams::default();
+    no_margin.matching.hypothesis_margin = 0.0;
+    let tie = reconstructed(&c, no_margin);
+    let kept = reconstructed(&c, ReconstructorParams::default());
+    assert!(kept.mean_mm < 2.05, "{kept:?}");
+    assert!(kept.mean_mm + 0.2 < tie.mean_mm, "{tie:?} vs {kept:?}");
+    assert!(kept.coverage > tie.coverage, "{tie:?} vs {kept:?}");
 }
 
 #[test]
