@@ -8,13 +8,19 @@
 //! by a Gaussian along its arc length (the window shrinks symmetrically at the ends, so ends are
 //! not pulled inwards) and resampled every [`ReconstructParams::spacing_mm`]. Finally a branch
 //! that mostly lies within [`ReconstructParams::merge_distance_mm`] of a longer one (the same 3D
-//! vessel reconstructed from two pairs) is merged into it (dropped).
+//! vessel reconstructed from two pairs) is merged into it (dropped), and a branch's free end that
+//! points at another branch a few millimetres away (where a branch leaves its parent) is bridged
+//! to it where the bridge lies on both branches' paths in both views
+//! ([`ReconstructParams::bridge_max_mm`]).
 //!
 //! Work: one triangulation per correspondence, smoothing bounded by the run length times the
-//! window, merging at most `MAX_RECON_POINTS²` distance tests.
+//! window, merging at most `MAX_RECON_POINTS²` distance tests, bridging at most
+//! `2·MAX_RECON_BRANCHES·MAX_RECON_POINTS` distance tests plus, per end near another branch,
+//! `MAX_BRIDGE_POINTS` steps over the points near it and the two paths' points.
 
 use crate::config::{MAX_MATCHES, MAX_RECON_BRANCHES, MAX_RECON_POINTS};
 use crate::geometry::BiplaneGeometry;
+use crate::geometry::Camera;
 use crate::matching::Matches;
 use crate::paths::PathSet;
 use crate::triangulate::{
@@ -48,6 +54,20 @@ pub struct ReconstructParams {
     /// A branch with at least this share of its points on a longer branch is merged into it
     /// (default 0.6).
     pub merge_fraction: f32,
+    /// Longest bridge from a branch's free end to another branch, millimetres (default 8; 0
+    /// turns bridging off). Where a branch leaves its parent, the two share one vessel region in
+    /// both views for the first millimetres and the skeleton holds the parent alone there, so the
+    /// branch's 3D centerline starts that far from its parent. Each free end is continued
+    /// straight in its direction until it comes within [`Self::bridge_reach_mm`] of another
+    /// branch; the bridge is kept only where it re-projects onto the two branches' paths (within
+    /// half their width and a pixel) in both views.
+    pub bridge_max_mm: f32,
+    /// Distance from another branch at which a bridge ends, millimetres (default 0.5).
+    pub bridge_reach_mm: f32,
+    /// A free end this close to another branch is first joined to that branch's nearest point,
+    /// whatever its direction, millimetres (default 3; at a junction the branches' ends stop
+    /// about a vessel radius short of it, each bent towards the other vessels).
+    pub bridge_gap_mm: f32,
 }
 
 impl Default for ReconstructParams {
@@ -62,6 +82,9 @@ impl Default for ReconstructParams {
             min_branch_points: 4,
             merge_distance_mm: 1.0,
             merge_fraction: 0.6,
+            bridge_max_mm: 8.0,
+            bridge_reach_mm: 1.0,
+            bridge_gap_mm: 3.0,
         }
     }
 }
@@ -77,6 +100,11 @@ impl ReconstructParams {
             && self.min_branch_points >= 2
             && pos(self.merge_distance_mm)
             && (0.0..=1.0).contains(&self.merge_fraction)
+            && self.bridge_max_mm >= 0.0
+            && self.bridge_max_mm.is_finite()
+            && pos(self.bridge_reach_mm)
+            && self.bridge_gap_mm >= 0.0
+            && self.bridge_gap_mm.is_finite()
             && self.triangulate.min_ray_angle_rad.is_finite()
     }
 }
@@ -257,6 +285,8 @@ pub struct ReconStats {
     pub max_reproj_px: f32,
     /// Total length of the kept branches, millimetres.
     pub length_mm: f32,
+    /// Branch ends bridged to another branch ([`ReconstructParams::bridge_max_mm`]).
+    pub bridges: u32,
 }
 
 fn dist(p: &[f64; 3], q: &[f64; 3]) -> f64 {
@@ -344,6 +374,9 @@ pub fn reconstruct(
         }
     }
     stats.merged_branches = merge_duplicates(out, params);
+    if params.bridge_max_mm > 0.0 {
+        stats.bridges = bridge_ends(out, [a, b], geom, params)?;
+    }
     if out.is_empty() {
         out.clear();
         return Err(ReconstructError::AllRejected);
@@ -545,4 +578,477 @@ fn merge_duplicates(out: &mut Reconstruction, params: &ReconstructParams) -> u32
     out.n_branches = nbr as u32;
     out.n_points = np as u32;
     merged
+}
+
+/// Most points of one bridge ([`ReconstructParams::bridge_max_mm`] over the spacing, at most).
+pub const MAX_BRIDGE_POINTS: usize = 32;
+
+/// Whether pixel `q` lies within half the width (and a pixel) of a point of path `i` or `j` of
+/// `set`.
+fn on_paths(set: &PathSet, [i, j]: [usize; 2], q: [f64; 2]) -> bool {
+    [i, j].into_iter().any(|k| {
+        set.path(k).iter().zip(set.widths(k)).any(|(p, &w)| {
+            let (du, dv) = (q[0] - f64::from(p[0]), q[1] - f64::from(p[1]));
+            let r = 0.5 * f64::from(w.max(1.0)) + 1.0;
+            du * du + dv * dv <= r * r
+        })
+    })
+}
+
+/// Pixel of world point `x` in `cam`, `None` behind the source.
+fn pixel(cam: &Camera, x: &[f64; 3]) -> Option<[f64; 2]> {
+    cam.project(&nalgebra::Point3::new(x[0], x[1], x[2]))
+        .ok()
+        .map(|p| [p.x, p.y])
+}
+
+/// A free end of branch `i`: its point, the branch's direction there (outwards), the end point.
+#[derive(Clone, Copy)]
+struct End {
+    x: [f64; 3],
+    dir: [f64; 3],
+    point: ReconPoint,
+}
+
+/// The end of branch `i` (`at_start`: its first point) with its outward direction over about
+/// `back` points; `None` for a branch of one point or a degenerate direction.
+fn branch_end(out: &Reconstruction, i: usize, at_start: bool, back: usize) -> Option<End> {
+    let b = out.branches[i];
+    let (f, n) = (b.first as usize, b.len as usize);
+    if n < 2 {
+        return None;
+    }
+    let (end, from) = if at_start {
+        (f, f + back.min(n - 1))
+    } else {
+        (f + n - 1, f + n - 1 - back.min(n - 1))
+    };
+    let x = out.points[end].x_mm.map(f64::from);
+    let o = out.points[from].x_mm.map(f64::from);
+    let d = [x[0] - o[0], x[1] - o[1], x[2] - o[2]];
+    let len = libm::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    (len > 0.0).then(|| End {
+        x,
+        dir: d.map(|c| c / len),
+        point: out.points[end],
+    })
+}
+
+/// The nearest point of a branch other than `i` to `x`: (distance, branch, point).
+fn nearest_point_other(out: &Reconstruction, i: usize, x: &[f64; 3]) -> (f64, usize, [f64; 3]) {
+    let mut best = (f64::INFINITY, usize::MAX, [0.0; 3]);
+    for (j, bj) in out.branches().iter().enumerate() {
+        if j == i {
+            continue;
+        }
+        for p in &out.points[bj.first as usize..(bj.first + bj.len) as usize] {
+            let q = p.x_mm.map(f64::from);
+            let dd = dist(x, &q);
+            if dd < best.0 {
+                best = (dd, j, q);
+            }
+        }
+    }
+    best
+}
+
+/// The nearest point of a branch other than `i` to `x`: (distance, branch).
+fn nearest_other(out: &Reconstruction, i: usize, x: &[f64; 3]) -> (f64, usize) {
+    let (d, j, _) = nearest_point_other(out, i, x);
+    (d, j)
+}
+
+/// Whether the `k` points `at(1..=k)` of a bridge between branches `i` and `j` re-project onto
+/// the two branches' paths in both views.
+fn bridge_on_paths(
+    out: &Reconstruction,
+    paths: [&PathSet; 2],
+    geom: &BiplaneGeometry,
+    (i, j): (usize, usize),
+    k: usize,
+    at: impl Fn(usize) -> [f64; 3],
+) -> bool {
+    let (bi, bj) = (out.branches[i], out.branches[j]);
+    let ids = [
+        [usize::from(bi.path_a), usize::from(bj.path_a)],
+        [usize::from(bi.path_b), usize::from(bj.path_b)],
+    ];
+    (1..=k).all(|s| {
+        let q = at(s);
+        [(&geom.a, 0usize), (&geom.b, 1)]
+            .into_iter()
+            .all(|(cam, v)| pixel(cam, &q).is_some_and(|px| on_paths(paths[v], ids[v], px)))
+    })
+}
+
+/// Inserts the `k` points `at(1..=k)` (from the end outwards) at the start (`at_start`, so
+/// that the branch stays ordered) or after the end of branch `i`.
+fn insert_bridge(
+    out: &mut Reconstruction,
+    i: usize,
+    at_start: bool,
+    end: &End,
+    (k, step_mm): (usize, f64),
+    at: impl Fn(usize) -> [f64; 3],
+) -> Result<(), ReconstructError> {
+    let total = out.n_points as usize;
+    if total + k > MAX_RECON_POINTS {
+        return Err(ReconstructError::CapacityExceeded);
+    }
+    let b = out.branches[i];
+    let (f, n) = (b.first as usize, b.len as usize);
+    let slot0 = if at_start { f } else { f + n };
+    out.points.copy_within(slot0..total, slot0 + k);
+    for s in 1..=k {
+        // At the start the bridge's far end comes first.
+        let slot = if at_start {
+            slot0 + k - s
+        } else {
+            slot0 + s - 1
+        };
+        out.points[slot] = ReconPoint {
+            x_mm: to_f32(&at(s)),
+            reproj_px: end.point.reproj_px,
+            confidence: 0.5 * end.point.confidence,
+        };
+    }
+    out.n_points += k as u32;
+    out.branches[i].len += k as u32;
+    out.branches[i].length_mm += (k as f64 * step_mm) as f32;
+    let nb = out.num_branches();
+    for bl in out.branches[i + 1..nb].iter_mut() {
+        bl.first += k as u32;
+    }
+    Ok(())
+}
+
+/// Bridges the free ends of branches where a branch leaves its parent (see
+/// [`ReconstructParams::bridge_max_mm`]), in two passes. First, two free ends that point at each
+/// other (each within 30° of the direction to the other) are joined by a straight segment: the
+/// parent, cut at the junction in both views, is whole again. Then a free end is continued
+/// straight in its direction until it comes within `bridge_reach_mm` of another branch. Every
+/// bridge must re-project onto the two branches' paths in both views. Returns the number of
+/// bridges. An end within `merge_distance_mm` of another branch is not free. Points of the
+/// bridges take the end's re-projection error and half its confidence (they are not
+/// triangulated).
+fn bridge_ends(
+    out: &mut Reconstruction,
+    paths: [&PathSet; 2],
+    geom: &BiplaneGeometry,
+    params: &ReconstructParams,
+) -> Result<u32, ReconstructError> {
+    let spacing = f64::from(params.spacing_mm);
+    let reach = f64::from(params.bridge_reach_mm);
+    let max_len = f64::from(params.bridge_max_mm);
+    let steps = ((max_len / spacing) as usize).min(MAX_BRIDGE_POINTS);
+    let free = f64::from(params.merge_distance_mm);
+    // Points back from the end over which its direction is taken: about 2 mm.
+    let back = ((2.0 / spacing) as usize).max(1);
+    let mut bridges = 0;
+    // Pass 1: free ends that point at another branch.
+    for i in 0..out.num_branches() {
+        for at_start in [true, false] {
+            let Some(e) = branch_end(out, i, at_start, back) else {
+                continue;
+            };
+            // The other branches' points that a step can come within reach of, in order, into
+            // the triangulation's scratch (free by now); the nearest of all on the way.
+            let r = max_len + reach;
+            let (mut c, mut d0, mut overflow) = (0usize, f64::INFINITY, false);
+            for j in 0..out.num_branches() {
+                let bj = out.branches[j];
+                if j == i {
+                    continue;
+                }
+                for idx in bj.first as usize..(bj.first + bj.len) as usize {
+                    let q = out.points[idx].x_mm.map(f64::from);
+                    let dd = dist(&e.x, &q);
+                    d0 = d0.min(dd);
+                    if dd <= r {
+                        if c == MAX_MATCHES {
+                            overflow = true;
+                        } else {
+                            (out.raw[c], out.raw_arc[c]) = ([q[0], q[1], q[2]], j as f64);
+                            c += 1;
+                        }
+                    }
+                }
+            }
+            if d0 <= free || d0 > r {
+                continue;
+            }
+            let near = |out: &Reconstruction, x: &[f64; 3]| {
+                if overflow {
+                    return nearest_other(out, i, x);
+                }
+                let mut best = (f64::INFINITY, usize::MAX);
+                for (q, &j) in out.raw[..c].iter().zip(&out.raw_arc[..c]) {
+                    let dd = dist(x, q);
+                    if dd < best.0 {
+                        best = (dd, j as usize);
+                    }
+                }
+                best
+            };
+            let at = |s: usize| {
+                let t = s as f64 * spacing;
+                [
+                    e.x[0] + t * e.dir[0],
+                    e.x[1] + t * e.dir[1],
+                    e.x[2] + t * e.dir[2],
+                ]
+            };
+            let mut k = 0usize;
+            let mut target = None;
+            while k < steps {
+                k += 1;
+                let (dq, j) = near(out, &at(k));
+                if dq <= reach {
+                    target = Some(j);
+                    break;
+                }
+            }
+            let Some(j) = target else {
+                continue;
+            };
+            if !bridge_on_paths(out, paths, geom, (i, j), k, at) {
+                continue;
+            }
+            insert_bridge(out, i, at_start, &e, (k, spacing), at)?;
+            bridges += 1;
+        }
+    }
+    // Pass 2: gaps shorter than `bridge_gap_mm`, to the nearest point of another branch.
+    let gap = f64::from(params.bridge_gap_mm);
+    for i in 0..out.num_branches() {
+        for at_start in [true, false] {
+            let Some(e) = branch_end(out, i, at_start, back) else {
+                continue;
+            };
+            let (d0, j, q) = nearest_point_other(out, i, &e.x);
+            if d0 <= free || d0 > gap {
+                continue;
+            }
+            // Evenly spaced points strictly between the end and that point.
+            let m = (libm::round(d0 / spacing) as usize).clamp(1, MAX_BRIDGE_POINTS + 1);
+            let k = m - 1;
+            let at = |s: usize| {
+                let t = s as f64 / m as f64;
+                [
+                    e.x[0] + t * (q[0] - e.x[0]),
+                    e.x[1] + t * (q[1] - e.x[1]),
+                    e.x[2] + t * (q[2] - e.x[2]),
+                ]
+            };
+            if k == 0 || !bridge_on_paths(out, paths, geom, (i, j), k, at) {
+                continue;
+            }
+            insert_bridge(out, i, at_start, &e, (k, d0 / m as f64), at)?;
+            bridges += 1;
+        }
+    }
+    Ok(bridges)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Camera;
+    use crate::paths::NodeKind;
+    use std::boxed::Box;
+    use std::vec::Vec;
+
+    fn k(f: f64) -> [[f64; 3]; 3] {
+        [[f, 0.0, 128.0], [0.0, f, 128.0], [0.0, 0.0, 1.0]]
+    }
+
+    /// Perpendicular biplane: A looks along +z, B along +x (about 2 px per mm at the centre).
+    fn geometry() -> BiplaneGeometry {
+        let id = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+        let a = Camera::new(k(1000.0), id, [0.0, 0.0, 500.0]).unwrap();
+        let b = Camera::new(
+            k(1000.0),
+            [[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]],
+            [0.0, 0.0, 500.0],
+        )
+        .unwrap();
+        BiplaneGeometry { a, b }
+    }
+
+    /// Points every 0.5 mm from `p` to `q` (both included).
+    fn line(p: [f64; 3], q: [f64; 3]) -> Vec<[f64; 3]> {
+        let n = (dist(&p, &q) / 0.5).round() as usize;
+        (0..=n)
+            .map(|s| {
+                let t = s as f64 / n as f64;
+                [0, 1, 2].map(|c| p[c] + t * (q[c] - p[c]))
+            })
+            .collect()
+    }
+
+    /// A reconstruction of the given 3D branches (branch `i` from path `i` in both views), and
+    /// the two views' paths: the projections of `paths_3d` (one pixel apart at most), `width_px`
+    /// wide.
+    fn scene(
+        branches: &[Vec<[f64; 3]>],
+        paths_3d: &[Vec<[f64; 3]>],
+        width_px: f32,
+    ) -> (Box<Reconstruction>, [Box<PathSet>; 2]) {
+        let g = geometry();
+        let mut out = Box::new(Reconstruction::new());
+        for (i, b) in branches.iter().enumerate() {
+            let first = out.n_points;
+            for (j, x) in b.iter().enumerate() {
+                out.points[first as usize + j] = ReconPoint {
+                    x_mm: to_f32(x),
+                    reproj_px: 0.1,
+                    confidence: 0.8,
+                };
+            }
+            out.branches[i] = ReconBranch {
+                first,
+                len: b.len() as u32,
+                pair: i as u16,
+                path_a: i as u16,
+                path_b: i as u16,
+                length_mm: 0.5 * (b.len() - 1) as f32,
+                mean_reproj_px: 0.1,
+            };
+            out.n_points += b.len() as u32;
+            out.n_branches += 1;
+        }
+        let sets = [&g.a, &g.b].map(|cam| {
+            let mut set = Box::new(PathSet::new());
+            for p in paths_3d {
+                let px: Vec<[f32; 2]> = p
+                    .iter()
+                    .map(|x| pixel(cam, x).unwrap().map(|c| c as f32))
+                    .collect();
+                let i = set
+                    .push(&px, NodeKind::Junction, NodeKind::Endpoint)
+                    .unwrap();
+                set.widths_mut(i).fill(width_px);
+            }
+            set
+        });
+        (out, sets)
+    }
+
+    fn min_dist(out: &Reconstruction, x: &[f64; 3]) -> f64 {
+        out.all_points()
+            .iter()
+            .map(|p| dist(x, &p.x_mm.map(f64::from)))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn a_branch_that_starts_short_of_its_parent_is_bridged_to_it_along_its_direction() {
+        // The parent along y; the branch leaves it at the origin at 45 degrees in x-y and was
+        // reconstructed from 4 mm out. The paths of both views run to the junction.
+        let parent = line([0.0, -20.0, 0.0], [0.0, 20.0, 0.0]);
+        let s = 4.0 / 2f64.sqrt();
+        let branch_full = line([0.0, 0.0, 0.0], [14.0, 14.0, 0.0]);
+        let branch = line([s, s, 0.0], [14.0, 14.0, 0.0]);
+        let (mut out, [pa, pb]) = scene(
+            &[parent.clone(), branch.clone()],
+            &[parent, branch_full],
+            4.0,
+        );
+        let before = out.all_points().len();
+        let n = bridge_ends(
+            &mut out,
+            [&pa, &pb],
+            &geometry(),
+            &ReconstructParams::default(),
+        )
+        .unwrap();
+        assert_eq!(n, 1);
+        let bp = out.branch_points(1);
+        assert!(bp.len() > branch.len(), "{} points", bp.len());
+        // The branch now starts within the reach of the parent, every point on its line.
+        let first = bp[0].x_mm.map(f64::from);
+        assert!(dist(&first, &[0.0, 0.0, 0.0]) <= 1.0 + 1e-6, "{first:?}");
+        for p in &bp[..bp.len() - branch.len()] {
+            let x = p.x_mm.map(f64::from);
+            assert!((x[0] - x[1]).abs() < 1e-3 && x[2].abs() < 1e-3, "{x:?}");
+            assert_eq!(p.confidence, 0.4);
+        }
+        // The truth's first millimetres are covered now.
+        for t in [0.5, 1.5, 2.5] {
+            let x = [t / 2f64.sqrt(), t / 2f64.sqrt(), 0.0];
+            assert!(min_dist(&out, &x) < 1.0, "{t}");
+        }
+        assert_eq!(out.all_points().len(), before + (bp.len() - branch.len()));
+        assert_eq!(out.branch_points(0).len(), 81, "the parent is unchanged");
+    }
+
+    #[test]
+    fn a_parent_cut_at_a_junction_is_joined_across_the_gap() {
+        // The parent cut into two pieces 2 mm apart: the upper piece's end steps on until the
+        // lower piece is within reach (1 mm), two points.
+        let whole = line([0.0, -20.0, 0.0], [0.0, 20.0, 0.0]);
+        let upper = line([0.0, -20.0, 0.0], [0.0, -1.0, 0.0]);
+        let lower = line([0.0, 1.0, 0.0], [0.0, 20.0, 0.0]);
+        let (mut out, [pa, pb]) = scene(&[upper.clone(), lower], &[whole.clone(), whole], 4.0);
+        let n = bridge_ends(
+            &mut out,
+            [&pa, &pb],
+            &geometry(),
+            &ReconstructParams::default(),
+        )
+        .unwrap();
+        assert_eq!(n, 1);
+        assert!(min_dist(&out, &[0.0, 0.0, 0.0]) < 0.3);
+        assert_eq!(out.branch_points(0).len(), upper.len() + 2);
+        assert_eq!(
+            out.branch_points(1).len(),
+            39,
+            "the lower piece is no longer free"
+        );
+        // Ordered: the bridge follows the upper piece's end.
+        let p = out.branch_points(0);
+        assert!(p.windows(2).all(|w| w[1].x_mm[1] > w[0].x_mm[1]));
+    }
+
+    #[test]
+    fn no_bridge_where_the_views_show_no_vessel_between_or_when_turned_off() {
+        // A branch whose end points at the parent 4 mm away, but whose paths stop at the
+        // branch's end in both views: nothing between them to bridge over.
+        let parent = line([0.0, -20.0, 0.0], [0.0, 20.0, 0.0]);
+        let s = 4.0 / 2f64.sqrt();
+        let branch = line([s, s, 0.0], [14.0, 14.0, 0.0]);
+        let (mut out, [pa, pb]) = scene(
+            &[parent.clone(), branch.clone()],
+            &[parent.clone(), branch.clone()],
+            2.0,
+        );
+        let g = geometry();
+        let params = ReconstructParams::default();
+        assert_eq!(bridge_ends(&mut out, [&pa, &pb], &g, &params).unwrap(), 0);
+        // Turned off: no bridge even where the paths allow one.
+        let full = line([0.0, 0.0, 0.0], [14.0, 14.0, 0.0]);
+        let (mut out, [pa, pb]) = scene(&[parent.clone(), branch], &[parent, full], 4.0);
+        let off = ReconstructParams {
+            bridge_max_mm: 0.0,
+            ..params
+        };
+        let before = out.all_points().len();
+        assert!(off.valid());
+        assert_eq!(bridge_ends_if_on(&mut out, [&pa, &pb], &g, &off), 0);
+        assert_eq!(out.all_points().len(), before);
+    }
+
+    /// What [`reconstruct`] runs after the merge.
+    fn bridge_ends_if_on(
+        out: &mut Reconstruction,
+        paths: [&PathSet; 2],
+        g: &BiplaneGeometry,
+        params: &ReconstructParams,
+    ) -> u32 {
+        if params.bridge_max_mm > 0.0 {
+            bridge_ends(out, paths, g, params).unwrap()
+        } else {
+            0
+        }
+    }
 }
