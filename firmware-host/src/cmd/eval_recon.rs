@@ -317,10 +317,12 @@ pub fn summarise(results: &[CaseResult]) -> String {
             .flat_map(|r| r.distances.iter().copied())
             .collect();
         d.sort_by(f64::total_cmp);
-        let mean = d.iter().sum::<f64>() / d.len().max(1) as f64;
+        // No point (every case failed): no mean, as no percentile (an empty sum is −0).
+        let mean_of = |n: usize, sum: f64| if n == 0 { f64::NAN } else { sum / n as f64 };
+        let mean = mean_of(d.len(), d.iter().sum::<f64>());
         // Coverage counts failed cases as zero: a missing centerline covers nothing.
         let cov = rs.iter().map(|r| r.coverage).sum::<f64>() / rs.len() as f64;
-        let rp = ok.iter().map(|r| r.reproj_px).sum::<f64>() / ok.len().max(1) as f64;
+        let rp = mean_of(ok.len(), ok.iter().map(|r| r.reproj_px).sum::<f64>());
         let mut lat: Vec<f64> = ok.iter().map(|r| r.latency_ms).collect();
         lat.sort_by(f64::total_cmp);
         let mut mat: Vec<f64> = ok.iter().map(|r| r.matching_ms).collect();
@@ -424,4 +426,55 @@ pub fn run(args: &Args) -> CliResult {
             .map_err(|e| cli_err(format!("cannot write {}: {e}", j.display())))?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn result(kind: &str, error: Option<&str>, distances: Vec<f64>) -> CaseResult {
+        CaseResult {
+            case: format!("{kind}_1"),
+            masks: "segmentation",
+            kind: kind.to_string(),
+            error: error.map(str::to_string),
+            mean_mm: 0.0,
+            p95_mm: 0.0,
+            coverage: if error.is_some() { 0.0 } else { 0.5 },
+            reproj_px: 0.25,
+            latency_ms: 3.0,
+            matching_ms: 1.0,
+            points: distances.len(),
+            distances,
+            branch_errors: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn a_kind_whose_cases_all_failed_has_no_mean_rather_than_minus_zero() {
+        let table = summarise(&[
+            result(
+                "thin",
+                Some("matching: a view has no skeleton path"),
+                Vec::new(),
+            ),
+            result("phantom", None, vec![0.25, 0.75]),
+        ]);
+        let line = |kind: &str| {
+            table
+                .lines()
+                .find(|l| l.starts_with(kind))
+                .unwrap()
+                .split_whitespace()
+                .map(str::to_string)
+                .collect::<Vec<_>>()
+        };
+        let thin = line("thin");
+        assert_eq!(thin[1..4], ["1", "1", "NaN"], "{table}");
+        assert_eq!(thin[6], "NaN", "re-projection: {table}");
+        assert!(!table.contains("-0.0"), "{table}");
+        let phantom = line("phantom");
+        assert_eq!(phantom[1..4], ["1", "0", "0.500"], "{table}");
+        assert_eq!(phantom[6], "0.25", "{table}");
+    }
 }
