@@ -955,13 +955,7 @@ mod tests {
             4.0,
         );
         let before = out.all_points().len();
-        let n = bridge_ends(
-            &mut out,
-            [&pa, &pb],
-            &geometry(),
-            &ReconstructParams::default(),
-        )
-        .unwrap();
+        let n = bridged(&mut out, [&pa, &pb], &ReconstructParams::default());
         assert_eq!(n, 1);
         let bp = out.branch_points(1);
         assert!(bp.len() > branch.len(), "{} points", bp.len());
@@ -990,13 +984,7 @@ mod tests {
         let upper = line([0.0, -20.0, 0.0], [0.0, -1.0, 0.0]);
         let lower = line([0.0, 1.0, 0.0], [0.0, 20.0, 0.0]);
         let (mut out, [pa, pb]) = scene(&[upper.clone(), lower], &[whole.clone(), whole], 4.0);
-        let n = bridge_ends(
-            &mut out,
-            [&pa, &pb],
-            &geometry(),
-            &ReconstructParams::default(),
-        )
-        .unwrap();
+        let n = bridged(&mut out, [&pa, &pb], &ReconstructParams::default());
         assert_eq!(n, 1);
         assert!(min_dist(&out, &[0.0, 0.0, 0.0]) < 0.3);
         assert_eq!(out.branch_points(0).len(), upper.len() + 2);
@@ -1022,9 +1010,8 @@ mod tests {
             &[parent.clone(), branch.clone()],
             2.0,
         );
-        let g = geometry();
         let params = ReconstructParams::default();
-        assert_eq!(bridge_ends(&mut out, [&pa, &pb], &g, &params).unwrap(), 0);
+        assert_eq!(bridged(&mut out, [&pa, &pb], &params), 0);
         // Turned off: no bridge even where the paths allow one.
         let full = line([0.0, 0.0, 0.0], [14.0, 14.0, 0.0]);
         let (mut out, [pa, pb]) = scene(&[parent.clone(), branch], &[parent, full], 4.0);
@@ -1034,19 +1021,14 @@ mod tests {
         };
         let before = out.all_points().len();
         assert!(off.valid());
-        assert_eq!(bridge_ends_if_on(&mut out, [&pa, &pb], &g, &off), 0);
+        assert_eq!(bridged(&mut out, [&pa, &pb], &off), 0);
         assert_eq!(out.all_points().len(), before);
     }
 
-    /// What [`reconstruct`] runs after the merge.
-    fn bridge_ends_if_on(
-        out: &mut Reconstruction,
-        paths: [&PathSet; 2],
-        g: &BiplaneGeometry,
-        params: &ReconstructParams,
-    ) -> u32 {
+    /// What [`reconstruct`] runs after the merge, in the test's geometry.
+    fn bridged(out: &mut Reconstruction, paths: [&PathSet; 2], params: &ReconstructParams) -> u32 {
         if params.bridge_max_mm > 0.0 {
-            bridge_ends(out, paths, g, params).unwrap()
+            bridge_ends(out, paths, &geometry(), params).unwrap()
         } else {
             0
         }

@@ -417,6 +417,22 @@ mod tests {
         Box::new(RefineWorkspace::new())
     }
 
+    /// [`refine_paths`] in a fresh workspace.
+    fn refine(
+        input: &PathSet,
+        img: &ImageF32<N, N>,
+        mask: Option<&Mask<N, N>>,
+        params: &RefineParams,
+        out: &mut PathSet,
+    ) -> RefineStats {
+        refine_paths(input, img, mask, params, &mut ws(), out).unwrap()
+    }
+
+    /// [`refine_paths`] with the defaults and no mask (no tip extension).
+    fn plain(input: &PathSet, img: &ImageF32<N, N>, out: &mut PathSet) -> RefineStats {
+        refine(input, img, None, &RefineParams::DEFAULT, out)
+    }
+
     /// A bright Gaussian ridge along `v = v0 + slope·u`, of standard deviation `sigma` px.
     fn ridge(v0: f32, slope: f32, sigma: f32) -> Box<ImageF32<N, N>> {
         let mut img = Box::new(Image::filled(0.1f32));
@@ -454,15 +470,7 @@ mod tests {
             let img = ridge(v0, slope, sigma);
             let input = pixel_path(v0, slope);
             let mut out = PathSet::new();
-            let st = refine_paths(
-                &input,
-                &img,
-                None,
-                &RefineParams::DEFAULT,
-                &mut ws(),
-                &mut out,
-            )
-            .unwrap();
+            let st = plain(&input, &img, &mut out);
             let (before, after) = (mean_error(&input, v0, slope), mean_error(&out, v0, slope));
             assert!(after < 0.08, "{v0} {slope}: {before} -> {after}");
             assert!(after < before * 0.5 || before < 0.05, "{before} -> {after}");
@@ -477,22 +485,14 @@ mod tests {
         let img = Box::new(Image::<f32, N, N>::filled(0.5));
         let input = pixel_path(30.0, 0.2);
         let mut out = PathSet::new();
-        let st = refine_paths(
-            &input,
-            &img,
-            None,
-            &RefineParams::DEFAULT,
-            &mut ws(),
-            &mut out,
-        )
-        .unwrap();
+        let st = plain(&input, &img, &mut out);
         assert_eq!(st.moved, 0);
         let bad = RefineParams {
             step_px: f32::NAN,
             ..RefineParams::DEFAULT
         };
         let img = ridge(30.3, 0.0, 1.0);
-        let st = refine_paths(&input, &img, None, &bad, &mut ws(), &mut out).unwrap();
+        let st = refine(&input, &img, None, &bad, &mut out);
         assert_eq!(st.moved, 0);
         assert_eq!(out.path(0), input.path(0));
     }
@@ -503,15 +503,7 @@ mod tests {
         let img = ridge(34.0, 0.0, 1.0);
         let input = pixel_path(30.0, 0.0);
         let mut out = PathSet::new();
-        let st = refine_paths(
-            &input,
-            &img,
-            None,
-            &RefineParams::DEFAULT,
-            &mut ws(),
-            &mut out,
-        )
-        .unwrap();
+        let st = plain(&input, &img, &mut out);
         assert_eq!(st.moved, 0);
     }
 
@@ -542,15 +534,7 @@ mod tests {
         let (mask, img) = band(20, 11, 10, 54);
         let input = middle(25.0, 16, 47, [NodeKind::Endpoint, NodeKind::Junction]);
         let mut out = PathSet::new();
-        let st = refine_paths(
-            &input,
-            &img,
-            Some(&*mask),
-            &RefineParams::DEFAULT,
-            &mut ws(),
-            &mut out,
-        )
-        .unwrap();
+        let st = refine(&input, &img, Some(&*mask), &RefineParams::DEFAULT, &mut out);
         // 0.7 · 6 = 4.2 → 4 points before the start, none after the junction end.
         let p = out.path(0);
         assert_eq!(p.len(), input.path(0).len() + 4, "{p:?}");
@@ -564,22 +548,14 @@ mod tests {
         assert_eq!(out.ends(0), input.ends(0));
         // Both ends tips: both extended. Without a mask, or with the share 0: none.
         let input = middle(25.0, 16, 47, [NodeKind::Endpoint; 2]);
-        refine_paths(
-            &input,
-            &img,
-            Some(&*mask),
-            &RefineParams::DEFAULT,
-            &mut ws(),
-            &mut out,
-        )
-        .unwrap();
+        refine(&input, &img, Some(&*mask), &RefineParams::DEFAULT, &mut out);
         assert_eq!(out.path(0).len(), input.path(0).len() + 8);
         let off = RefineParams {
             tip_extension: 0.0,
             ..RefineParams::DEFAULT
         };
         for (m, params) in [(None, RefineParams::DEFAULT), (Some(&*mask), off)] {
-            let st = refine_paths(&input, &img, m, &params, &mut ws(), &mut out).unwrap();
+            let st = refine(&input, &img, m, &params, &mut out);
             assert_eq!((out.path(0).len(), st.tip_points), (input.path(0).len(), 0));
         }
     }
@@ -596,7 +572,7 @@ mod tests {
             ..RefineParams::DEFAULT
         };
         let mut out = PathSet::new();
-        refine_paths(&input, &img, Some(&*mask), &far, &mut ws(), &mut out).unwrap();
+        refine(&input, &img, Some(&*mask), &far, &mut out);
         let p = out.path(0);
         assert_eq!(p.len(), input.path(0).len() + 2);
         assert!((p[p.len() - 1][0] - 49.0).abs() < 1e-4);
@@ -605,11 +581,11 @@ mod tests {
             max_tip_extension_px: 1,
             ..far
         };
-        refine_paths(&input, &img, Some(&*mask), &capped, &mut ws(), &mut out).unwrap();
+        refine(&input, &img, Some(&*mask), &capped, &mut out);
         assert_eq!(out.path(0).len(), input.path(0).len() + 1);
         // A band running off the image: the extension stops at the border.
         let (mask, img) = band(20, 11, 0, N);
-        refine_paths(&input, &img, Some(&*mask), &far, &mut ws(), &mut out).unwrap();
+        refine(&input, &img, Some(&*mask), &far, &mut out);
         let p = out.path(0);
         assert!(
             (p[p.len() - 1][0] - (N - 1) as f32).abs() < 1e-4,
@@ -627,7 +603,7 @@ mod tests {
             )
             .unwrap();
         }
-        let st = refine_paths(&full, &img, Some(&*mask), &far, &mut ws(), &mut out).unwrap();
+        let st = refine(&full, &img, Some(&*mask), &far, &mut out);
         assert_eq!((out.num_points(), st.tip_points), (MAX_PATH_POINTS, 0));
     }
 
