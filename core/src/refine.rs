@@ -166,19 +166,15 @@ fn ridge_offset<const W: usize, const H: usize>(
     }
 }
 
-/// Points that continue the end `path[n − 1]` of a path (`n ≥ 2` points) in its direction (from
-/// the point `back` points before it), one per pixel, while their pixels lie on `mask` and
-/// inside the image: `share` of the distance from the end to the mask's edge, rounded, and at
-/// most `max` points, into `ext`. Returns how many.
+/// Points that continue a path's `end` in the direction from its point `from`, one per pixel,
+/// while their pixels lie on `mask` and inside the image: `share` of the distance from the end
+/// to the mask's edge, rounded, and at most `max` points, into `ext`. Returns how many.
 fn tip_extension<const W: usize, const H: usize>(
-    path: &[[f32; 2]],
-    back: usize,
+    [end, from]: [[f32; 2]; 2],
     mask: &Mask<W, H>,
     (share, max): (f32, usize),
     ext: &mut [[f32; 2]],
 ) -> usize {
-    let n = path.len();
-    let (end, from) = (path[n - 1], path[n - 1 - back.clamp(1, n - 1)]);
     let (dx, dy) = (end[0] - from[0], end[1] - from[1]);
     let len = libm::sqrtf(dx * dx + dy * dy);
     if !(len > 0.0) {
@@ -246,18 +242,17 @@ pub fn refine_paths<const W: usize, const H: usize>(
         let share = params.tip_extension;
         if let (Some(mask), true) = (mask, n >= 2 && share > 0.0 && share.is_finite()) {
             let max = params.max_tip_extension_px;
-            let back = params.tip_direction_points;
+            let back = params.tip_direction_points.clamp(1, n - 1);
             if s == NodeKind::Endpoint {
-                // The start's extension: the reversed path's end.
-                for (d, &p) in buf[..n].iter_mut().zip(path[..n].iter().rev()) {
-                    *d = p;
-                }
-                pre = tip_extension(&buf[..n], back, mask, (share, max.min(room)), &mut tmp[..]);
+                let ends = [path[0], path[back]];
+                pre = tip_extension(ends, mask, (share, max.min(room)), &mut tmp[..]);
                 room -= pre;
+                // Outwards from the start: reversed, it leads up to the path.
                 tmp[..pre].reverse();
             }
             if e == NodeKind::Endpoint {
-                post = tip_extension(&path[..n], back, mask, (share, max.min(room)), &mut buf[..]);
+                let ends = [path[n - 1], path[n - 1 - back]];
+                post = tip_extension(ends, mask, (share, max.min(room)), &mut buf[..]);
                 room -= post;
             }
         }
