@@ -634,28 +634,42 @@ fn branch_end(out: &Reconstruction, i: usize, at_start: bool, back: usize) -> Op
     })
 }
 
-/// The nearest point of a branch other than `i` to `x`: (distance, branch, point).
-fn nearest_point_other(out: &Reconstruction, i: usize, x: &[f64; 3]) -> (f64, usize, [f64; 3]) {
+/// The points of the branches other than `i`, in order, each with its branch.
+fn other_points<'a>(
+    branches: &'a [ReconBranch],
+    points: &'a [ReconPoint],
+    i: usize,
+) -> impl Iterator<Item = (usize, [f64; 3])> + 'a {
+    branches
+        .iter()
+        .enumerate()
+        .filter(move |&(j, _)| j != i)
+        .flat_map(move |(j, b)| {
+            points[b.first as usize..(b.first + b.len) as usize]
+                .iter()
+                .map(move |p| (j, p.x_mm.map(f64::from)))
+        })
+}
+
+/// The first nearest of `points` (each with its branch) to `x`: (distance, branch, point);
+/// infinitely far when there is none.
+fn nearest_of(
+    points: impl Iterator<Item = (usize, [f64; 3])>,
+    x: &[f64; 3],
+) -> (f64, usize, [f64; 3]) {
     let mut best = (f64::INFINITY, usize::MAX, [0.0; 3]);
-    for (j, bj) in out.branches().iter().enumerate() {
-        if j == i {
-            continue;
-        }
-        for p in &out.points[bj.first as usize..(bj.first + bj.len) as usize] {
-            let q = p.x_mm.map(f64::from);
-            let dd = dist(x, &q);
-            if dd < best.0 {
-                best = (dd, j, q);
-            }
+    for (j, q) in points {
+        let dd = dist(x, &q);
+        if dd < best.0 {
+            best = (dd, j, q);
         }
     }
     best
 }
 
-/// The nearest point of a branch other than `i` to `x`: (distance, branch).
-fn nearest_other(out: &Reconstruction, i: usize, x: &[f64; 3]) -> (f64, usize) {
-    let (d, j, _) = nearest_point_other(out, i, x);
-    (d, j)
+/// The nearest point of a branch other than `i` to `x`: (distance, branch, point).
+fn nearest_point_other(out: &Reconstruction, i: usize, x: &[f64; 3]) -> (f64, usize, [f64; 3]) {
+    nearest_of(other_points(out.branches(), &out.points, i), x)
 }
 
 /// Whether the `k` points `at(1..=k)` of a bridge between branches `i` and `j` re-project onto
@@ -723,11 +737,12 @@ fn insert_bridge(
 }
 
 /// Bridges the free ends of branches where a branch leaves its parent (see
-/// [`ReconstructParams::bridge_max_mm`]), in two passes. First, two free ends that point at each
-/// other (each within 30° of the direction to the other) are joined by a straight segment: the
-/// parent, cut at the junction in both views, is whole again. Then a free end is continued
-/// straight in its direction until it comes within `bridge_reach_mm` of another branch. Every
-/// bridge must re-project onto the two branches' paths in both views. Returns the number of
+/// [`ReconstructParams::bridge_max_mm`]), in two passes. First a free end is continued straight
+/// in its direction (over its last 2 mm) until it comes within `bridge_reach_mm` of another
+/// branch. Then an end still free and within `bridge_gap_mm` of another branch is joined to that
+/// branch's nearest point by a straight segment (the parent's pieces cut at a junction, each
+/// bent towards the other vessels). Every bridge must re-project onto the two branches' paths in
+/// both views. Returns the number of
 /// bridges. An end within `merge_distance_mm` of another branch is not free. Points of the
 /// bridges take the end's re-projection error and half its confidence (they are not
 /// triangulated).
@@ -755,22 +770,16 @@ fn bridge_ends(
             // the triangulation's scratch (free by now); the nearest of all on the way.
             let r = max_len + reach;
             let (mut c, mut d0, mut overflow) = (0usize, f64::INFINITY, false);
-            for j in 0..out.num_branches() {
-                let bj = out.branches[j];
-                if j == i {
-                    continue;
-                }
-                for idx in bj.first as usize..(bj.first + bj.len) as usize {
-                    let q = out.points[idx].x_mm.map(f64::from);
-                    let dd = dist(&e.x, &q);
-                    d0 = d0.min(dd);
-                    if dd <= r {
-                        if c == MAX_MATCHES {
-                            overflow = true;
-                        } else {
-                            (out.raw[c], out.raw_arc[c]) = ([q[0], q[1], q[2]], j as f64);
-                            c += 1;
-                        }
+            let nb = out.num_branches();
+            for (j, q) in other_points(&out.branches[..nb], &out.points, i) {
+                let dd = dist(&e.x, &q);
+                d0 = d0.min(dd);
+                if dd <= r {
+                    if c == MAX_MATCHES {
+                        overflow = true;
+                    } else {
+                        (out.raw[c], out.raw_arc[c]) = (q, j as f64);
+                        c += 1;
                     }
                 }
             }
@@ -778,17 +787,13 @@ fn bridge_ends(
                 continue;
             }
             let near = |out: &Reconstruction, x: &[f64; 3]| {
-                if overflow {
-                    return nearest_other(out, i, x);
-                }
-                let mut best = (f64::INFINITY, usize::MAX);
-                for (q, &j) in out.raw[..c].iter().zip(&out.raw_arc[..c]) {
-                    let dd = dist(x, q);
-                    if dd < best.0 {
-                        best = (dd, j as usize);
-                    }
-                }
-                best
+                let (d, j, _) = if overflow {
+                    nearest_point_other(out, i, x)
+                } else {
+                    let near = out.raw[..c].iter().zip(&out.raw_arc[..c]);
+                    nearest_of(near.map(|(&q, &j)| (j as usize, q)), x)
+                };
+                (d, j)
             };
             let at = |s: usize| {
                 let t = s as f64 * spacing;
