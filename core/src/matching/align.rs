@@ -173,17 +173,7 @@ fn setup(
         }
     } else {
         for m in 0..sc {
-            let (p0, p1) = (s.b_idx[m] as usize, s.b_idx[m + 1] as usize);
-            let mut lo = f64::INFINITY;
-            let mut hi = f64::NEG_INFINITY;
-            let mut ok = true;
-            for p in p0..=p1 {
-                lo = lo.min(vb.phi[p]);
-                hi = hi.max(vb.phi[p]);
-                if p < p1 && vb.used[p].get() {
-                    ok = false;
-                }
-            }
+            let (lo, hi, ok) = segment_range(vb, s.b_idx[m] as usize, s.b_idx[m + 1] as usize);
             s.seg_lo[m] = lo;
             s.seg_hi[m] = hi;
             s.seg_ok[m] = Flag::from(ok);
@@ -198,6 +188,22 @@ fn setup(
         return (0, 0);
     }
     (avail_a, avail_b)
+}
+
+/// The epipolar range (lowest, highest) of B's points `p0..=p1`, and whether the segment between
+/// them is free (none of `p0..p1` claimed).
+fn segment_range(vb: &ViewData, p0: usize, p1: usize) -> (f64, f64, bool) {
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    let mut ok = true;
+    for p in p0..=p1 {
+        lo = lo.min(vb.phi[p]);
+        hi = hi.max(vb.phi[p]);
+        if p < p1 && vb.used[p].get() {
+            ok = false;
+        }
+    }
+    (lo, hi, ok)
 }
 
 /// How many of items `0..n` are `free`, and the smallest `lo` and largest `hi` of those, in
@@ -932,7 +938,8 @@ mod tests {
     }
 
     /// [`setup`] point by point, each range one chain (the form before the stride-1 segments
-    /// and the ranges in lanes): what it must give, bit for bit.
+    /// and the ranges in lanes; every segment by [`segment_range`], which `setup` keeps for
+    /// strides above 1): what it must give, bit for bit.
     fn setup_point_by_point(
         va: &ViewData,
         vb: &ViewData,
@@ -958,17 +965,7 @@ mod tests {
         let mut avail_b = 0;
         let (mut b_lo, mut b_hi) = (f64::INFINITY, f64::NEG_INFINITY);
         for m in 0..s.s_count as usize {
-            let (p0, p1) = (s.b_idx[m] as usize, s.b_idx[m + 1] as usize);
-            let mut lo = f64::INFINITY;
-            let mut hi = f64::NEG_INFINITY;
-            let mut ok = true;
-            for p in p0..=p1 {
-                lo = lo.min(vb.phi[p]);
-                hi = hi.max(vb.phi[p]);
-                if p < p1 && vb.used[p].get() {
-                    ok = false;
-                }
-            }
+            let (lo, hi, ok) = segment_range(vb, s.b_idx[m] as usize, s.b_idx[m + 1] as usize);
             s.seg_lo[m] = lo;
             s.seg_hi[m] = hi;
             s.seg_ok[m] = Flag::from(ok);
