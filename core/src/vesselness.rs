@@ -471,14 +471,29 @@ fn peak_plain_row<const W: usize>(
     plain: &mut [f32; W],
 ) -> f32 {
     const BLOCK: usize = 16;
+    const LANES: usize = 8;
+    // Each pixel's bound first, over the whole row (vectorised), in `plain`; then each block's
+    // largest, in lanes (the maximum of finite values does not depend on the order).
+    for ((b, &h), &s) in plain.iter_mut().zip(sh).zip(s2) {
+        *b = h * (s * inv_two_c2).min(1.0);
+    }
     let mut peak = peak;
     let mut start = 0usize;
     while start < W {
         let end = (start + BLOCK).min(W);
         let (shb, s2b) = (&sh[start..end], &s2[start..end]);
-        let bound = shb.iter().zip(s2b).fold(0.0f32, |m, (&h, &s)| {
-            larger_response(m, h * (s * inv_two_c2).min(1.0))
-        });
+        let bounds = &plain[start..end];
+        let mut lanes = [0.0f32; LANES];
+        let whole = bounds.len() - bounds.len() % LANES;
+        for chunk in bounds[..whole].chunks_exact(LANES) {
+            for (l, &v) in lanes.iter_mut().zip(chunk) {
+                *l = larger_response(*l, v);
+            }
+        }
+        let bound = bounds[whole..]
+            .iter()
+            .chain(lanes.iter())
+            .fold(0.0f32, |m, &v| larger_response(m, v));
         if bound * (1.0 + 1e-4) + 1e-5 >= peak {
             let pb = &mut plain[start..end];
             for ((p, &h), &s) in pb.iter_mut().zip(shb).zip(s2b) {

@@ -299,10 +299,38 @@ fn avx2_build_gives_the_baselines_bits() {
     });
 }
 
+/// `peak_plain_row` against every answer computed, for one row of `N` pixels.
+fn check_peak_plain_row<const N: usize>(
+    row: &[(f32, f32, bool)],
+    scale: f32,
+    peak: f32,
+    use_excluded: bool,
+) -> Result<(), proptest::test_runner::TestCaseError> {
+    let (mut sh, mut s2, mut ex) = ([0.0f32; N], [0.0f32; N], [false; N]);
+    for (i, &(h, s, e)) in row.iter().take(N).enumerate() {
+        // Strengths over many decades: 10^(-6..6) of `s`.
+        (sh[i], s2[i], ex[i]) = (h, s * libm::powf(10.0, 4.0 * scale - 6.0), e);
+    }
+    let inv_two_c2 = 50.0;
+    let excluded = use_excluded.then_some(&ex);
+    let mut want = peak;
+    for i in 0..N {
+        let p = sh[i] * (1.0 - exp_neg(-s2[i] * inv_two_c2));
+        if !(use_excluded && ex[i]) && p > want {
+            want = p;
+        }
+    }
+    let mut plain = [0.0f32; N];
+    let got = peak_plain_row(&sh, &s2, inv_two_c2, excluded, peak, &mut plain);
+    proptest::prop_assert_eq!(got.to_bits(), want.to_bits());
+    Ok(())
+}
+
 proptest::proptest! {
     /// The plain answers' peak with blocks skipped by the bound is the peak of every answer,
     /// bit for bit: strengths from none to far beyond saturation, peaks before the row from 0 to
-    /// 1, with and without excluded pixels.
+    /// 1, with and without excluded pixels; rows of whole blocks and lanes (40 = 16 + 16 + 8)
+    /// and with a last block shorter than a lane group (37 = 16 + 16 + 5).
     #[test]
     fn peak_plain_row_skips_only_blocks_that_cannot_raise_the_peak(
         row in proptest::collection::vec((0.0f32..=1.0, 0.0f32..4.0, proptest::prelude::any::<bool>()), 40),
@@ -310,23 +338,7 @@ proptest::proptest! {
         peak in 0.0f32..=1.0,
         use_excluded in proptest::prelude::any::<bool>(),
     ) {
-        const N: usize = 40;
-        let (mut sh, mut s2, mut ex) = ([0.0f32; N], [0.0f32; N], [false; N]);
-        for (i, &(h, s, e)) in row.iter().enumerate() {
-            // Strengths over many decades: 10^(-6..6) of `s`.
-            (sh[i], s2[i], ex[i]) = (h, s * libm::powf(10.0, 4.0 * scale - 6.0), e);
-        }
-        let inv_two_c2 = 50.0;
-        let excluded = use_excluded.then_some(&ex);
-        let mut want = peak;
-        for i in 0..N {
-            let p = sh[i] * (1.0 - exp_neg(-s2[i] * inv_two_c2));
-            if !(use_excluded && ex[i]) && p > want {
-                want = p;
-            }
-        }
-        let mut plain = [0.0f32; N];
-        let got = peak_plain_row(&sh, &s2, inv_two_c2, excluded, peak, &mut plain);
-        proptest::prop_assert_eq!(got.to_bits(), want.to_bits());
+        check_peak_plain_row::<40>(&row, scale, peak, use_excluded)?;
+        check_peak_plain_row::<37>(&row, scale, peak, use_excluded)?;
     }
 }
