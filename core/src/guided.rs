@@ -48,14 +48,55 @@ pub fn box_mean<const W: usize, const H: usize>(
 ) {
     let ri = r as isize;
     let norm = 1.0 / (2 * r + 1) as f32;
-    // Horizontal pass: a running sum along each row, `ROWS` rows at a time, so that their
-    // sums (each a chain of dependent additions) advance side by side. Each row's additions
-    // are the same, in the same order, as one row alone. Borders through reflection; the
-    // interior `r < x < W − r` without it.
+    // Horizontal pass: a running sum along each row, `ROWS` rows at a time as the lanes of one
+    // vector, so that their sums (each a chain of dependent additions) advance together. Each
+    // row's additions are the same, in the same order, as one row alone. Borders through
+    // reflection; the interior `r < x < W − r` without it.
     const ROWS: usize = 8;
     let lo = (r + 1).min(W);
     let hi = W.saturating_sub(r).max(lo);
+    let index = |x: usize| {
+        if lo <= x && x < hi {
+            (x + r, x - r - 1)
+        } else {
+            let xi = x as isize;
+            (reflect(xi + ri, W), reflect(xi - ri - 1, W))
+        }
+    };
     for (sblock, tblock) in src.rows().chunks(ROWS).zip(tmp.rows_mut().chunks_mut(ROWS)) {
+        if H >= ROWS {
+            // The block's columns as lanes (in `out`, free until the vertical pass; lanes past
+            // a last, shorter block hold 0), so that the running sums advance as one vector.
+            let lanes: &mut [[f32; ROWS]] =
+                bytemuck::cast_slice_mut(&mut out.as_mut_slice()[..ROWS * W]);
+            for (x, lane) in lanes.iter_mut().enumerate() {
+                *lane = [0.0; ROWS];
+                for (l, srow) in lane.iter_mut().zip(sblock) {
+                    *l = srow[x];
+                }
+            }
+            let mut acc = [0.0f32; ROWS];
+            for k in -ri..=ri {
+                for (a, &v) in acc.iter_mut().zip(&lanes[reflect(k, W)]) {
+                    *a += v;
+                }
+            }
+            for (t, &a) in tblock.iter_mut().zip(&acc) {
+                t[0] = a * norm;
+            }
+            for x in 1..W {
+                let (add, sub) = index(x);
+                let (pa, pm) = (lanes[add], lanes[sub]);
+                for ((a, &p), &m) in acc.iter_mut().zip(&pa).zip(&pm) {
+                    *a += p - m;
+                }
+                for (t, &a) in tblock.iter_mut().zip(&acc) {
+                    t[x] = a * norm;
+                }
+            }
+            continue;
+        }
+        // Fewer rows than a block: row by row (the same sums).
         let mut acc = [0.0f32; ROWS];
         for ((a, srow), trow) in acc.iter_mut().zip(sblock).zip(tblock.iter_mut()) {
             for k in -ri..=ri {
@@ -64,12 +105,7 @@ pub fn box_mean<const W: usize, const H: usize>(
             trow[0] = *a * norm;
         }
         for x in 1..W {
-            let (add, sub) = if lo <= x && x < hi {
-                (x + r, x - r - 1)
-            } else {
-                let xi = x as isize;
-                (reflect(xi + ri, W), reflect(xi - ri - 1, W))
-            };
+            let (add, sub) = index(x);
             for ((a, srow), trow) in acc.iter_mut().zip(sblock).zip(tblock.iter_mut()) {
                 *a += srow[add] - srow[sub];
                 trow[x] = *a * norm;
@@ -383,6 +419,80 @@ mod tests {
                         "r {r} ({x}, {y}): {got} vs {want}"
                     );
                 }
+            }
+        }
+    }
+
+    /// [`box_mean`]'s horizontal pass one row at a time, its running sum in the same order, then
+    /// the same vertical pass: what the rows side by side (as lanes, and the rows left over)
+    /// must give, bit for bit.
+    fn box_mean_row_by_row<const W: usize, const H: usize>(
+        src: &ImageF32<W, H>,
+        r: usize,
+    ) -> ImageF32<W, H> {
+        let (ri, norm) = (r as isize, 1.0 / (2 * r + 1) as f32);
+        let mut tmp = ImageF32::<W, H>::filled(0.0);
+        for y in 0..H {
+            let srow = src.row(y);
+            let mut a = 0.0f32;
+            for k in -ri..=ri {
+                a += srow[reflect(k, W)];
+            }
+            tmp.row_mut(y)[0] = a * norm;
+            for x in 1..W {
+                let xi = x as isize;
+                a += srow[reflect(xi + ri, W)] - srow[reflect(xi - ri - 1, W)];
+                tmp.row_mut(y)[x] = a * norm;
+            }
+        }
+        // The vertical pass alone: box_mean of an image that is constant along x gives it.
+        let mut out = ImageF32::<W, H>::filled(0.0);
+        let mut acc = [0.0f32; W];
+        for k in -ri..=ri {
+            for (a, &v) in acc.iter_mut().zip(tmp.row(reflect(k, H))) {
+                *a += v;
+            }
+        }
+        for (o, &a) in out.row_mut(0).iter_mut().zip(&acc) {
+            *o = a * norm;
+        }
+        for y in 1..H {
+            let yi = y as isize;
+            let (add, sub) = (reflect(yi + ri, H), reflect(yi - ri - 1, H));
+            for ((a, &p), &m) in acc.iter_mut().zip(tmp.row(add)).zip(tmp.row(sub)) {
+                *a += p - m;
+            }
+            for (o, &a) in out.row_mut(y).iter_mut().zip(&acc) {
+                *o = a * norm;
+            }
+        }
+        out
+    }
+
+    proptest::proptest! {
+        /// The rows side by side give each row's own running sums, bit for bit: 20 rows are two
+        /// blocks of eight as lanes and a block of four, 5 rows fewer than a block; radii from 0
+        /// to beyond the image.
+        #[test]
+        fn box_mean_rows_side_by_side_keep_each_rows_bits(
+            px in proptest::collection::vec(-4.0f32..4.0, 23 * 20),
+            r in 0usize..30,
+        ) {
+            let mut img = ImageF32::<23, 20>::filled(0.0);
+            img.copy_from_slice(&px).unwrap();
+            let (mut t, mut o) = (ImageF32::filled(0.0), ImageF32::filled(0.0));
+            box_mean(&img, r, &mut t, &mut o);
+            let want = box_mean_row_by_row(&img, r);
+            for (g, w) in o.as_slice().iter().zip(want.as_slice()) {
+                proptest::prop_assert_eq!(g.to_bits(), w.to_bits());
+            }
+            let mut small = ImageF32::<23, 5>::filled(0.0);
+            small.copy_from_slice(&px[..23 * 5]).unwrap();
+            let (mut t, mut o) = (ImageF32::filled(0.0), ImageF32::filled(0.0));
+            box_mean(&small, r, &mut t, &mut o);
+            let want = box_mean_row_by_row(&small, r);
+            for (g, w) in o.as_slice().iter().zip(want.as_slice()) {
+                proptest::prop_assert_eq!(g.to_bits(), w.to_bits());
             }
         }
     }
