@@ -7,6 +7,7 @@
 //! (`cba|abc`, OpenCV's `BORDER_REFLECT`), like OpenCV's `ximgproc::guidedFilter`.
 
 use crate::image::ImageF32;
+use crate::isa::VECTOR_LANES;
 
 /// Index `i` (possibly outside `0..n`) reflected into the image, edge pixel repeated.
 #[inline]
@@ -46,6 +47,18 @@ pub fn box_mean<const W: usize, const H: usize>(
     tmp: &mut ImageF32<W, H>,
     out: &mut ImageF32<W, H>,
 ) {
+    box_mean_with(src, r, tmp, out, VECTOR_LANES);
+}
+
+/// [`box_mean`], its horizontal pass by blocks of rows as lanes (`lanes`, where `H` allows) or
+/// row by row; the same bits.
+fn box_mean_with<const W: usize, const H: usize>(
+    src: &ImageF32<W, H>,
+    r: usize,
+    tmp: &mut ImageF32<W, H>,
+    out: &mut ImageF32<W, H>,
+    lanes: bool,
+) {
     let ri = r as isize;
     let norm = 1.0 / (2 * r + 1) as f32;
     // Horizontal pass: a running sum along each row, `ROWS` rows at a time as the lanes of one
@@ -64,7 +77,7 @@ pub fn box_mean<const W: usize, const H: usize>(
         }
     };
     for (sblock, tblock) in src.rows().chunks(ROWS).zip(tmp.rows_mut().chunks_mut(ROWS)) {
-        if H >= ROWS {
+        if lanes && H >= ROWS {
             // The block's columns as lanes (in `out`, free until the vertical pass; lanes past
             // a last, shorter block hold 0), so that the running sums advance as one vector.
             let lanes: &mut [[f32; ROWS]] =
@@ -96,7 +109,7 @@ pub fn box_mean<const W: usize, const H: usize>(
             }
             continue;
         }
-        // Fewer rows than a block: row by row (the same sums).
+        // Row by row (the same sums): without vector units, or fewer rows than a block.
         let mut acc = [0.0f32; ROWS];
         for ((a, srow), trow) in acc.iter_mut().zip(sblock).zip(tblock.iter_mut()) {
             for k in -ri..=ri {
@@ -471,8 +484,8 @@ mod tests {
 
     proptest::proptest! {
         /// The rows side by side give each row's own running sums, bit for bit: 20 rows are two
-        /// blocks of eight as lanes and a block of four, 5 rows fewer than a block; radii from 0
-        /// to beyond the image.
+        /// blocks of eight as lanes and a block of four (and row by row, as without vector
+        /// units), 5 rows fewer than a block; radii from 0 to beyond the image.
         #[test]
         fn box_mean_rows_side_by_side_keep_each_rows_bits(
             px in proptest::collection::vec(-4.0f32..4.0, 23 * 20),
@@ -480,11 +493,13 @@ mod tests {
         ) {
             let mut img = ImageF32::<23, 20>::filled(0.0);
             img.copy_from_slice(&px).unwrap();
-            let (mut t, mut o) = (ImageF32::filled(0.0), ImageF32::filled(0.0));
-            box_mean(&img, r, &mut t, &mut o);
             let want = box_mean_row_by_row(&img, r);
-            for (g, w) in o.as_slice().iter().zip(want.as_slice()) {
-                proptest::prop_assert_eq!(g.to_bits(), w.to_bits());
+            for lanes in [true, false] {
+                let (mut t, mut o) = (ImageF32::filled(0.0), ImageF32::filled(0.0));
+                box_mean_with(&img, r, &mut t, &mut o, lanes);
+                for (g, w) in o.as_slice().iter().zip(want.as_slice()) {
+                    proptest::prop_assert_eq!(g.to_bits(), w.to_bits());
+                }
             }
             let mut small = ImageF32::<23, 5>::filled(0.0);
             small.copy_from_slice(&px[..23 * 5]).unwrap();

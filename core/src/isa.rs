@@ -9,6 +9,11 @@
 //! in the same order. `tests` in [`crate::vesselness`] compare the two on the segmenter's
 //! parameters. On other targets (the MCU among them) only the baseline exists.
 
+/// Whether the target has vector units for loops written as lanes (x86-64, AArch64). Where it
+/// has none (the Cortex-M4F), such a loop costs loads and stores for nothing, and the scalar form
+/// of the same sums runs instead (the same bits either way).
+pub(crate) const VECTOR_LANES: bool = cfg!(any(target_arch = "x86_64", target_arch = "aarch64"));
+
 /// The instruction set the vesselness filter runs with in this process.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]

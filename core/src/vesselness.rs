@@ -23,7 +23,7 @@ use crate::config::{MAX_C_SAMPLES, MAX_GAUSSIAN_RADIUS, MAX_VESSELNESS_SCALES};
 use crate::image::{ImageF32, Mask};
 #[cfg(target_arch = "x86_64")]
 use crate::isa::Avx2;
-use crate::isa::Isa;
+use crate::isa::{Isa, VECTOR_LANES};
 use crate::noise_map::{inverse_gain_squared, GainScratch};
 use core::fmt;
 
@@ -469,31 +469,42 @@ fn peak_plain_row<const W: usize>(
     excluded: Option<&[bool; W]>,
     peak: f32,
     plain: &mut [f32; W],
+    lanes: bool,
 ) -> f32 {
     const BLOCK: usize = 16;
     const LANES: usize = 8;
-    // Each pixel's bound first, over the whole row (vectorised), in `plain`; then each block's
-    // largest, in lanes (the maximum of finite values does not depend on the order).
-    for ((b, &h), &s) in plain.iter_mut().zip(sh).zip(s2) {
-        *b = h * (s * inv_two_c2).min(1.0);
+    let bound_of = |h: f32, s: f32| h * (s * inv_two_c2).min(1.0);
+    // With vector units, each pixel's bound first, over the whole row (vectorised), in `plain`,
+    // and each block's largest in lanes; without, each block's by one running maximum. The
+    // maximum of finite values does not depend on the order.
+    if lanes {
+        for ((b, &h), &s) in plain.iter_mut().zip(sh).zip(s2) {
+            *b = bound_of(h, s);
+        }
     }
     let mut peak = peak;
     let mut start = 0usize;
     while start < W {
         let end = (start + BLOCK).min(W);
         let (shb, s2b) = (&sh[start..end], &s2[start..end]);
-        let bounds = &plain[start..end];
-        let mut lanes = [0.0f32; LANES];
-        let whole = bounds.len() - bounds.len() % LANES;
-        for chunk in bounds[..whole].chunks_exact(LANES) {
-            for (l, &v) in lanes.iter_mut().zip(chunk) {
-                *l = larger_response(*l, v);
+        let bound = if lanes {
+            let bounds = &plain[start..end];
+            let mut acc = [0.0f32; LANES];
+            let whole = bounds.len() - bounds.len() % LANES;
+            for chunk in bounds[..whole].chunks_exact(LANES) {
+                for (l, &v) in acc.iter_mut().zip(chunk) {
+                    *l = larger_response(*l, v);
+                }
             }
-        }
-        let bound = bounds[whole..]
-            .iter()
-            .chain(lanes.iter())
-            .fold(0.0f32, |m, &v| larger_response(m, v));
+            bounds[whole..]
+                .iter()
+                .chain(acc.iter())
+                .fold(0.0f32, |m, &v| larger_response(m, v))
+        } else {
+            shb.iter()
+                .zip(s2b)
+                .fold(0.0f32, |m, (&h, &s)| larger_response(m, bound_of(h, s)))
+        };
         if bound * (1.0 + 1e-4) + 1e-5 >= peak {
             let pb = &mut plain[start..end];
             for ((p, &h), &s) in pb.iter_mut().zip(shb).zip(s2b) {
@@ -720,6 +731,7 @@ fn frangi_body<const W: usize, const H: usize>(
                     ex_row,
                     stats.peak_plain,
                     &mut plain,
+                    VECTOR_LANES,
                 );
                 continue;
             }

@@ -320,9 +320,11 @@ fn check_peak_plain_row<const N: usize>(
             want = p;
         }
     }
-    let mut plain = [0.0f32; N];
-    let got = peak_plain_row(&sh, &s2, inv_two_c2, excluded, peak, &mut plain);
-    proptest::prop_assert_eq!(got.to_bits(), want.to_bits());
+    for lanes in [true, false] {
+        let mut plain = [0.0f32; N];
+        let got = peak_plain_row(&sh, &s2, inv_two_c2, excluded, peak, &mut plain, lanes);
+        proptest::prop_assert_eq!(got.to_bits(), want.to_bits());
+    }
     Ok(())
 }
 
@@ -330,7 +332,8 @@ proptest::proptest! {
     /// The plain answers' peak with blocks skipped by the bound is the peak of every answer,
     /// bit for bit: strengths from none to far beyond saturation, peaks before the row from 0 to
     /// 1, with and without excluded pixels; rows of whole blocks and lanes (40 = 16 + 16 + 8)
-    /// and with a last block shorter than a lane group (37 = 16 + 16 + 5).
+    /// and with a last block shorter than a lane group (37 = 16 + 16 + 5); the bounds in lanes
+    /// and by one running maximum (as without vector units).
     #[test]
     fn peak_plain_row_skips_only_blocks_that_cannot_raise_the_peak(
         row in proptest::collection::vec((0.0f32..=1.0, 0.0f32..4.0, proptest::prelude::any::<bool>()), 40),
