@@ -72,9 +72,32 @@ fn bench(c: &mut Criterion) {
     let sp = VesselnessParams::new();
     let fp = FovParams::new();
 
+    // Every bench's input made here, before any bench runs (a filter on the command line skips
+    // the benches it does not name, so none may rely on an earlier one's output): the chain's
+    // vesselness response, mask and paths of the first view.
     midway_pair(&a, &b, &mut ea, &mut eb, &mut eq_ws).unwrap();
+    field_of_view_outside(
+        &ea,
+        &fp,
+        &mut dark,
+        &mut scratch,
+        &mut *comps,
+        &mut seg_ws.outside_fov,
+    );
     enhance(&ea, &mut enhanced, &ep, &mut en_ws).unwrap();
     frangi(&enhanced, &sp.frangi, &mut hess, &mut resp).unwrap();
+    let mut chain_mask = Box::new(Mask::<N, N>::filled(false));
+    VesselnessSegmenter {
+        params: sp,
+        ws: &mut seg_ws,
+    }
+    .segment(&enhanced, &mut chain_mask)
+    .unwrap();
+    skeletonize(&chain_mask, &mut skel, &SkeletonParams::DEFAULT, &mut sk_ws).unwrap();
+    build(&skel, &mut graph, &mut g_ws).unwrap();
+    let mut width_paths = Box::new(PathSet::new());
+    graph.to_paths(&mut width_paths).unwrap();
+    let mut guided_out = Box::new(ImageF32::<N, N>::filled(0.0));
 
     let mut g = c.benchmark_group("chain2d_256");
     g.bench_function("midway_pair (two views)", |bn| {
@@ -93,13 +116,13 @@ fn bench(c: &mut Criterion) {
         })
     });
     g.bench_function("guided_filter r8", |bn| {
-        bn.iter(|| guided_filter(black_box(&ea), &eb, 8, 1e-3, &mut gws, &mut resp))
+        bn.iter(|| guided_filter(black_box(&ea), &eb, 8, 1e-3, &mut gws, &mut guided_out))
     });
     g.bench_function("enhance", |bn| {
         bn.iter(|| enhance(black_box(&ea), &mut enhanced, &ep, &mut en_ws).unwrap())
     });
     g.bench_function("frangi 4 scales", |bn| {
-        bn.iter(|| frangi(black_box(&enhanced), &sp.frangi, &mut hess, &mut resp).unwrap())
+        bn.iter(|| frangi(black_box(&enhanced), &sp.frangi, &mut hess, &mut guided_out).unwrap())
     });
     let mut hist = Histogram::new();
     g.bench_function("multi_otsu 3 classes", |bn| {
@@ -168,12 +191,9 @@ fn bench(c: &mut Criterion) {
             graph.to_paths(&mut paths).unwrap();
         })
     });
-    // On the paths and mask the chain just made (the matching's width cue).
-    skeletonize(&mask, &mut skel, &SkeletonParams::DEFAULT, &mut sk_ws).unwrap();
-    build(&skel, &mut graph, &mut g_ws).unwrap();
-    graph.to_paths(&mut paths).unwrap();
+    // On the paths and mask of the chain (the matching's width cue).
     g.bench_function("measure_widths", |bn| {
-        bn.iter(|| measure_widths(black_box(&mut paths), &mask))
+        bn.iter(|| measure_widths(black_box(&mut width_paths), &chain_mask))
     });
     g.finish();
 }
