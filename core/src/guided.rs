@@ -202,28 +202,68 @@ pub fn min_filter<const W: usize, const H: usize>(
                 *t = min2(a, b);
             }
         }
-        for x in (0..W).filter(|&x| x < r || x + r >= W) {
-            let mut m = f32::INFINITY;
-            for k in -ri..=ri {
-                m = min2(m, srow[reflect(x as isize + k, W)]);
+        let trow = tmp.row_mut(y);
+        if 2 * r < W {
+            // A border pixel's reflected window holds the pixels from the edge to its far end
+            // (the reflected part repeats pixels nearer the edge): a prefix minimum on the left,
+            // a suffix minimum on the right, one comparison each.
+            let mut m = srow[..r].iter().fold(f32::INFINITY, |m, &v| min2(m, v));
+            for x in 0..r {
+                m = min2(m, srow[x + r]);
+                trow[x] = m;
             }
-            tmp.row_mut(y)[x] = m;
+            let mut m = srow[W - r..].iter().fold(f32::INFINITY, |m, &v| min2(m, v));
+            for x in (W - r..W).rev() {
+                m = min2(m, srow[x - r]);
+                trow[x] = m;
+            }
+        } else {
+            for x in 0..W {
+                let mut m = f32::INFINITY;
+                for k in -ri..=ri {
+                    m = min2(m, srow[reflect(x as isize + k, W)]);
+                }
+                trow[x] = m;
+            }
         }
     }
     // Along y: the border rows from `tmp` as it is, then the doublings in `tmp` in place (a row
     // takes the row `width` below it, which is still the previous doubling's), then the rest.
-    for y in (0..H).filter(|&y| y < r || y + r >= H) {
-        let orow = out.row_mut(y);
-        orow.copy_from_slice(tmp.row(reflect(y as isize - ri, H)));
-        for k in -ri + 1..=ri {
-            let trow = tmp.row(reflect(y as isize + k, H));
-            for (o, &v) in orow.iter_mut().zip(trow.iter()) {
-                *o = min2(*o, v);
+    if 2 * r >= H {
+        for y in 0..H {
+            let orow = out.row_mut(y);
+            orow.copy_from_slice(tmp.row(reflect(y as isize - ri, H)));
+            for k in -ri + 1..=ri {
+                let trow = tmp.row(reflect(y as isize + k, H));
+                for (o, &v) in orow.iter_mut().zip(trow.iter()) {
+                    *o = min2(*o, v);
+                }
             }
         }
-    }
-    if 2 * r >= H {
         return;
+    }
+    // The border rows as prefix and suffix minima of whole rows (as along x), each from its
+    // neighbour nearer the edge and one more row.
+    if r > 0 {
+        let rows = out.rows_mut();
+        rows[0] = *tmp.row(0);
+        for k in 1..=r {
+            min_pairs_rows(&mut rows[0], tmp.row(k));
+        }
+        for y in 1..r {
+            let (done, rest) = rows.split_at_mut(y);
+            rest[0] = done[y - 1];
+            min_pairs_rows(&mut rest[0], tmp.row(y + r));
+        }
+        rows[H - 1] = *tmp.row(H - 1);
+        for k in 1..=r {
+            min_pairs_rows(&mut rows[H - 1], tmp.row(H - 1 - k));
+        }
+        for y in (H - r..H - 1).rev() {
+            let (rest, done) = rows.split_at_mut(y + 1);
+            rest[y] = done[0];
+            min_pairs_rows(&mut rest[y], tmp.row(y - r));
+        }
     }
     let mut width = 1usize;
     for _ in 0..doublings {
