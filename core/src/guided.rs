@@ -156,7 +156,9 @@ fn box_mean_with<const W: usize, const H: usize>(
 /// `2r + 1`) come from the previous ones by one comparison each, and a window's minimum is that
 /// of its first and last `h` pixels: `⌊log₂(2r+1)⌋ + 1` comparisons a pixel and axis instead of
 /// `2r`, over whole rows (vectorised). The pixels within `r` of a border, whose windows reflect,
-/// take their `2r + 1` pixels one by one.
+/// are prefix or suffix minima (the reflected part of such a window repeats pixels nearer the
+/// edge): one comparison each, after `r` for the first; where `2r` reaches the image's width or
+/// height, every pixel takes its `2r + 1` reflected pixels one by one along that axis.
 pub fn min_filter<const W: usize, const H: usize>(
     src: &ImageF32<W, H>,
     r: usize,
