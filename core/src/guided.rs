@@ -80,9 +80,9 @@ fn box_mean_with<const W: usize, const H: usize>(
         if lanes && H >= ROWS {
             // The block's columns as lanes (in `out`, free until the vertical pass; lanes past
             // a last, shorter block hold 0), so that the running sums advance as one vector.
-            let lanes: &mut [[f32; ROWS]] =
+            let cols: &mut [[f32; ROWS]] =
                 bytemuck::cast_slice_mut(&mut out.as_mut_slice()[..ROWS * W]);
-            for (x, lane) in lanes.iter_mut().enumerate() {
+            for (x, lane) in cols.iter_mut().enumerate() {
                 *lane = [0.0; ROWS];
                 for (l, srow) in lane.iter_mut().zip(sblock) {
                     *l = srow[x];
@@ -90,7 +90,7 @@ fn box_mean_with<const W: usize, const H: usize>(
             }
             let mut acc = [0.0f32; ROWS];
             for k in -ri..=ri {
-                for (a, &v) in acc.iter_mut().zip(&lanes[reflect(k, W)]) {
+                for (a, &v) in acc.iter_mut().zip(&cols[reflect(k, W)]) {
                     *a += v;
                 }
             }
@@ -99,7 +99,7 @@ fn box_mean_with<const W: usize, const H: usize>(
             }
             for x in 1..W {
                 let (add, sub) = index(x);
-                let (pa, pm) = (lanes[add], lanes[sub]);
+                let (pa, pm) = (cols[add], cols[sub]);
                 for ((a, &p), &m) in acc.iter_mut().zip(&pa).zip(&pm) {
                     *a += p - m;
                 }
