@@ -46,83 +46,138 @@ fn view(shift: f32) -> Box<ImageU16<N, N>> {
     img
 }
 
+/// The buffers and workspaces of one view's chain, and the chain itself, run by the benches of
+/// the whole chain and once before any bench for their inputs.
+struct ViewChain {
+    eq_ws: Box<EqualizeWorkspace>,
+    ea: Box<ImageF32<N, N>>,
+    eb: Box<ImageF32<N, N>>,
+    dark: Box<Mask<N, N>>,
+    scratch: Box<Mask<N, N>>,
+    comps: Box<ComponentsWorkspace<N, N>>,
+    en_ws: Box<EnhanceWorkspace<N, N>>,
+    enhanced: Box<ImageF32<N, N>>,
+    seg_ws: Box<VesselnessWorkspace<N, N>>,
+    skel: Box<Mask<N, N>>,
+    sk_ws: Box<SkeletonWorkspace<N, N>>,
+    graph: Box<SkeletonGraph>,
+    g_ws: Box<GraphWorkspace<N, N>>,
+    ep: EnhanceParams,
+    sp: VesselnessParams,
+    fp: FovParams,
+}
+
+impl ViewChain {
+    fn new() -> Self {
+        Self {
+            eq_ws: Box::new(EqualizeWorkspace::new()),
+            ea: Box::new(ImageF32::filled(0.0)),
+            eb: Box::new(ImageF32::filled(0.0)),
+            dark: Box::new(Mask::filled(false)),
+            scratch: Box::new(Mask::filled(false)),
+            comps: Box::new(ComponentsWorkspace::new()),
+            en_ws: Box::new(EnhanceWorkspace::new()),
+            enhanced: Box::new(ImageF32::filled(0.0)),
+            seg_ws: Box::new(VesselnessWorkspace::new()),
+            skel: Box::new(Mask::filled(false)),
+            sk_ws: Box::new(SkeletonWorkspace::new()),
+            graph: Box::new(SkeletonGraph::new()),
+            g_ws: Box::new(GraphWorkspace::new()),
+            ep: EnhanceParams::new(),
+            sp: VesselnessParams::new(),
+            fp: FovParams::new(),
+        }
+    }
+
+    /// View `a`, equalised with `b`, to its vessel mask: equalisation, field of view,
+    /// enhancement, vesselness segmentation.
+    fn segment(&mut self, a: &ImageU16<N, N>, b: &ImageU16<N, N>, mask: &mut Mask<N, N>) {
+        midway_pair(a, b, &mut self.ea, &mut self.eb, &mut self.eq_ws).unwrap();
+        field_of_view_outside(
+            &self.ea,
+            &self.fp,
+            &mut self.dark,
+            &mut self.scratch,
+            &mut *self.comps,
+            &mut self.seg_ws.outside_fov,
+        );
+        enhance(&self.ea, &mut self.enhanced, &self.ep, &mut self.en_ws).unwrap();
+        VesselnessSegmenter {
+            params: self.sp,
+            ws: &mut self.seg_ws,
+        }
+        .segment(&self.enhanced, mask)
+        .unwrap();
+    }
+
+    /// The mask's skeleton, graph and paths.
+    fn paths(&mut self, mask: &Mask<N, N>, paths: &mut PathSet) {
+        skeletonize(
+            mask,
+            &mut self.skel,
+            &SkeletonParams::DEFAULT,
+            &mut self.sk_ws,
+        )
+        .unwrap();
+        build(&self.skel, &mut self.graph, &mut self.g_ws).unwrap();
+        self.graph.to_paths(paths).unwrap();
+    }
+}
+
 fn bench(c: &mut Criterion) {
     let a = view(0.0);
     let b = view(0.05);
-    let mut eq_ws = Box::new(EqualizeWorkspace::new());
-    let mut ea = Box::new(ImageF32::<N, N>::filled(0.0));
-    let mut eb = Box::new(ImageF32::<N, N>::filled(0.0));
-    let mut en_ws = Box::new(EnhanceWorkspace::<N, N>::new());
-    let mut enhanced = Box::new(ImageF32::<N, N>::filled(0.0));
-    let mut seg_ws = Box::new(VesselnessWorkspace::<N, N>::new());
+    let mut ch = ViewChain::new();
     let mut hess = Box::new(HessianWorkspace::<N, N>::new());
     let mut resp = Box::new(ImageF32::<N, N>::filled(0.0));
     let mut mask = Box::new(Mask::<N, N>::filled(false));
-    let mut dark = Box::new(Mask::<N, N>::filled(false));
-    let mut scratch = Box::new(Mask::<N, N>::filled(false));
-    let mut comps = Box::new(ComponentsWorkspace::<N, N>::new());
     let mut gws = Box::new(GuidedWorkspace::<N, N>::new());
     let mut hyst = Box::new(HysteresisWorkspace::<N, N>::new());
-    let mut skel = Box::new(Mask::<N, N>::filled(false));
-    let mut sk_ws = Box::new(SkeletonWorkspace::<N, N>::new());
-    let mut graph = Box::new(SkeletonGraph::new());
-    let mut g_ws = Box::new(GraphWorkspace::<N, N>::new());
     let mut paths = Box::new(PathSet::new());
-    let ep = EnhanceParams::new();
-    let sp = VesselnessParams::new();
-    let fp = FovParams::new();
 
     // Every bench's input made here, before any bench runs (a filter on the command line skips
     // the benches it does not name, so none may rely on an earlier one's output): the chain's
     // vesselness response, mask and paths of the first view.
-    midway_pair(&a, &b, &mut ea, &mut eb, &mut eq_ws).unwrap();
-    field_of_view_outside(
-        &ea,
-        &fp,
-        &mut dark,
-        &mut scratch,
-        &mut *comps,
-        &mut seg_ws.outside_fov,
-    );
-    enhance(&ea, &mut enhanced, &ep, &mut en_ws).unwrap();
-    frangi(&enhanced, &sp.frangi, &mut hess, &mut resp).unwrap();
     let mut chain_mask = Box::new(Mask::<N, N>::filled(false));
-    VesselnessSegmenter {
-        params: sp,
-        ws: &mut seg_ws,
-    }
-    .segment(&enhanced, &mut chain_mask)
-    .unwrap();
-    skeletonize(&chain_mask, &mut skel, &SkeletonParams::DEFAULT, &mut sk_ws).unwrap();
-    build(&skel, &mut graph, &mut g_ws).unwrap();
+    ch.segment(&a, &b, &mut chain_mask);
+    frangi(&ch.enhanced, &ch.sp.frangi, &mut hess, &mut resp).unwrap();
     let mut width_paths = Box::new(PathSet::new());
-    graph.to_paths(&mut width_paths).unwrap();
-    let mut guided_out = Box::new(ImageF32::<N, N>::filled(0.0));
+    ch.paths(&chain_mask, &mut width_paths);
+    // The output of the benches of the guided filter and frangi.
+    let mut bench_out = Box::new(ImageF32::<N, N>::filled(0.0));
 
     let mut g = c.benchmark_group("chain2d_256");
     g.bench_function("midway_pair (two views)", |bn| {
-        bn.iter(|| midway_pair(black_box(&a), &b, &mut ea, &mut eb, &mut eq_ws).unwrap())
+        bn.iter(|| midway_pair(black_box(&a), &b, &mut ch.ea, &mut ch.eb, &mut ch.eq_ws).unwrap())
     });
     g.bench_function("field_of_view", |bn| {
         bn.iter(|| {
             field_of_view_outside(
-                black_box(&ea),
-                &fp,
-                &mut dark,
-                &mut scratch,
-                &mut *comps,
+                black_box(&ch.ea),
+                &ch.fp,
+                &mut ch.dark,
+                &mut ch.scratch,
+                &mut *ch.comps,
                 &mut mask,
             )
         })
     });
     g.bench_function("guided_filter r8", |bn| {
-        bn.iter(|| guided_filter(black_box(&ea), &eb, 8, 1e-3, &mut gws, &mut guided_out))
+        bn.iter(|| guided_filter(black_box(&ch.ea), &ch.eb, 8, 1e-3, &mut gws, &mut bench_out))
     });
     g.bench_function("enhance", |bn| {
-        bn.iter(|| enhance(black_box(&ea), &mut enhanced, &ep, &mut en_ws).unwrap())
+        bn.iter(|| enhance(black_box(&ch.ea), &mut ch.enhanced, &ch.ep, &mut ch.en_ws).unwrap())
     });
     g.bench_function("frangi 4 scales", |bn| {
-        bn.iter(|| frangi(black_box(&enhanced), &sp.frangi, &mut hess, &mut guided_out).unwrap())
+        bn.iter(|| {
+            frangi(
+                black_box(&ch.enhanced),
+                &ch.sp.frangi,
+                &mut hess,
+                &mut bench_out,
+            )
+            .unwrap()
+        })
     });
     let mut hist = Histogram::new();
     g.bench_function("multi_otsu 3 classes", |bn| {
@@ -136,59 +191,27 @@ fn bench(c: &mut Criterion) {
     g.bench_function("hysteresis + remove_small", |bn| {
         bn.iter(|| {
             hysteresis(black_box(&resp), 0.1, 0.3, &mut hyst, &mut mask);
-            remove_small(&mut mask, 40, &mut *comps)
+            remove_small(&mut mask, 40, &mut *ch.comps)
         })
     });
     g.bench_function("segment (vesselness segmenter)", |bn| {
         bn.iter(|| {
             let mut s = VesselnessSegmenter {
-                params: sp,
-                ws: &mut seg_ws,
+                params: ch.sp,
+                ws: &mut ch.seg_ws,
             };
-            s.segment(black_box(&enhanced), &mut mask).unwrap()
+            s.segment(black_box(&ch.enhanced), &mut mask).unwrap()
         })
     });
+    // Equalisation is shared by the two views of a pair: half of it per view is charged by
+    // equalising the view with itself.
     g.bench_function("whole chain per view", |bn| {
-        bn.iter(|| {
-            // Equalisation is shared by the two views of a pair: half of it per view is charged
-            // by equalising the view with itself.
-            midway_pair(black_box(&a), &a, &mut ea, &mut eb, &mut eq_ws).unwrap();
-            field_of_view_outside(
-                &ea,
-                &fp,
-                &mut dark,
-                &mut scratch,
-                &mut *comps,
-                &mut seg_ws.outside_fov,
-            );
-            enhance(&ea, &mut enhanced, &ep, &mut en_ws).unwrap();
-            let mut s = VesselnessSegmenter {
-                params: sp,
-                ws: &mut seg_ws,
-            };
-            s.segment(&enhanced, &mut mask).unwrap()
-        })
+        bn.iter(|| ch.segment(black_box(&a), &a, &mut mask))
     });
     g.bench_function("whole chain per view with skeleton and graph", |bn| {
         bn.iter(|| {
-            midway_pair(black_box(&a), &a, &mut ea, &mut eb, &mut eq_ws).unwrap();
-            field_of_view_outside(
-                &ea,
-                &fp,
-                &mut dark,
-                &mut scratch,
-                &mut *comps,
-                &mut seg_ws.outside_fov,
-            );
-            enhance(&ea, &mut enhanced, &ep, &mut en_ws).unwrap();
-            let mut s = VesselnessSegmenter {
-                params: sp,
-                ws: &mut seg_ws,
-            };
-            s.segment(&enhanced, &mut mask).unwrap();
-            skeletonize(&mask, &mut skel, &SkeletonParams::DEFAULT, &mut sk_ws).unwrap();
-            build(&skel, &mut graph, &mut g_ws).unwrap();
-            graph.to_paths(&mut paths).unwrap();
+            ch.segment(black_box(&a), &a, &mut mask);
+            ch.paths(&mask, &mut paths);
         })
     });
     // On the paths and mask of the chain (the matching's width cue).
