@@ -524,6 +524,25 @@ mod tests {
         out
     }
 
+    /// [`box_mean_with`], with lanes and row by row, against [`box_mean_row_by_row`] on the
+    /// first `W·H` values of `px`, bit for bit.
+    fn check_box_mean_bits<const W: usize, const H: usize>(
+        px: &[f32],
+        r: usize,
+    ) -> Result<(), proptest::test_runner::TestCaseError> {
+        let mut img = ImageF32::<W, H>::filled(0.0);
+        img.copy_from_slice(&px[..W * H]).unwrap();
+        let want = box_mean_row_by_row(&img, r);
+        for lanes in [true, false] {
+            let (mut t, mut o) = (ImageF32::filled(0.0), ImageF32::filled(0.0));
+            box_mean_with(&img, r, &mut t, &mut o, lanes);
+            for (g, w) in o.as_slice().iter().zip(want.as_slice()) {
+                proptest::prop_assert_eq!(g.to_bits(), w.to_bits());
+            }
+        }
+        Ok(())
+    }
+
     proptest::proptest! {
         /// The rows side by side give each row's own running sums, bit for bit: 20 rows are two
         /// blocks of eight as lanes and a block of four (and row by row, as without vector
@@ -533,24 +552,8 @@ mod tests {
             px in proptest::collection::vec(-4.0f32..4.0, 23 * 20),
             r in 0usize..30,
         ) {
-            let mut img = ImageF32::<23, 20>::filled(0.0);
-            img.copy_from_slice(&px).unwrap();
-            let want = box_mean_row_by_row(&img, r);
-            for lanes in [true, false] {
-                let (mut t, mut o) = (ImageF32::filled(0.0), ImageF32::filled(0.0));
-                box_mean_with(&img, r, &mut t, &mut o, lanes);
-                for (g, w) in o.as_slice().iter().zip(want.as_slice()) {
-                    proptest::prop_assert_eq!(g.to_bits(), w.to_bits());
-                }
-            }
-            let mut small = ImageF32::<23, 5>::filled(0.0);
-            small.copy_from_slice(&px[..23 * 5]).unwrap();
-            let (mut t, mut o) = (ImageF32::filled(0.0), ImageF32::filled(0.0));
-            box_mean(&small, r, &mut t, &mut o);
-            let want = box_mean_row_by_row(&small, r);
-            for (g, w) in o.as_slice().iter().zip(want.as_slice()) {
-                proptest::prop_assert_eq!(g.to_bits(), w.to_bits());
-            }
+            check_box_mean_bits::<23, 20>(&px, r)?;
+            check_box_mean_bits::<23, 5>(&px, r)?;
         }
     }
 
