@@ -167,6 +167,7 @@ fn eval_recon_with_the_network() {
         seed_hypotheses: None,
         orphans: None,
         crossings: None,
+        settings: Vec::new(),
         segmenter: reconstruct::SegmenterChoice::Net,
         model: None,
     };
