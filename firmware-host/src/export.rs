@@ -12,7 +12,10 @@
 //! patient frame, LPS, which is what the markups file declares). Radii, where known, go to a
 //! point array `Radius` (VTK), a `Radius` measurement with one value per control point
 //! (markups) and a vertex property `radius` (PLY); the branch index goes to a cell array
-//! `BranchId` (VTK) and a vertex property `branch` (PLY). The CSV stays exactly the contract's.
+//! `BranchId` (VTK) and a vertex property `branch` (PLY). Further per-point values
+//! ([`PointArray`]: `vesselnav reconstruct` writes each point's re-projection error and
+//! confidence) go beside the radii the same way: point arrays (VTK), measurements (markups) and
+//! vertex properties (PLY). The CSV stays exactly the contract's.
 
 use crate::centerline::{self, Branch};
 use crate::error::{cli_err, CliResult};
@@ -58,6 +61,60 @@ impl Format {
     }
 }
 
+/// Values of every point, written beside the coordinates by the formats that carry point data
+/// (not the CSV). An array whose shape does not match the branches' is not written.
+#[derive(Debug, Clone, Copy)]
+pub struct PointArray<'a> {
+    /// Name of the VTK array and of the markups measurement (for example `Confidence`).
+    pub name: &'static str,
+    /// Name of the PLY vertex property (for example `confidence`).
+    pub ply_name: &'static str,
+    /// Units of the markups measurement (`px`, or empty).
+    pub units: &'static str,
+    /// Description of the markups measurement.
+    pub description: &'static str,
+    /// One value per point of each branch, the branches in order.
+    pub values: &'a [Vec<f64>],
+}
+
+impl PointArray<'_> {
+    fn fits(&self, branches: &[Branch]) -> bool {
+        self.values.len() == branches.len()
+            && self
+                .values
+                .iter()
+                .zip(branches)
+                .all(|(v, b)| v.len() == b.points.len())
+    }
+
+    fn flat(&self) -> impl Iterator<Item = f64> + '_ {
+        self.values.iter().flatten().copied()
+    }
+}
+
+/// The arrays of `arrays` that fit `branches` (one value per point).
+fn fitting<'a>(branches: &[Branch], arrays: &[PointArray<'a>]) -> Vec<PointArray<'a>> {
+    arrays
+        .iter()
+        .filter(|a| a.fits(branches))
+        .copied()
+        .collect()
+}
+
+/// A value of a text point array: fixed six decimals; NaN and infinities as VTK and PLY readers
+/// parse them.
+fn number(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.6}")
+    } else if v.is_nan() {
+        "nan".into()
+    } else if v > 0.0 {
+        "inf".into()
+    } else {
+        "-inf".into()
+    }
+}
+
 fn has_radii(branches: &[Branch]) -> bool {
     !branches.is_empty()
         && branches
@@ -67,18 +124,28 @@ fn has_radii(branches: &[Branch]) -> bool {
 
 /// The file text of `branches` in `format`.
 pub fn to_text(branches: &[Branch], format: Format) -> String {
+    to_text_with(branches, &[], format)
+}
+
+/// The file text of `branches` and their point arrays in `format` (the CSV has none).
+pub fn to_text_with(branches: &[Branch], arrays: &[PointArray<'_>], format: Format) -> String {
     match format {
         Format::Csv => centerline::to_csv(branches),
-        Format::Vtk => to_vtk(branches),
-        Format::Vtp => to_vtp(branches),
-        Format::Markups => to_markups(branches),
-        Format::Ply => to_ply(branches),
+        Format::Vtk => to_vtk_with(branches, arrays),
+        Format::Vtp => to_vtp_with(branches, arrays),
+        Format::Markups => to_markups_with(branches, arrays),
+        Format::Ply => to_ply_with(branches, arrays),
     }
 }
 
 /// Writes `branches` to `path` in the format its extension names.
 pub fn write(path: &Path, branches: &[Branch]) -> CliResult {
-    let text = to_text(branches, Format::from_path(path));
+    write_with(path, branches, &[])
+}
+
+/// Writes `branches` and their point arrays to `path` in the format its extension names.
+pub fn write_with(path: &Path, branches: &[Branch], arrays: &[PointArray<'_>]) -> CliResult {
+    let text = to_text_with(branches, arrays, Format::from_path(path));
     std::fs::write(path, text).map_err(|e| cli_err(format!("cannot write {}: {e}", path.display())))
 }
 
@@ -88,6 +155,12 @@ fn point_count(branches: &[Branch]) -> usize {
 
 /// Legacy ASCII VTK polydata.
 pub fn to_vtk(branches: &[Branch]) -> String {
+    to_vtk_with(branches, &[])
+}
+
+/// Legacy ASCII VTK polydata with point arrays.
+pub fn to_vtk_with(branches: &[Branch], arrays: &[PointArray<'_>]) -> String {
+    let arrays = fitting(branches, arrays);
     let n = point_count(branches);
     let mut s = String::from(
         "# vtk DataFile Version 3.0\nVesselNav centerline (mm)\nASCII\nDATASET POLYDATA\n",
@@ -119,13 +192,20 @@ pub fn to_vtk(branches: &[Branch]) -> String {
             let _ = writeln!(s, "{i}");
         }
     }
-    if has_radii(branches) {
-        let _ = writeln!(
-            s,
-            "POINT_DATA {n}\nSCALARS Radius double 1\nLOOKUP_TABLE default"
-        );
+    let radii = has_radii(branches);
+    if radii || !arrays.is_empty() {
+        let _ = writeln!(s, "POINT_DATA {n}");
+    }
+    if radii {
+        s.push_str("SCALARS Radius double 1\nLOOKUP_TABLE default\n");
         for r in branches.iter().flat_map(|b| &b.radii) {
             let _ = writeln!(s, "{r:.6}");
+        }
+    }
+    for a in &arrays {
+        let _ = writeln!(s, "SCALARS {} double 1\nLOOKUP_TABLE default", a.name);
+        for v in a.flat() {
+            let _ = writeln!(s, "{}", number(v));
         }
     }
     s
@@ -144,6 +224,12 @@ fn data_array(s: &mut String, ty: &str, name: &str, comps: usize, values: &[Stri
 
 /// VTK XML polydata with ASCII arrays.
 pub fn to_vtp(branches: &[Branch]) -> String {
+    to_vtp_with(branches, &[])
+}
+
+/// VTK XML polydata with ASCII arrays, and point arrays.
+pub fn to_vtp_with(branches: &[Branch], arrays: &[PointArray<'_>]) -> String {
+    let arrays = fitting(branches, arrays);
     let n = point_count(branches);
     let lines: Vec<(usize, &Branch)> = branches
         .iter()
@@ -158,14 +244,22 @@ pub fn to_vtp(branches: &[Branch]) -> String {
         "    <Piece NumberOfPoints=\"{n}\" NumberOfVerts=\"0\" NumberOfLines=\"{}\" NumberOfStrips=\"0\" NumberOfPolys=\"0\">",
         lines.len()
     );
-    if has_radii(branches) {
-        s.push_str("      <PointData Scalars=\"Radius\">\n");
-        let r: Vec<String> = branches
-            .iter()
-            .flat_map(|b| &b.radii)
-            .map(|r| format!("{r:.6}"))
-            .collect();
-        data_array(&mut s, "Float64", "Radius", 1, &r);
+    let radii = has_radii(branches);
+    if radii || !arrays.is_empty() {
+        let active = if radii { "Radius" } else { arrays[0].name };
+        let _ = writeln!(s, "      <PointData Scalars=\"{active}\">");
+        if radii {
+            let r: Vec<String> = branches
+                .iter()
+                .flat_map(|b| &b.radii)
+                .map(|r| format!("{r:.6}"))
+                .collect();
+            data_array(&mut s, "Float64", "Radius", 1, &r);
+        }
+        for a in &arrays {
+            let v: Vec<String> = a.flat().map(number).collect();
+            data_array(&mut s, "Float64", a.name, 1, &v);
+        }
         s.push_str("      </PointData>\n");
     }
     s.push_str("      <CellData Scalars=\"BranchId\">\n");
@@ -197,6 +291,13 @@ pub fn to_vtp(branches: &[Branch]) -> String {
 /// 3D Slicer markups: one open `Curve` per branch, LPS millimetres, control points at the
 /// centerline points (Slicer draws a spline through them).
 pub fn to_markups(branches: &[Branch]) -> String {
+    to_markups_with(branches, &[])
+}
+
+/// [`to_markups`] with point arrays, each a measurement with one value per control point
+/// (JSON has no NaN: a value that is not finite is written as `null`).
+pub fn to_markups_with(branches: &[Branch], arrays: &[PointArray<'_>]) -> String {
+    let arrays = fitting(branches, arrays);
     let radii = has_radii(branches);
     let markups: Vec<serde_json::Value> = branches
         .iter()
@@ -204,6 +305,16 @@ pub fn to_markups(branches: &[Branch]) -> String {
         .filter(|(_, b)| !b.points.is_empty())
         .map(|(i, b)| {
             let name = format!("Branch{i}");
+            let measured = |a: &PointArray<'_>| {
+                serde_json::json!({
+                    "name": a.name,
+                    "enabled": false,
+                    "units": a.units,
+                    "description": a.description,
+                    "printFormat": "%5.3f %s",
+                    "controlPointValues": a.values[i],
+                })
+            };
             let points: Vec<serde_json::Value> = b
                 .points
                 .iter()
@@ -234,6 +345,7 @@ pub fn to_markups(branches: &[Branch]) -> String {
                     "controlPointValues": b.radii,
                 }));
             }
+            measurements.extend(arrays.iter().map(measured));
             serde_json::json!({
                 "type": "Curve",
                 "name": name,
@@ -263,6 +375,12 @@ pub fn to_markups(branches: &[Branch]) -> String {
 
 /// ASCII PLY point cloud: `x y z` (float64), `branch` (int) and, where known, `radius`.
 pub fn to_ply(branches: &[Branch]) -> String {
+    to_ply_with(branches, &[])
+}
+
+/// [`to_ply`] with point arrays, each a `double` vertex property after the radius.
+pub fn to_ply_with(branches: &[Branch], arrays: &[PointArray<'_>]) -> String {
+    let arrays = fitting(branches, arrays);
     let radii = has_radii(branches);
     let mut s = format!(
         "ply\nformat ascii 1.0\ncomment VesselNav centerline points, millimetres\nelement vertex {}\n\
@@ -272,12 +390,18 @@ pub fn to_ply(branches: &[Branch]) -> String {
     if radii {
         s.push_str("property double radius\n");
     }
+    for a in &arrays {
+        let _ = writeln!(s, "property double {}", a.ply_name);
+    }
     s.push_str("end_header\n");
     for (i, b) in branches.iter().enumerate() {
         for (k, p) in b.points.iter().enumerate() {
             let _ = write!(s, "{:.6} {:.6} {:.6} {i}", p[0], p[1], p[2]);
             if radii {
                 let _ = write!(s, " {:.6}", b.radii[k]);
+            }
+            for a in &arrays {
+                let _ = write!(s, " {}", number(a.values[i][k]));
             }
             s.push('\n');
         }

@@ -138,3 +138,145 @@ fn files_are_written_by_extension() {
     }
     assert!(write(Path::new("/nonexistent/dir/c.vtk"), &sample(true)).is_err());
 }
+
+/// Two point arrays shaped like [`sample`]: the point's index within its branch, and a
+/// per-branch constant.
+fn sample_arrays() -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+    let index = vec![
+        (0..5).map(f64::from).collect(),
+        (0..3).map(f64::from).collect(),
+    ];
+    let conf = vec![vec![0.25; 5], vec![0.75; 3]];
+    (index, conf)
+}
+
+fn arrays<'a>(index: &'a [Vec<f64>], conf: &'a [Vec<f64>]) -> [PointArray<'a>; 2] {
+    [
+        PointArray {
+            name: "Index",
+            ply_name: "index",
+            units: "",
+            description: "index",
+            values: index,
+        },
+        PointArray {
+            name: "Confidence",
+            ply_name: "confidence",
+            units: "",
+            description: "confidence",
+            values: conf,
+        },
+    ]
+}
+
+/// The numbers after `header` in `text`, up to the next line that is not one number.
+fn numbers_after(text: &str, header: &str) -> Vec<f64> {
+    let at = text
+        .find(header)
+        .unwrap_or_else(|| panic!("no {header}:\n{text}"))
+        + header.len();
+    text[at..]
+        .lines()
+        .skip(1)
+        .map_while(|l| l.trim().parse::<f64>().ok())
+        .collect()
+}
+
+#[test]
+fn point_arrays_go_beside_the_radii_in_every_format_and_read_back_unchanged() {
+    let (index, conf) = sample_arrays();
+    let a = arrays(&index, &conf);
+    let flat = |v: &[Vec<f64>]| v.iter().flatten().copied().collect::<Vec<f64>>();
+    for radii in [true, false] {
+        let b = sample(radii);
+        for f in [Format::Vtk, Format::Vtp, Format::Markups, Format::Ply] {
+            let text = to_text_with(&b, &a, f);
+            // The centerline and its radii read back as without the arrays.
+            let back = parse(&text, f).unwrap_or_else(|e| panic!("{f:?}: {e}\n{text}"));
+            close(&b, &back);
+            match f {
+                Format::Vtk => {
+                    assert_eq!(text.matches("POINT_DATA 8\n").count(), 1, "{text}");
+                    let got = numbers_after(&text, "SCALARS Index double 1\nLOOKUP_TABLE default");
+                    assert_eq!(got, flat(&index));
+                    let got =
+                        numbers_after(&text, "SCALARS Confidence double 1\nLOOKUP_TABLE default");
+                    assert_eq!(got, flat(&conf));
+                    // The simulator's reader still finds the radii among the arrays.
+                    if radii {
+                        let tree = vesselnav_hal_sim::phantom::vtk::parse(&text).unwrap();
+                        assert!((tree.branches[0].radii[4] - 1.1).abs() < 1e-9);
+                    }
+                }
+                Format::Vtp => {
+                    let active = if radii { "Radius" } else { "Index" };
+                    assert!(text.contains(&format!("<PointData Scalars=\"{active}\">")));
+                    let head = "<DataArray type=\"Float64\" Name=\"Confidence\"";
+                    let at = text.find(head).expect("a Confidence array");
+                    let body = &text[at..text[at..].find("</DataArray>").unwrap() + at];
+                    let got: Vec<f64> = body
+                        .lines()
+                        .skip(1)
+                        .flat_map(|l| l.split_whitespace().map(|v| v.parse::<f64>().unwrap()))
+                        .collect();
+                    assert_eq!(got, flat(&conf));
+                }
+                Format::Markups => {
+                    let doc: serde_json::Value = serde_json::from_str(&text).unwrap();
+                    for (i, c) in doc["markups"].as_array().unwrap().iter().enumerate() {
+                        let m = c["measurements"].as_array().unwrap();
+                        assert_eq!(m.len(), 2 + radii as usize);
+                        let conf_m = m.iter().find(|x| x["name"] == "Confidence").unwrap();
+                        let got: Vec<f64> = conf_m["controlPointValues"]
+                            .as_array()
+                            .unwrap()
+                            .iter()
+                            .map(|v| v.as_f64().unwrap())
+                            .collect();
+                        assert_eq!(got, conf[i]);
+                    }
+                }
+                Format::Ply => {
+                    let header = if radii {
+                        "property double radius\nproperty double index\nproperty double confidence\nend_header\n"
+                    } else {
+                        "property int branch\nproperty double index\nproperty double confidence\nend_header\n"
+                    };
+                    assert!(text.contains(header), "{text}");
+                    let rows: Vec<Vec<f64>> = text
+                        .split("end_header\n")
+                        .nth(1)
+                        .unwrap()
+                        .lines()
+                        .map(|l| l.split_whitespace().map(|v| v.parse().unwrap()).collect())
+                        .collect();
+                    let last: Vec<f64> = rows.iter().map(|r| r[r.len() - 1]).collect();
+                    let before: Vec<f64> = rows.iter().map(|r| r[r.len() - 2]).collect();
+                    assert_eq!(last, flat(&conf));
+                    assert_eq!(before, flat(&index));
+                }
+                Format::Csv => unreachable!(),
+            }
+        }
+        // The contract CSV has no arrays.
+        assert_eq!(to_text_with(&b, &a, Format::Csv), to_text(&b, Format::Csv));
+    }
+}
+
+#[test]
+fn a_point_array_of_another_shape_is_left_out() {
+    let (index, _) = sample_arrays();
+    let short = vec![vec![0.5; 5], vec![0.5; 2]];
+    let a = arrays(&index, &short);
+    let b = sample(false);
+    for f in [Format::Vtk, Format::Vtp, Format::Markups, Format::Ply] {
+        let text = to_text_with(&b, &a, f);
+        assert!(text.contains("Index") || text.contains("index"), "{f:?}");
+        assert!(!text.to_lowercase().contains("confidence"), "{f:?}: {text}");
+    }
+    // No array fits: the files are the plain ones.
+    let none = arrays(&short, &short);
+    for f in [Format::Vtk, Format::Vtp, Format::Markups, Format::Ply] {
+        assert_eq!(to_text_with(&b, &none, f), to_text(&b, f), "{f:?}");
+    }
+}

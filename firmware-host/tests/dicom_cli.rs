@@ -152,6 +152,19 @@ fn dicom_pair_reconstructs_like_the_simulator_geometry() {
     let recon = export::read(&out).unwrap();
     assert!(!recon.is_empty());
     assert!(recon.iter().all(|b| b.radii.len() == b.points.len()));
+    // Each point's re-projection error and confidence are point arrays beside the radii.
+    let text = std::fs::read_to_string(&out).unwrap();
+    let n: usize = recon.iter().map(|b| b.points.len()).sum();
+    for (name, lo, hi) in [("ReprojectionError", 0.0, 3.0), ("Confidence", 0.0, 1.0)] {
+        let head = format!("SCALARS {name} double 1\nLOOKUP_TABLE default\n");
+        let at = text
+            .find(&head)
+            .unwrap_or_else(|| panic!("no {name} array"))
+            + head.len();
+        let v: Vec<f64> = text[at..].lines().map_while(|l| l.parse().ok()).collect();
+        assert_eq!(v.len(), n, "{name}");
+        assert!(v.iter().all(|x| (lo..=hi).contains(x)), "{name}: {v:?}");
+    }
     let truth = truth_lps(&c);
     let err = mean_error(&recon, &truth);
     // The same case through the simulator's own calibration and pictures, mapped to LPS: the

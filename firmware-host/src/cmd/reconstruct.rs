@@ -73,7 +73,9 @@ pub struct Args {
     pub frames_out: Option<PathBuf>,
     /// Output centerline; the extension picks the format: `.csv` (contract, the default for any
     /// other), `.vtk` (legacy VTK polydata), `.vtp` (VTK XML), `.mrk.json` (3D Slicer curves),
-    /// `.ply` (point cloud). Radii estimated from the segmentations go to the non-CSV formats.
+    /// `.ply` (point cloud). Radii estimated from the segmentations, each point's re-projection
+    /// error (input pixels) and its matching confidence go to the non-CSV formats as point
+    /// arrays.
     #[arg(long)]
     pub out: PathBuf,
     /// Write per-stage timings as JSON (`{"total_ms": .., "stages": {..}}`).
@@ -174,6 +176,9 @@ pub struct ReconBranch {
     pub points: Vec<[f64; 3]>,
     /// Re-projection error per point (the larger of the two views), in pipeline pixels.
     pub reproj_px: Vec<f64>,
+    /// Confidence per point in `[0, 1]` from the matching (lower where the vessel runs along
+    /// the epipolar lines, halved on bridges).
+    pub confidence: Vec<f64>,
 }
 
 /// The core reconstruction as host-side branches.
@@ -184,6 +189,7 @@ pub fn branches(r: &Reconstruction) -> Vec<ReconBranch> {
             ReconBranch {
                 points: pts.iter().map(|p| p.x_mm.map(f64::from)).collect(),
                 reproj_px: pts.iter().map(|p| f64::from(p.reproj_px)).collect(),
+                confidence: pts.iter().map(|p| f64::from(p.confidence)).collect(),
             }
         })
         .collect()
@@ -197,6 +203,49 @@ pub fn to_centerline(b: &[ReconBranch]) -> Vec<Branch> {
             radii: Vec::new(),
         })
         .collect()
+}
+
+/// Per-point figures of a reconstruction that the non-CSV formats carry beside the points.
+pub struct PointQuality {
+    /// Re-projection error (the larger of the two views), input pixels.
+    pub reproj_px: Vec<Vec<f64>>,
+    /// The matching's confidence, `[0, 1]`.
+    pub confidence: Vec<Vec<f64>>,
+}
+
+impl PointQuality {
+    /// The figures of `recon`, its re-projection errors scaled by `scale` (input pixels per
+    /// pipeline pixel).
+    pub fn of(recon: &[ReconBranch], scale: f64) -> Self {
+        Self {
+            reproj_px: recon
+                .iter()
+                .map(|b| b.reproj_px.iter().map(|e| e * scale).collect())
+                .collect(),
+            confidence: recon.iter().map(|b| b.confidence.clone()).collect(),
+        }
+    }
+
+    /// As export point arrays (`ReprojectionError` in px, `Confidence`).
+    pub fn arrays(&self) -> [export::PointArray<'_>; 2] {
+        [
+            export::PointArray {
+                name: "ReprojectionError",
+                ply_name: "reproj_px",
+                units: "px",
+                description: "re-projection error, the larger of the two views, input pixels",
+                values: &self.reproj_px,
+            },
+            export::PointArray {
+                name: "Confidence",
+                ply_name: "confidence",
+                units: "",
+                description: "matching confidence in [0, 1]: lower where the vessel runs along \
+                              the epipolar lines",
+                values: &self.confidence,
+            },
+        ]
+    }
 }
 
 /// The `--timings` JSON: total and per-stage milliseconds.
@@ -389,7 +438,8 @@ pub fn run(args: &Args) -> CliResult {
         return Err(cli_err("no centerline: nothing matched between the views"));
     }
     let centerline = with_radii(&rec, &inputs, &recon);
-    export::write(&args.out, &centerline)?;
+    let quality = PointQuality::of(&recon, inputs.input_size.0 as f64 / PIPELINE_WIDTH as f64);
+    export::write_with(&args.out, &centerline, &quality.arrays())?;
     if let Some(t) = &args.timings {
         let text = serde_json::to_string_pretty(&timings_json(&report)).map_err(cli_err)?;
         std::fs::write(t, text)
