@@ -74,3 +74,37 @@ fn writes_the_contract_csv_and_rejects_bad_input() {
     assert!(e.to_string().starts_with("no centerline"), "{e}");
     assert!(!none.exists());
 }
+
+#[test]
+fn set_changes_the_matching_and_refuses_what_it_does_not_know() {
+    let d = case_dir("reconstruct_cli_set");
+    let (calib, a, b) = (
+        d.join("calib.json"),
+        d.join("view_a.png"),
+        d.join("view_b.png"),
+    );
+    let plain = d.join("plain.csv");
+    run(&args(&calib, &a, &b, &plain)).expect("defaults");
+    // Unsmoothed paths: another centerline from the same views.
+    let raw = d.join("raw.csv");
+    let mut set = args(&calib, &a, &b, &raw);
+    set.settings = vec![("smooth_radius".into(), 0.0)];
+    run(&set).expect("smooth_radius=0");
+    let (p, r) = (
+        std::fs::read_to_string(&plain).unwrap(),
+        std::fs::read_to_string(&raw).unwrap(),
+    );
+    assert!(p.starts_with("branch,index,x_mm,y_mm,z_mm\n") && r.starts_with("branch,index,"));
+    assert_ne!(p, r, "the setting took no effect");
+    // An unknown name, and a value the core refuses: one clear error, no file.
+    for (name, value) in [("join_pixels", 12.0), ("join_px", f64::NAN)] {
+        let out = d.join(format!("{name}.csv"));
+        let mut bad = args(&calib, &a, &b, &out);
+        bad.settings = vec![(name.into(), value)];
+        let e = run(&bad).unwrap_err().to_string();
+        assert!(!e.contains('\n') && !out.exists(), "{name}: {e}");
+        if name == "join_pixels" {
+            assert!(e.contains("join_pixels"), "{e}");
+        }
+    }
+}

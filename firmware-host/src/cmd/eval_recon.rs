@@ -2,14 +2,14 @@
 
 use crate::centerline::{self, Branch};
 use crate::cmd::reconstruct::{
-    self, branches, load_inputs, nets_for, params_for, to_centerline, Method, SegmenterChoice,
+    self, branches, load_inputs, nets_for, params_for, parse_setting, set_match_param,
+    to_centerline, Method, SegmenterChoice,
 };
 use crate::error::{cli_err, CliResult};
 use crate::imageio::read_pipeline_mask;
 use crate::recon::HostReconstructor;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use vesselnav_core::matching::MatchParams;
 
 /// Arguments of `eval-recon`.
 #[derive(clap::Args, Debug)]
@@ -286,62 +286,6 @@ pub fn eval_case(
     Ok(result)
 }
 
-/// `NAME=VALUE` of `--set`.
-fn parse_setting(s: &str) -> Result<(String, f64), String> {
-    let (name, value) = s
-        .split_once('=')
-        .ok_or_else(|| format!("`{s}`: expected NAME=VALUE"))?;
-    let value: f64 = value
-        .trim()
-        .parse()
-        .map_err(|e| format!("`{s}`: the value is no number ({e})"))?;
-    Ok((name.trim().to_owned(), value))
-}
-
-/// Sets the numeric field `name` of `p` (a count must be a whole number, at least 0).
-fn set_match_param(p: &mut MatchParams, name: &str, value: f64) -> CliResult {
-    let count = || -> CliResult<usize> {
-        if value >= 0.0 && value.fract() == 0.0 && value <= usize::MAX as f64 {
-            Ok(value as usize)
-        } else {
-            Err(cli_err(format!("--set {name}: {value} is no count")))
-        }
-    };
-    let v = value as f32;
-    match name {
-        "smooth_radius" => p.smooth_radius = count()?,
-        "epipolar_tol_px" => p.epipolar_tol_px = v,
-        "max_reproj_px" => p.max_reproj_px = v,
-        "gap_penalty" => p.gap_penalty = v,
-        "min_match_points" => p.min_match_points = count()?,
-        "min_coverage" => p.min_coverage = v,
-        "seed_max_cost" => p.seed_max_cost = v,
-        "seed_min_points" => p.seed_min_points = count()?,
-        "seed_min_coverage" => p.seed_min_coverage = v,
-        "seed_margin" => p.seed_margin = v,
-        "max_cost" => p.max_cost = v,
-        "join_mm" => p.join_mm = v,
-        "join_px" => p.join_px = v,
-        "max_rounds" => p.max_rounds = count()?,
-        "ambiguity_sin" => p.ambiguity_sin = v,
-        "anchor_tol_px" => p.anchor_tol_px = v,
-        "tip_border_px" => p.tip_border_px = v,
-        "anchor_bonus" => p.anchor_bonus = v,
-        "width_weight" => p.width_weight = v,
-        "share_width_weight" => p.share_width_weight = v,
-        "overlap_unique_share" => p.overlap_unique_share = v,
-        "overlap_passes" => p.overlap_passes = count()?,
-        "hypothesis_margin" => p.hypothesis_margin = v,
-        "orphan_max_cost" => p.orphan_max_cost = v,
-        _ => {
-            return Err(cli_err(format!(
-                "--set: no numeric matching parameter `{name}`"
-            )))
-        }
-    }
-    Ok(())
-}
-
 /// Case folders under `dir` (or `dir` itself when it is one), sorted by name.
 pub fn case_dirs(dir: &Path) -> CliResult<Vec<PathBuf>> {
     if dir.join("calib.json").is_file() {
@@ -541,31 +485,5 @@ mod tests {
         let phantom = line("phantom");
         assert_eq!(phantom[1..4], ["1", "0", "0.500"], "{table}");
         assert_eq!(phantom[6], "0.25", "{table}");
-    }
-
-    #[test]
-    fn set_overrides_the_named_matching_parameter_and_refuses_the_rest() {
-        assert_eq!(
-            parse_setting(" max_cost = 0.6").unwrap(),
-            ("max_cost".to_string(), 0.6)
-        );
-        assert!(parse_setting("max_cost").is_err());
-        assert!(parse_setting("max_cost=low").is_err());
-        let mut p = MatchParams::default();
-        set_match_param(&mut p, "max_cost", 0.6).unwrap();
-        set_match_param(&mut p, "join_px", 12.0).unwrap();
-        set_match_param(&mut p, "smooth_radius", 3.0).unwrap();
-        let want = MatchParams {
-            max_cost: 0.6,
-            join_px: 12.0,
-            smooth_radius: 3,
-            ..MatchParams::default()
-        };
-        assert_eq!(p, want);
-        // A count must be a whole number; an unknown name is an error, not ignored.
-        assert!(set_match_param(&mut p, "smooth_radius", 2.5).is_err());
-        assert!(set_match_param(&mut p, "min_match_points", -1.0).is_err());
-        assert!(set_match_param(&mut p, "max_costs", 0.6).is_err());
-        assert_eq!(p, want);
     }
 }

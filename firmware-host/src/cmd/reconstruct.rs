@@ -14,6 +14,7 @@ use image::RgbImage;
 use nalgebra::Point3;
 use std::path::{Path, PathBuf};
 use vesselnav_core::config::{PIPELINE_HEIGHT, PIPELINE_WIDTH};
+use vesselnav_core::matching::MatchParams;
 use vesselnav_core::pipeline::ReconstructorParams;
 use vesselnav_core::reconstruct::Reconstruction;
 use vesselnav_core::triangulate::TriangulationMethod;
@@ -97,6 +98,11 @@ pub struct Args {
     /// ONNX model of the network segmenter (default: the bundled models/lightweight.onnx).
     #[arg(long, value_name = "PATH")]
     pub model: Option<PathBuf>,
+    /// Override one of the matching's numeric parameters, `NAME=VALUE` with NAME a field of
+    /// `MatchParams` (for example `join_px=12`: fewer wrong branches, less of the tree;
+    /// docs/tuning.md); repeatable. Out-of-range values are refused by the reconstruction.
+    #[arg(long = "set", value_name = "NAME=VALUE", value_parser = parse_setting)]
+    pub settings: Vec<(String, f64)>,
 }
 
 impl Args {
@@ -130,6 +136,7 @@ impl Args {
             threads: 2,
             segmenter: None,
             model: None,
+            settings: Vec::new(),
         }
     }
 
@@ -138,6 +145,62 @@ impl Args {
         self.dicom_b = None;
         self
     }
+}
+
+/// `NAME=VALUE` of `--set`.
+pub fn parse_setting(s: &str) -> Result<(String, f64), String> {
+    let (name, value) = s
+        .split_once('=')
+        .ok_or_else(|| format!("`{s}`: expected NAME=VALUE"))?;
+    let value: f64 = value
+        .trim()
+        .parse()
+        .map_err(|e| format!("`{s}`: the value is no number ({e})"))?;
+    Ok((name.trim().to_owned(), value))
+}
+
+/// Sets the numeric field `name` of `p` (a count must be a whole number, at least 0).
+pub fn set_match_param(p: &mut MatchParams, name: &str, value: f64) -> CliResult {
+    let count = || -> CliResult<usize> {
+        if value >= 0.0 && value.fract() == 0.0 && value <= usize::MAX as f64 {
+            Ok(value as usize)
+        } else {
+            Err(cli_err(format!("--set {name}: {value} is no count")))
+        }
+    };
+    let v = value as f32;
+    match name {
+        "smooth_radius" => p.smooth_radius = count()?,
+        "epipolar_tol_px" => p.epipolar_tol_px = v,
+        "max_reproj_px" => p.max_reproj_px = v,
+        "gap_penalty" => p.gap_penalty = v,
+        "min_match_points" => p.min_match_points = count()?,
+        "min_coverage" => p.min_coverage = v,
+        "seed_max_cost" => p.seed_max_cost = v,
+        "seed_min_points" => p.seed_min_points = count()?,
+        "seed_min_coverage" => p.seed_min_coverage = v,
+        "seed_margin" => p.seed_margin = v,
+        "max_cost" => p.max_cost = v,
+        "join_mm" => p.join_mm = v,
+        "join_px" => p.join_px = v,
+        "max_rounds" => p.max_rounds = count()?,
+        "ambiguity_sin" => p.ambiguity_sin = v,
+        "anchor_tol_px" => p.anchor_tol_px = v,
+        "tip_border_px" => p.tip_border_px = v,
+        "anchor_bonus" => p.anchor_bonus = v,
+        "width_weight" => p.width_weight = v,
+        "share_width_weight" => p.share_width_weight = v,
+        "overlap_unique_share" => p.overlap_unique_share = v,
+        "overlap_passes" => p.overlap_passes = count()?,
+        "hypothesis_margin" => p.hypothesis_margin = v,
+        "orphan_max_cost" => p.orphan_max_cost = v,
+        _ => {
+            return Err(cli_err(format!(
+                "--set: no numeric matching parameter `{name}`"
+            )))
+        }
+    }
+    Ok(())
 }
 
 /// Pipeline parameters for a method choice.
@@ -428,7 +491,11 @@ pub fn nets_for(
 /// Runs `reconstruct`.
 pub fn run(args: &Args) -> CliResult {
     let (inputs, images) = inputs_of(args)?;
-    let mut rec = HostReconstructor::new(params_for(args.method), args.threads == 2);
+    let mut params = params_for(args.method);
+    for (name, value) in &args.settings {
+        set_match_param(&mut params.matching, name, *value)?;
+    }
+    let mut rec = HostReconstructor::new(params, args.threads == 2);
     rec.nets = nets_for(args.segmenter, args.model.as_deref())?;
     let report = rec
         .run(&inputs.a, &inputs.b, &inputs.geometry)
@@ -461,4 +528,35 @@ pub fn run(args: &Args) -> CliResult {
         a.mean_px, a.median_px, a.p95_px, b.mean_px, b.median_px, b.p95_px
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn set_overrides_the_named_matching_parameter_and_refuses_the_rest() {
+        assert_eq!(
+            parse_setting(" max_cost = 0.6").unwrap(),
+            ("max_cost".to_string(), 0.6)
+        );
+        assert!(parse_setting("max_cost").is_err());
+        assert!(parse_setting("max_cost=low").is_err());
+        let mut p = MatchParams::default();
+        set_match_param(&mut p, "max_cost", 0.6).unwrap();
+        set_match_param(&mut p, "join_px", 12.0).unwrap();
+        set_match_param(&mut p, "smooth_radius", 3.0).unwrap();
+        let want = MatchParams {
+            max_cost: 0.6,
+            join_px: 12.0,
+            smooth_radius: 3,
+            ..MatchParams::default()
+        };
+        assert_eq!(p, want);
+        // A count must be a whole number; an unknown name is an error, not ignored.
+        assert!(set_match_param(&mut p, "smooth_radius", 2.5).is_err());
+        assert!(set_match_param(&mut p, "min_match_points", -1.0).is_err());
+        assert!(set_match_param(&mut p, "max_costs", 0.6).is_err());
+        assert_eq!(p, want);
+    }
 }
