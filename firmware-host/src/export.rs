@@ -92,12 +92,34 @@ impl PointArray<'_> {
     }
 }
 
-/// The arrays of `arrays` that fit `branches` (one value per point).
-fn fitting<'a>(branches: &[Branch], arrays: &[PointArray<'a>]) -> Vec<PointArray<'a>> {
-    arrays
-        .iter()
-        .filter(|a| a.fits(branches))
-        .copied()
+/// Each branch's radii where every point has a finite one (see [`has_radii`]), else none: the
+/// values of the `Radius` array.
+fn radii_of(branches: &[Branch]) -> Vec<Vec<f64>> {
+    if has_radii(branches) {
+        branches.iter().map(|b| b.radii.clone()).collect()
+    } else {
+        Vec::new()
+    }
+}
+
+/// The point arrays a format writes: the radii first (`radii`, from [`radii_of`]; none when it
+/// is empty), then those of `arrays` that fit `branches` (one value per point).
+fn point_data<'a>(
+    branches: &[Branch],
+    radii: &'a [Vec<f64>],
+    arrays: &[PointArray<'a>],
+) -> Vec<PointArray<'a>> {
+    let radius = PointArray {
+        name: "Radius",
+        ply_name: "radius",
+        units: "mm",
+        description: "lumen radius at each control point",
+        values: radii,
+    };
+    (!radii.is_empty())
+        .then_some(radius)
+        .into_iter()
+        .chain(arrays.iter().copied().filter(|a| a.fits(branches)))
         .collect()
 }
 
@@ -160,7 +182,8 @@ pub fn to_vtk(branches: &[Branch]) -> String {
 
 /// Legacy ASCII VTK polydata with point arrays.
 pub fn to_vtk_with(branches: &[Branch], arrays: &[PointArray<'_>]) -> String {
-    let arrays = fitting(branches, arrays);
+    let radii = radii_of(branches);
+    let arrays = point_data(branches, &radii, arrays);
     let n = point_count(branches);
     let mut s = String::from(
         "# vtk DataFile Version 3.0\nVesselNav centerline (mm)\nASCII\nDATASET POLYDATA\n",
@@ -192,15 +215,8 @@ pub fn to_vtk_with(branches: &[Branch], arrays: &[PointArray<'_>]) -> String {
             let _ = writeln!(s, "{i}");
         }
     }
-    let radii = has_radii(branches);
-    if radii || !arrays.is_empty() {
+    if !arrays.is_empty() {
         let _ = writeln!(s, "POINT_DATA {n}");
-    }
-    if radii {
-        s.push_str("SCALARS Radius double 1\nLOOKUP_TABLE default\n");
-        for r in branches.iter().flat_map(|b| &b.radii) {
-            let _ = writeln!(s, "{r:.6}");
-        }
     }
     for a in &arrays {
         let _ = writeln!(s, "SCALARS {} double 1\nLOOKUP_TABLE default", a.name);
@@ -229,7 +245,8 @@ pub fn to_vtp(branches: &[Branch]) -> String {
 
 /// VTK XML polydata with ASCII arrays, and point arrays.
 pub fn to_vtp_with(branches: &[Branch], arrays: &[PointArray<'_>]) -> String {
-    let arrays = fitting(branches, arrays);
+    let radii = radii_of(branches);
+    let arrays = point_data(branches, &radii, arrays);
     let n = point_count(branches);
     let lines: Vec<(usize, &Branch)> = branches
         .iter()
@@ -244,18 +261,8 @@ pub fn to_vtp_with(branches: &[Branch], arrays: &[PointArray<'_>]) -> String {
         "    <Piece NumberOfPoints=\"{n}\" NumberOfVerts=\"0\" NumberOfLines=\"{}\" NumberOfStrips=\"0\" NumberOfPolys=\"0\">",
         lines.len()
     );
-    let radii = has_radii(branches);
-    if radii || !arrays.is_empty() {
-        let active = if radii { "Radius" } else { arrays[0].name };
-        let _ = writeln!(s, "      <PointData Scalars=\"{active}\">");
-        if radii {
-            let r: Vec<String> = branches
-                .iter()
-                .flat_map(|b| &b.radii)
-                .map(|r| format!("{r:.6}"))
-                .collect();
-            data_array(&mut s, "Float64", "Radius", 1, &r);
-        }
+    if let Some(first) = arrays.first() {
+        let _ = writeln!(s, "      <PointData Scalars=\"{}\">", first.name);
         for a in &arrays {
             let v: Vec<String> = a.flat().map(number).collect();
             data_array(&mut s, "Float64", a.name, 1, &v);
@@ -297,8 +304,8 @@ pub fn to_markups(branches: &[Branch]) -> String {
 /// [`to_markups`] with point arrays, each a measurement with one value per control point
 /// (JSON has no NaN: a value that is not finite is written as `null`).
 pub fn to_markups_with(branches: &[Branch], arrays: &[PointArray<'_>]) -> String {
-    let arrays = fitting(branches, arrays);
-    let radii = has_radii(branches);
+    let radii = radii_of(branches);
+    let arrays = point_data(branches, &radii, arrays);
     let markups: Vec<serde_json::Value> = branches
         .iter()
         .enumerate()
@@ -334,18 +341,7 @@ pub fn to_markups_with(branches: &[Branch], arrays: &[PointArray<'_>]) -> String
                     })
                 })
                 .collect();
-            let mut measurements = Vec::new();
-            if radii {
-                measurements.push(serde_json::json!({
-                    "name": "Radius",
-                    "enabled": false,
-                    "units": "mm",
-                    "description": "lumen radius at each control point",
-                    "printFormat": "%5.3f %s",
-                    "controlPointValues": b.radii,
-                }));
-            }
-            measurements.extend(arrays.iter().map(measured));
+            let measurements: Vec<serde_json::Value> = arrays.iter().map(measured).collect();
             serde_json::json!({
                 "type": "Curve",
                 "name": name,
@@ -380,16 +376,13 @@ pub fn to_ply(branches: &[Branch]) -> String {
 
 /// [`to_ply`] with point arrays, each a `double` vertex property after the radius.
 pub fn to_ply_with(branches: &[Branch], arrays: &[PointArray<'_>]) -> String {
-    let arrays = fitting(branches, arrays);
-    let radii = has_radii(branches);
+    let radii = radii_of(branches);
+    let arrays = point_data(branches, &radii, arrays);
     let mut s = format!(
         "ply\nformat ascii 1.0\ncomment VesselNav centerline points, millimetres\nelement vertex {}\n\
          property double x\nproperty double y\nproperty double z\nproperty int branch\n",
         point_count(branches)
     );
-    if radii {
-        s.push_str("property double radius\n");
-    }
     for a in &arrays {
         let _ = writeln!(s, "property double {}", a.ply_name);
     }
@@ -397,9 +390,6 @@ pub fn to_ply_with(branches: &[Branch], arrays: &[PointArray<'_>]) -> String {
     for (i, b) in branches.iter().enumerate() {
         for (k, p) in b.points.iter().enumerate() {
             let _ = write!(s, "{:.6} {:.6} {:.6} {i}", p[0], p[1], p[2]);
-            if radii {
-                let _ = write!(s, " {:.6}", b.radii[k]);
-            }
             for a in &arrays {
                 let _ = write!(s, " {}", number(a.values[i][k]));
             }
