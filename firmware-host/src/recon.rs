@@ -310,6 +310,11 @@ pub struct Inputs {
 }
 
 impl Inputs {
+    /// Input pixels per pipeline pixel (along x), to give pipeline-pixel errors in input pixels.
+    pub fn input_px_per_pipeline_px(&self) -> f64 {
+        self.input_size.0 as f64 / PIPELINE_WIDTH as f64
+    }
+
     /// Checks the two images against the calibration and maps them to the pipeline size.
     pub fn new(
         geometry: BiplaneGeometry,

@@ -461,8 +461,7 @@ pub fn reprojection(
         &rec.workspace.views[0].skeleton,
         &rec.workspace.views[1].skeleton,
     ];
-    let scale = inputs.input_size.0 as f64 / PIPELINE_WIDTH as f64;
-    reproj::per_view(cams, skel, centerline, scale)
+    reproj::per_view(cams, skel, centerline, inputs.input_px_per_pipeline_px())
 }
 
 /// The network segmenters of both views for `choice` (see [`Args::segmenter`]); `None`:
@@ -505,7 +504,7 @@ pub fn run(args: &Args) -> CliResult {
         return Err(cli_err("no centerline: nothing matched between the views"));
     }
     let centerline = with_radii(&rec, &inputs, &recon);
-    let quality = PointQuality::of(&recon, inputs.input_size.0 as f64 / PIPELINE_WIDTH as f64);
+    let quality = PointQuality::of(&recon, inputs.input_px_per_pipeline_px());
     export::write_with(&args.out, &centerline, &quality.arrays())?;
     if let Some(t) = &args.timings {
         let text = serde_json::to_string_pretty(&timings_json(&report)).map_err(cli_err)?;
